@@ -1,0 +1,5 @@
+import sys
+
+from quadsim.cli import main
+
+sys.exit(main())

@@ -1,0 +1,57 @@
+"""The `quadsim` command: a thin shell over the library; the only place errors become exit codes.
+
+Each subcommand lives in its own module with `add_parser(subparsers)` and `run(args) -> int`.
+Exit codes: 0 success, 1 the flight failed, 2 bad input or usage, 3 no path.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import warnings
+
+from quadsim import __version__
+from quadsim.errors import MapError, PlanningError, QuadsimError
+
+COMMANDS = ["check", "compile"]
+
+EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 1, 2, 3
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="quadsim",
+        description="MuJoCo testbed for quadrotor planning and control: load a maze map, plan "
+                    "(A* + minimum snap), fly a Crazyflie 2.0 with a geometric SE(3) controller, "
+                    "record to rerun.",
+        epilog="Exit codes: 0 success, 1 flight failed, 2 bad input, 3 no path. "
+               "Run 'quadsim COMMAND --help' for a command's options.")
+    parser.add_argument("--version", action="version", version=f"quadsim {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMANDS:
+        importlib.import_module(f"quadsim.cli.{name}").add_parser(sub)
+    return parser
+
+
+def _format_warning(message, category, filename, lineno, line=None) -> str:
+    return f"warning: {message}\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    warnings.formatwarning = _format_warning
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except MapError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except PlanningError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_NO_PATH
+    except QuadsimError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130

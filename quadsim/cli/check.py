@@ -1,0 +1,34 @@
+"""`quadsim check MAP`: validate a map and summarise it."""
+
+from __future__ import annotations
+
+from quadsim.planning.occupancy import build_occupancy
+from quadsim.world import load_world
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("check", help="validate a map file and print a summary",
+                       description="Validate a JSON map (flightsim/RotorPy schema) and print its bounds, "
+                                   "blocks, start, goal, resolution, margin and the free-space fraction "
+                                   "after inflating the blocks by the margin. Exit 2 on any error.")
+    p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
+    p.set_defaults(run=run)
+
+
+def _fmt(v) -> str:
+    return "none" if v is None else "[" + ", ".join(f"{x:g}" for x in v) + "]"
+
+
+def run(args) -> int:
+    world = load_world(args.map)
+    grid = build_occupancy(world)
+    nx, ny, nz = grid.shape
+    print(f"map         {args.map}")
+    print(f"bounds      {_fmt(world.bounds)} m")
+    print(f"blocks      {len(world.blocks)}")
+    print(f"start       {_fmt(world.start)}")
+    print(f"goal        {_fmt(world.goal)}")
+    print(f"resolution  {_fmt(world.resolution)} m ({nx} x {ny} x {nz} voxels)")
+    print(f"margin      {world.margin:g} m")
+    print(f"free space  {grid.free_fraction:.1%} after inflation")
+    return 0

@@ -1,0 +1,26 @@
+"""`quadsim compile MAP -o scene.xml`: write the MuJoCo scene of a map."""
+
+from __future__ import annotations
+
+from quadsim.cli.output import write_atomically
+from quadsim.scene import scene_xml
+from quadsim.world import load_world
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("compile", help="write the MJCF scene of a map",
+                       description="Compile a map and the Crazyflie 2.0 into one self-contained MJCF file "
+                                   "that loads in MuJoCo (python -m mujoco.viewer --mjcf scene.xml).")
+    p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
+    p.add_argument("-o", "--output", required=True, metavar="SCENE.xml", help="where to write the MJCF")
+    p.add_argument("--timestep", type=float, default=None, metavar="S",
+                   help="physics timestep in seconds (default: the vehicle model's, 0.002)")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    world = load_world(args.map)
+    xml = scene_xml(world, timestep=args.timestep)
+    write_atomically(args.output, xml.encode())
+    print(f"wrote {args.output}: {len(world.blocks)} blocks, vehicle at {world.start.tolist() if world.start is not None else 'default start'}")
+    return 0

@@ -1,0 +1,128 @@
+"""Geometric SE(3) tracking controller (Lee et al.), as the report's section II flies it.
+
+    F_des = m (a_T - K_d e_v - K_p e_p - K_i integral(e_p) + g e3),  u1 = F_des . R e3
+    b3_d = F_des / |F_des|,  b2_d = b3_d x [cos psi, sin psi, 0] (normalised),  b1_d = b2_d x b3_d
+    e_R = 1/2 vee(R_d^T R - R^T R_d),  e_w = w - w_d
+    u2 = J (-K_R e_R - K_w e_w) + w x J w
+
+w_d is the body rate that the reference's jerk and yaw rate call for (zero for setpoints);
+it removes the phase lag the report saw at speed. All arithmetic is on plain floats: this
+runs every control step, and numpy costs more per 3-vector than it saves.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from quadsim.vehicle import Vehicle
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Per-axis gains [x, y, z]; the report's values by default. kp: 1/s^2, kd: 1/s,
+    k_rot: 1/s^2 and k_rate: 1/s (multiplied by the inertia), ki: 1/s^3 (off by default)."""
+
+    kp: Vec3 = (13.0, 13.0, 13.0)
+    kd: Vec3 = (7.75, 7.75, 7.0)
+    k_rot: Vec3 = (4000.0, 4000.0, 3000.0)
+    k_rate: Vec3 = (170.0, 170.0, 325.0)
+    ki: Vec3 = (0.0, 0.0, 0.0)
+
+    def scaled(self, factor: float) -> "Gains":
+        """Every gain times `factor` (the report flew its first lab at 0.7)."""
+        def mul(v: Vec3) -> Vec3:
+            return tuple(factor * x for x in v)
+        return replace(self, kp=mul(self.kp), kd=mul(self.kd), k_rot=mul(self.k_rot),
+                       k_rate=mul(self.k_rate), ki=mul(self.ki))
+
+
+REPORT_GAINS = Gains()
+INTEGRAL_LIMIT = 0.5  # m s, anti-windup bound on each axis of the position-error integral
+
+
+@dataclass
+class SE3Controller:
+    """compute(qpos, qvel, ref) -> (u1 N, Mx, My, Mz N m, body frame).
+
+    qpos: [x, y, z, qw, qx, qy, qz] (MuJoCo free joint), qvel: [vx, vy, vz (world), wx, wy, wz
+    (body)], ref: [p(3), v(3), a(3), jerk(3), yaw, yaw_rate] in world-frame SI units."""
+
+    vehicle: Vehicle
+    gains: Gains = field(default_factory=Gains)
+    dt: float = 0.002  # s between calls, for the integral term
+
+    def __post_init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        self._ix = self._iy = self._iz = 0.0
+
+    def compute(self, qpos, qvel, ref) -> tuple[float, float, float, float]:
+        g = self.gains
+        m = self.vehicle.mass
+        jx, jy, jz = self.vehicle.inertia
+        x, y, z, qw, qx, qy, qz = qpos
+        vx, vy, vz, wx, wy, wz = qvel
+        (px, py, pz, rvx, rvy, rvz, ax, ay, az, jkx, jky, jkz, psi, psi_rate) = ref
+
+        epx, epy, epz = x - px, y - py, z - pz
+        evx, evy, evz = vx - rvx, vy - rvy, vz - rvz
+        dt = self.dt
+        ix = min(max(self._ix + epx * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+        iy = min(max(self._iy + epy * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+        iz = min(max(self._iz + epz * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+        self._ix, self._iy, self._iz = ix, iy, iz
+        kp, kd, ki = g.kp, g.kd, g.ki
+        fx = m * (ax - kd[0] * evx - kp[0] * epx - ki[0] * ix)
+        fy = m * (ay - kd[1] * evy - kp[1] * epy - ki[1] * iy)
+        fz = m * (az - kd[2] * evz - kp[2] * epz - ki[2] * iz + self.vehicle.gravity)
+
+        # Body axes in the world frame: the columns of R.
+        r11 = 1.0 - 2.0 * (qy * qy + qz * qz)
+        r21 = 2.0 * (qx * qy + qw * qz)
+        r31 = 2.0 * (qx * qz - qw * qy)
+        r12 = 2.0 * (qx * qy - qw * qz)
+        r22 = 1.0 - 2.0 * (qx * qx + qz * qz)
+        r32 = 2.0 * (qy * qz + qw * qx)
+        r13 = 2.0 * (qx * qz + qw * qy)
+        r23 = 2.0 * (qy * qz - qw * qx)
+        r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        u1 = fx * r13 + fy * r23 + fz * r33
+
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if norm > 1e-9:
+            b3x, b3y, b3z = fx / norm, fy / norm, fz / norm
+        else:
+            b3x, b3y, b3z, norm = 0.0, 0.0, 1.0, 1e-9
+        c, s = math.cos(psi), math.sin(psi)
+        b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
+        n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
+        b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
+        b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
+
+        # e_R = 1/2 vee(R_d^T R - R^T R_d), from the six entries of M = R_d^T R it needs.
+        m21 = b3x * r12 + b3y * r22 + b3z * r32
+        m12 = b2x * r13 + b2y * r23 + b2z * r33
+        m02 = b1x * r13 + b1y * r23 + b1z * r33
+        m20 = b3x * r11 + b3y * r21 + b3z * r31
+        m10 = b2x * r11 + b2y * r21 + b2z * r31
+        m01 = b1x * r12 + b1y * r22 + b1z * r32
+        erx, ery, erz = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
+
+        # Desired body rates from the reference jerk: h = m/|F| (j - (b3_d . j) b3_d).
+        hs = m / norm
+        bj = b3x * jkx + b3y * jky + b3z * jkz
+        hx, hy, hz = hs * (jkx - bj * b3x), hs * (jky - bj * b3y), hs * (jkz - bj * b3z)
+        wdx = -(hx * b2x + hy * b2y + hz * b2z)
+        wdy = hx * b1x + hy * b1y + hz * b1z
+        wdz = psi_rate * b3z
+
+        kr, kw = g.k_rot, g.k_rate
+        hwx, hwy, hwz = jx * wx, jy * wy, jz * wz
+        mx = jx * (-kr[0] * erx - kw[0] * (wx - wdx)) + (wy * hwz - wz * hwy)
+        my = jy * (-kr[1] * ery - kw[1] * (wy - wdy)) + (wz * hwx - wx * hwz)
+        mz = jz * (-kr[2] * erz - kw[2] * (wz - wdz)) + (wx * hwy - wy * hwx)
+        return u1, mx, my, mz

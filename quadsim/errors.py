@@ -1,0 +1,17 @@
+"""Typed exceptions for misuse; `cli.py` alone turns them into exit codes."""
+
+
+class QuadsimError(Exception):
+    """Base of every error quadsim raises on purpose."""
+
+
+class MapError(QuadsimError, ValueError):
+    """A map file or map override is invalid; the message names the file, field and fix (exit 2)."""
+
+
+class PlanningError(QuadsimError):
+    """No collision-free path or trajectory exists between start and goal (exit 3)."""
+
+
+class RecordingError(QuadsimError, ValueError):
+    """A recording file is missing or is not a rerun .rrd file (exit 2)."""

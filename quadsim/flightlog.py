@@ -1,0 +1,73 @@
+"""FlightLog: one flight as arrays over the control steps, and how it ended."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+
+class Status(str, Enum):
+    """How a flight ends. A failed flight is a result, not an exception."""
+
+    REACHED_GOAL = "reached_goal"
+    COLLISION = "collision"
+    OUT_OF_BOUNDS = "out_of_bounds"
+    DIVERGED = "diverged"
+    TIMEOUT = "timeout"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True, eq=False)
+class FlightLog:
+    """Arrays over the N control steps, world frame and SI units unless noted.
+
+    time: (N,) s. position, velocity: (N, 3) m, m/s. attitude: (N, 4) quaternion [w, x, y, z]
+    (body to world). body_rates: (N, 3) rad/s, body frame.
+    desired_position, desired_velocity, desired_acceleration: (N, 3). desired_yaw: (N,) rad.
+    thrust: (N,) commanded collective thrust u1, N. moments: (N, 3) commanded body moments, N m.
+    rotor_commands: (N, 4) thrusts sent to the motors, N (after the mixer's limits).
+    rotor_thrusts: (N, 4) thrusts the lagging motors deliver, N. rotor_speeds: (N, 4) rad/s.
+    Row k holds the state at time[k] and the command computed from it."""
+
+    time: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    attitude: np.ndarray
+    body_rates: np.ndarray
+    desired_position: np.ndarray
+    desired_velocity: np.ndarray
+    desired_acceleration: np.ndarray
+    desired_yaw: np.ndarray
+    thrust: np.ndarray
+    moments: np.ndarray
+    rotor_commands: np.ndarray
+    rotor_thrusts: np.ndarray
+    rotor_speeds: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(getattr(self, f).nbytes for f in self.__dataclass_fields__)
+
+
+@dataclass(frozen=True, eq=False)
+class Flight:
+    """The end of a simulated flight. collided_with: the geom the vehicle touched ("block_3",
+    "floor"), else None. end_time: s; end_position: (3,) m."""
+
+    status: Status
+    message: str
+    end_time: float
+    end_position: np.ndarray
+    collided_with: str | None
+    log: FlightLog
+
+    @property
+    def ok(self) -> bool:
+        return self.status is Status.REACHED_GOAL

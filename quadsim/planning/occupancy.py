@@ -1,0 +1,80 @@
+"""Voxel occupancy of a World: blocks inflated by the margin, bounds shrunk by it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadsim.errors import MapError
+from quadsim.world import MAX_VOXELS, World
+
+
+@dataclass(frozen=True, eq=False)
+class OccupancyGrid:
+    """occupied: (nx, ny, nz) bool, True where a voxel centre lies within `margin` of a block
+    or to the bounds. Voxel (i, j, k) has its centre at origin + (index + 0.5) * resolution."""
+
+    occupied: np.ndarray
+    origin: np.ndarray  # (3,) metres, the bounds' lower corner
+    resolution: np.ndarray  # (3,) metres
+    margin: float
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return self.occupied.shape
+
+    def index_of(self, points: np.ndarray) -> np.ndarray:
+        """(N, 3) int voxel indices of (N, 3) metre points, clipped to the grid."""
+        idx = np.floor((np.atleast_2d(points) - self.origin) / self.resolution).astype(np.int64)
+        return np.clip(idx, 0, np.array(self.shape) - 1)
+
+    def center_of(self, index: np.ndarray) -> np.ndarray:
+        """(N, 3) metre centres of (N, 3) voxel indices."""
+        return self.origin + (np.asarray(index) + 0.5) * self.resolution
+
+    def is_occupied(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: each metre point falls in an occupied voxel (or outside the grid)."""
+        points = np.atleast_2d(points)
+        raw = np.floor((points - self.origin) / self.resolution).astype(np.int64)
+        outside = np.any((raw < 0) | (raw >= np.array(self.shape)), axis=1)
+        idx = np.clip(raw, 0, np.array(self.shape) - 1)
+        return outside | self.occupied[idx[:, 0], idx[:, 1], idx[:, 2]]
+
+    @property
+    def free_fraction(self) -> float:
+        return float(1.0 - self.occupied.mean())
+
+
+def build_occupancy(world: World, resolution=None, margin: float | None = None) -> OccupancyGrid:
+    """Rasterise `world` at `resolution` (m, scalar or 3-vector; default the map's) with blocks
+    inflated by `margin` (m, Euclidean; default the map's). Refuses grids beyond MAX_VOXELS."""
+    res = world.resolution if resolution is None else np.broadcast_to(
+        np.asarray(resolution, dtype=float), (3,)).copy()
+    margin = world.margin if margin is None else float(margin)
+    shape = world.grid_shape(res)
+    if math.prod(shape) > MAX_VOXELS:
+        raise MapError(
+            f"{world.name}: a {shape[0]} x {shape[1]} x {shape[2]} grid ({math.prod(shape):.3g} voxels) "
+            f"would not fit in memory (limit {MAX_VOXELS:.0e}); use a coarser resolution")
+    origin = world.lower.copy()
+    axes = [origin[a] + (np.arange(shape[a]) + 0.5) * res[a] for a in range(3)]
+    # Bounds shrunk by the margin.
+    inside = [(ax >= world.lower[a] + margin) & (ax <= world.upper[a] - margin) for a, ax in enumerate(axes)]
+    occupied = ~(inside[0][:, None, None] & inside[1][None, :, None] & inside[2][None, None, :])
+    for block in world.blocks:
+        lo, hi = block[0::2] - margin, block[1::2] + margin
+        sl, d2 = [], []
+        for a in range(3):
+            i0 = int(np.searchsorted(axes[a], lo[a], side="left"))
+            i1 = int(np.searchsorted(axes[a], hi[a], side="right"))
+            sl.append(slice(i0, i1))
+            c = axes[a][i0:i1]
+            d = np.maximum(np.maximum(block[2 * a] - c, c - block[2 * a + 1]), 0.0)
+            d2.append(d * d)
+        if any(s.stop <= s.start for s in sl):
+            continue
+        dist2 = d2[0][:, None, None] + d2[1][None, :, None] + d2[2][None, None, :]
+        occupied[sl[0], sl[1], sl[2]] |= dist2 <= margin * margin
+    return OccupancyGrid(occupied=occupied, origin=origin, resolution=res, margin=margin)

@@ -1,0 +1,95 @@
+"""World + Crazyflie -> MuJoCo scene, built through MjSpec (never by pasting XML)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from quadsim.world import World
+
+VEHICLE_XML = Path(__file__).parent / "assets" / "crazyflie.xml"
+VEHICLE_BODY = "quad"
+WORLD_CONTYPE, WORLD_CONAFFINITY = 0, 1  # complements the quad's contype=1, conaffinity=0
+FLOOR = "floor"
+DEFAULT_START_HEIGHT = 1.0  # m, where the vehicle sits when a map has no start
+
+
+def block_name(index: int) -> str:
+    return f"block_{index}"
+
+
+def build_spec(world: World, start=None, timestep: float | None = None,
+               vehicle_xml: Path = VEHICLE_XML) -> mujoco.MjSpec:
+    """The scene for `world`: static boxes `block_<i>`, floor, non-colliding start and goal
+    markers, lights, an overview and a chase camera, and the vehicle at `start` (default the
+    map's start, else the middle of the floor plan at 1 m). `timestep` overrides physics dt (s)."""
+    spec = mujoco.MjSpec.from_file(str(vehicle_xml))
+    spec.modelname = f"quadsim_{world.name}"
+    if timestep is not None:
+        spec.option.timestep = float(timestep)
+    lo, hi = world.lower, world.upper
+    centre, size = (lo + hi) / 2, hi - lo
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 960
+    spec.stat.extent = float(np.linalg.norm(size))
+    spec.stat.center = centre.tolist()
+
+    wb = spec.worldbody
+    floor = wb.add_geom(name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE,
+                        pos=[centre[0], centre[1], lo[2]], size=[size[0] / 2 + 1, size[1] / 2 + 1, 0.05],
+                        rgba=[0.82, 0.84, 0.86, 1])
+    _static(floor)
+    for i, (ext, rgb) in enumerate(zip(world.blocks, world.colors)):
+        b_lo, b_hi = ext[0::2], ext[1::2]
+        g = wb.add_geom(name=block_name(i), type=mujoco.mjtGeom.mjGEOM_BOX,
+                        pos=((b_lo + b_hi) / 2).tolist(), size=((b_hi - b_lo) / 2).tolist(),
+                        rgba=[*rgb.tolist(), 1.0])
+        _static(g)
+    for name, point, rgba in (("start", world.start, [0.1, 0.8, 0.2, 0.6]),
+                              ("goal", world.goal, [0.9, 0.2, 0.2, 0.6])):
+        if point is not None:
+            m = wb.add_geom(name=f"{name}_marker", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                            pos=point.tolist(), size=[0.05, 0, 0], rgba=rgba, group=1)
+            m.contype = m.conaffinity = 0
+    wb.add_light(name="sun", pos=[centre[0], centre[1], hi[2] + 5], dir=[0, 0, -1],
+                 diffuse=[0.7, 0.7, 0.7], castshadow=False)
+    wb.add_light(name="fill", pos=[lo[0], lo[1], hi[2] + 3], dir=[0.4, 0.4, -1],
+                 diffuse=[0.3, 0.3, 0.3], castshadow=False)
+    eye = centre + np.array([0.0, -1.2 * size[1] - 1.0, 1.2 * max(size[0], size[1])])
+    wb.add_camera(name="overview", pos=eye.tolist(),
+                  xyaxes=_look_at_xyaxes(eye, centre), fovy=50)
+
+    if start is None:
+        start = world.start if world.start is not None else np.array(
+            [centre[0], centre[1], lo[2] + DEFAULT_START_HEIGHT])
+    quad = spec.body(VEHICLE_BODY)
+    quad.pos = np.asarray(start, dtype=float).tolist()
+    chase = quad.add_camera(name="chase", pos=[-0.5, 0, 0.25], xyaxes=[0, -1, 0, 0.45, 0, 0.9])
+    chase.mode = mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM
+    return spec
+
+
+def compile_scene(world: World, start=None, timestep: float | None = None) -> mujoco.MjModel:
+    """The compiled MjModel of `build_spec(world, start, timestep)`."""
+    return build_spec(world, start, timestep).compile()
+
+
+def scene_xml(world: World, start=None, timestep: float | None = None) -> str:
+    """A self-contained MJCF string of the scene (loads with `mujoco.MjModel.from_xml_string`)."""
+    spec = build_spec(world, start, timestep)
+    spec.compile()
+    return spec.to_xml()
+
+
+def _static(geom) -> None:
+    geom.contype, geom.conaffinity = WORLD_CONTYPE, WORLD_CONAFFINITY
+
+
+def _look_at_xyaxes(eye: np.ndarray, target: np.ndarray) -> list[float]:
+    forward = target - eye
+    forward /= np.linalg.norm(forward)
+    x = np.cross(forward, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(x, forward)
+    return [*x.tolist(), *y.tolist()]

@@ -1,0 +1,192 @@
+"""The closed loop: SE(3) controller at its control rate against MuJoCo physics.
+
+The reference is sampled once, before the loop, at every control step; each step then reads
+the state as Python floats, runs the controller and the mixer, writes four motor commands and
+steps MuJoCo. Logging is a list append per step; arrays are built once at the end.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from quadsim.control.mixer import Mixer
+from quadsim.control.se3 import Gains, SE3Controller
+from quadsim.flightlog import Flight, FlightLog, Status
+from quadsim.scene import compile_scene
+from quadsim.trajectory import Trajectory
+from quadsim.vehicle import Vehicle, vehicle_from_model
+from quadsim.world import World
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """control_rate: Hz. physics_timestep: s (None: the model's, 0.002); must divide the
+    control period. The flight ends at the goal once the reference is over and the vehicle is
+    within goal_tolerance (m) of its final point at under goal_speed (m/s); it times out
+    settle_time (s) after the reference ends. Faster than max_speed (m/s) or max_body_rate
+    (rad/s), or any non-finite state, is a divergence."""
+
+    control_rate: float = 500.0
+    physics_timestep: float | None = None
+    goal_tolerance: float = 0.05
+    goal_speed: float = 0.1
+    settle_time: float = 5.0
+    max_speed: float = 50.0
+    max_body_rate: float = 100.0
+    gains: Gains = field(default_factory=Gains)
+
+    @property
+    def control_dt(self) -> float:
+        return 1.0 / self.control_rate
+
+
+def open_world(center=(0.0, 0.0, 1.5), half_size: float = 20.0) -> World:
+    """An obstacle-free world around `center` for step responses, hover and circles."""
+    from quadsim.world import world_from_dict
+
+    c = np.asarray(center, dtype=float)
+    ext = [c[0] - half_size, c[0] + half_size, c[1] - half_size, c[1] + half_size,
+           0.0, c[2] + half_size]
+    return world_from_dict({"bounds": {"extents": ext}, "margin": 0.0, "resolution": 1.0},
+                           name="open")
+
+
+class Simulator:
+    """A compiled scene with its vehicle, controller and mixer; `run(trajectory)` flies it.
+    Each run starts from a fresh MjData, so the same inputs give an identical log."""
+
+    def __init__(self, world: World, config: SimConfig = SimConfig()):
+        self.world, self.config = world, config
+        self.model = compile_scene(world, timestep=config.physics_timestep)
+        self.vehicle: Vehicle = vehicle_from_model(self.model)
+        self.mixer = Mixer(self.vehicle)
+        ratio = config.control_dt / self.model.opt.timestep
+        self.substeps = int(round(ratio))
+        if self.substeps < 1 or abs(ratio - self.substeps) > 1e-6:
+            raise ValueError(f"physics timestep {self.model.opt.timestep} s must divide the control "
+                             f"period {config.control_dt} s")
+        self._geom_names = [self.model.geom(i).name for i in range(self.model.ngeom)]
+        self._quad_geoms = {i for i in range(self.model.ngeom)
+                            if self.model.geom_bodyid[i] == self.vehicle.body_id}
+
+    def reference_table(self, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+        """Control-step times (N,) up to the timeout and the (N, 14) reference rows the
+        controller reads: position, velocity, acceleration, jerk, yaw, yaw rate."""
+        dt = self.config.control_dt
+        n = int(math.ceil((trajectory.duration + self.config.settle_time) / dt)) + 1
+        t = np.arange(n) * dt
+        r = trajectory.sample(t)
+        rows = np.column_stack([r.position, r.velocity, r.acceleration, r.jerk, r.yaw, r.yaw_rate])
+        return t, rows
+
+    def run(self, trajectory: Trajectory, stop_at_goal: bool = True) -> Flight:
+        """Fly `trajectory` from rest at its first point; with stop_at_goal=False the flight
+        runs to the timeout unless it fails first (used by step responses)."""
+        cfg, model, vehicle = self.config, self.model, self.vehicle
+        data = mujoco.MjData(model)
+        times, table = self.reference_table(trajectory)
+        rows = table.tolist()
+        p0, yaw0 = table[0, 0:3], table[0, 12]
+        data.qpos[0:3] = p0
+        data.qpos[3:7] = [math.cos(yaw0 / 2), 0.0, 0.0, math.sin(yaw0 / 2)]
+        data.act[vehicle.actuator_ids] = vehicle.hover_thrust
+        data.ctrl[vehicle.actuator_ids] = vehicle.hover_thrust
+        mujoco.mj_forward(model, data)
+
+        controller = SE3Controller(vehicle, cfg.gains, cfg.control_dt)
+        compute, thrusts = controller.compute, self.mixer.thrusts
+        step, nstep = mujoco.mj_step, self.substeps
+        qpos_arr, qvel_arr, ctrl, act = data.qpos, data.qvel, data.ctrl, data.act
+        if list(vehicle.actuator_ids) != list(range(model.nu)):
+            raise ValueError("the vehicle's actuators must be the model's only actuators")
+        xlo, xhi, ylo, yhi, zlo, zhi = self.world.bounds.tolist()
+        v2max, w2max = cfg.max_speed**2, cfg.max_body_rate**2
+        goal = table[-1, 0:3].tolist()
+        k_goal = int(math.ceil(trajectory.duration / cfg.control_dt)) if stop_at_goal else len(rows)
+        tol2, slow2 = cfg.goal_tolerance**2, cfg.goal_speed**2
+
+        qpos_log, qvel_log, cmd_log, rotor_log, act_log = [], [], [], [], []
+        status, message, collided = Status.TIMEOUT, "", None
+        for k in range(len(rows)):
+            qpos = qpos_arr.tolist()
+            qvel = qvel_arr.tolist()
+            x, y, z = qpos[0], qpos[1], qpos[2]
+            vx, vy, vz, wx, wy, wz = qvel
+            if data.ncon:
+                collided = self._collision_geom(data)
+                status = Status.COLLISION
+                message = f"collided with {collided} at t={k * cfg.control_dt:.3f} s, position " \
+                          f"[{x:.3f}, {y:.3f}, {z:.3f}] m"
+                break
+            if not (xlo <= x <= xhi and ylo <= y <= yhi and zlo <= z <= zhi):
+                status = Status.DIVERGED if not all(map(math.isfinite, qpos)) else Status.OUT_OF_BOUNDS
+                message = f"{status} at t={k * cfg.control_dt:.3f} s, position [{x:.3f}, {y:.3f}, {z:.3f}] m"
+                break
+            v2, w2 = vx * vx + vy * vy + vz * vz, wx * wx + wy * wy + wz * wz
+            if not (v2 < v2max and w2 < w2max):
+                status = Status.DIVERGED
+                message = f"diverged at t={k * cfg.control_dt:.3f} s: speed {math.sqrt(v2):.3g} m/s, " \
+                          f"body rate {math.sqrt(w2):.3g} rad/s"
+                break
+            if k >= k_goal:
+                dx, dy, dz = x - goal[0], y - goal[1], z - goal[2]
+                if dx * dx + dy * dy + dz * dz < tol2 and v2 < slow2:
+                    status, message = Status.REACHED_GOAL, f"reached the goal at t={k * cfg.control_dt:.3f} s"
+                    break
+            u = compute(qpos, qvel, rows[k])
+            f = thrusts(*u)
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = f
+            qpos_log.append(qpos)
+            qvel_log.append(qvel)
+            act_log.append(act.tolist())
+            cmd_log.append(u)
+            rotor_log.append(f)
+            step(model, data, nstep)
+        else:
+            message = f"timed out at t={len(rows) * cfg.control_dt:.3f} s, {cfg.settle_time:g} s after the reference ended"
+        if status is Status.TIMEOUT and not stop_at_goal:
+            status, message = Status.REACHED_GOAL, "ran to the end of the reference"
+        log = self._build_log(times, table, qpos_log, qvel_log, cmd_log, rotor_log, act_log)
+        end = log.position[-1] if len(log) else np.asarray(p0)
+        end_time = float(log.time[-1]) if len(log) else 0.0
+        return Flight(status, message, end_time, end, collided, log)
+
+    def _collision_geom(self, data: mujoco.MjData) -> str:
+        for c in data.contact[: data.ncon]:
+            for g in (c.geom1, c.geom2):
+                if g not in self._quad_geoms:
+                    return self._geom_names[g]
+        return "vehicle"
+
+    def _build_log(self, times, table, qpos, qvel, cmd, rotor, act) -> FlightLog:
+        n = len(qpos)
+        qpos = np.array(qpos).reshape(n, 7)
+        qvel = np.array(qvel).reshape(n, 6)
+        cmd = np.array(cmd, dtype=float).reshape(n, 4)
+        thrusts = np.array(act, dtype=float).reshape(n, -1)
+        return FlightLog(
+            time=times[:n].copy(),
+            position=qpos[:, 0:3],
+            velocity=qvel[:, 0:3],
+            attitude=qpos[:, 3:7],
+            body_rates=qvel[:, 3:6],
+            desired_position=table[:n, 0:3].copy(),
+            desired_velocity=table[:n, 3:6].copy(),
+            desired_acceleration=table[:n, 6:9].copy(),
+            desired_yaw=table[:n, 12].copy(),
+            thrust=cmd[:, 0],
+            moments=cmd[:, 1:4],
+            rotor_commands=np.array(rotor, dtype=float).reshape(n, 4),
+            rotor_thrusts=thrusts,
+            rotor_speeds=self.vehicle.rotor_speeds(thrusts),
+        )
+
+
+def simulate(world: World, trajectory: Trajectory, config: SimConfig = SimConfig(),
+             stop_at_goal: bool = True) -> Flight:
+    """Compile `world`, then fly `trajectory` in it (see Simulator.run)."""
+    return Simulator(world, config).run(trajectory, stop_at_goal)
