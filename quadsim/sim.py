@@ -167,7 +167,7 @@ class Simulator:
         qpos = np.array(qpos).reshape(n, 7)
         qvel = np.array(qvel).reshape(n, 6)
         cmd = np.array(cmd, dtype=float).reshape(n, 4)
-        thrusts = np.array(act, dtype=float).reshape(n, -1)
+        thrusts = np.array(act, dtype=float).reshape(n, self.model.nu)
         return FlightLog(
             time=times[:n].copy(),
             position=qpos[:, 0:3],

@@ -6,7 +6,11 @@
     u2 = J (-K_R e_R - K_w e_w) + w x J w
 
 w_d is the body rate that the reference's jerk and yaw rate call for (zero for setpoints);
-it removes the phase lag the report saw at speed. All arithmetic is on plain floats: this
+it removes the phase lag the report saw at speed. Beyond the report: when |F_des| asks for
+more than THRUST_HEADROOM of what the rotors give, its horizontal part is cut first, so a
+large setpoint jump tilts as far as the thrust allows while holding altitude instead of
+trading altitude for tilt (which flies a big step into the floor); with unsaturated demand
+the controller is exactly the report's. All arithmetic is on plain floats: this
 runs every control step, and numpy costs more per 3-vector than it saves.
 """
 
@@ -41,6 +45,7 @@ class Gains:
 
 REPORT_GAINS = Gains()
 INTEGRAL_LIMIT = 0.5  # m s, anti-windup bound on each axis of the position-error integral
+THRUST_HEADROOM = 0.9  # fraction of the rotors' total thrust F_des may ask for; the rest keeps attitude authority
 
 
 @dataclass
@@ -59,6 +64,7 @@ class SE3Controller:
 
     def reset(self) -> None:
         self._ix = self._iy = self._iz = 0.0
+        self._f_max = THRUST_HEADROOM * float(self.vehicle.thrust_max.sum())
 
     def compute(self, qpos, qvel, ref) -> tuple[float, float, float, float]:
         g = self.gains
@@ -90,9 +96,17 @@ class SE3Controller:
         r13 = 2.0 * (qx * qz + qw * qy)
         r23 = 2.0 * (qy * qz - qw * qx)
         r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        u1 = fx * r13 + fy * r23 + fz * r33
 
         norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        f_max = self._f_max
+        if norm > f_max:  # saturated: keep the vertical demand, cut the horizontal
+            if fz >= f_max:
+                fx, fy, fz = 0.0, 0.0, f_max
+            else:
+                h = math.sqrt(max(f_max * f_max - fz * fz, 0.0) / (fx * fx + fy * fy))
+                fx, fy = fx * h, fy * h
+            norm = f_max
+        u1 = fx * r13 + fy * r23 + fz * r33
         if norm > 1e-9:
             b3x, b3y, b3z = fx / norm, fy / norm, fz / norm
         else:

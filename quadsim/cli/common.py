@@ -1,0 +1,67 @@
+"""Options and parsing that several commands share, checked once at the boundary."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from quadsim.control.se3 import Gains
+from quadsim.sim import SimConfig
+
+
+def finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got '{text}'")
+    return value
+
+
+def positive_float(text: str) -> float:
+    value = finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got '{text}'")
+    return value
+
+
+def point(text: str) -> tuple[float, float, float]:
+    """'X,Y,Z' in metres."""
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z (three comma-separated metres), got '{text}'")
+    return tuple(finite_float(p) for p in parts)
+
+
+def add_controller_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("controller and simulation")
+    g.add_argument("--gain-scale", type=positive_float, default=1.0, metavar="K",
+                   help="multiply every controller gain by K (the report flew its first lab at 0.7); default 1")
+    g.add_argument("--integral", type=finite_float, default=0.0, metavar="KI",
+                   help="integral gain on position error, 1/s^3, every axis (default 0: off, as in the report)")
+    g.add_argument("--control-rate", type=positive_float, default=SimConfig.control_rate, metavar="HZ",
+                   help=f"controller rate in Hz (default {SimConfig.control_rate:g})")
+    g.add_argument("--physics-timestep", type=positive_float, default=None, metavar="S",
+                   help="MuJoCo timestep in seconds; must divide the control period (default: the model's, 0.002)")
+
+
+def sim_config_from_args(args) -> SimConfig:
+    gains = Gains(ki=(args.integral,) * 3).scaled(args.gain_scale)
+    return SimConfig(control_rate=args.control_rate, physics_timestep=args.physics_timestep, gains=gains)
+
+
+def _json_safe(obj):
+    """NaN and infinities become null: JSON has no spelling for them."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+def print_json(obj) -> None:
+    print(json.dumps(_json_safe(obj), indent=2, allow_nan=False))

@@ -1,0 +1,49 @@
+"""`quadsim step`: the report's step response (Fig. 1) in MuJoCo."""
+
+from __future__ import annotations
+
+from quadsim.cli.common import add_controller_args, finite_float, print_json, sim_config_from_args
+from quadsim.errors import QuadsimError
+from quadsim.experiments import AXES, HOVER_POINT, step_response
+
+MIN_HEIGHT = 0.2  # m above the floor for any setpoint
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("step", help="fly a step response and report rise, overshoot, settling",
+                       description=f"Hover at {list(HOVER_POINT)} m, step the setpoint by SIZE metres along "
+                                   "AXIS and report rise time (10-90%%), overshoot (fraction of the step), "
+                                   "settling time (2%%), steady-state error (m) and the damping ratio and "
+                                   "natural frequency of a fitted second-order model (the report's Fig. 1).")
+    p.add_argument("--axis", choices=sorted(AXES), default="z", help="axis of the step (default z)")
+    p.add_argument("--size", type=finite_float, default=0.5, metavar="METRES", help="step size in m (default 0.5)")
+    p.add_argument("--duration", type=finite_float, default=5.0, metavar="S",
+                   help="how long to hold the new setpoint, s (default 5)")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    add_controller_args(p)
+    p.set_defaults(run=run)
+
+
+def print_metrics(m, indent: str = "") -> None:
+    print(f"{indent}rise time           {m.rise_time:.3f} s")
+    print(f"{indent}overshoot           {m.overshoot:.1%}")
+    print(f"{indent}settling time (2%)  {m.settling_time:.3f} s")
+    print(f"{indent}steady-state error  {m.steady_state_error * 1000:.2f} mm")
+    print(f"{indent}damping ratio       {m.damping_ratio:.3f} (fitted; natural frequency {m.natural_frequency:.3f} rad/s)")
+
+
+def run(args) -> int:
+    if args.size == 0:
+        raise QuadsimError("--size: a step needs a non-zero size in metres")
+    if args.duration <= 0:
+        raise QuadsimError("--duration: must be a positive number of seconds")
+    if args.axis == "z" and HOVER_POINT[2] + args.size < MIN_HEIGHT:
+        raise QuadsimError(f"--size: the target would be below {MIN_HEIGHT} m; "
+                           f"use a size above {MIN_HEIGHT - HOVER_POINT[2]:g}")
+    flight, metrics = step_response(args.axis, args.size, args.duration, sim_config_from_args(args))
+    if args.json:
+        print_json({**metrics.as_dict(), "axis": args.axis, "size": args.size, "status": str(flight.status)})
+    else:
+        print(f"{args.axis} step of {args.size:g} m ({flight.status})")
+        print_metrics(metrics, "  ")
+    return 0 if flight.ok else 1

@@ -1,0 +1,98 @@
+"""The report's controller experiments: a step response (its Fig. 1) and a waypoint sequence
+(its Fig. 2), flown in an open world, measured as a control engineer would."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from quadsim.sim import SimConfig, Simulator, open_world
+from quadsim.trajectory import Setpoints
+
+AXES = {"x": 0, "y": 1, "z": 2}
+HOVER_POINT = (0.0, 0.0, 1.0)  # m, where step experiments start
+SETTLING_BAND = 0.02  # fraction of the step
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """rise_time: s from 10% to 90% of the step. overshoot: peak beyond the target as a
+    fraction of the step. settling_time: s until it stays within 2% of the step.
+    steady_state_error: m, distance from the target at the end. damping_ratio and
+    natural_frequency (rad/s): of the second-order model fitted to the response."""
+
+    rise_time: float
+    overshoot: float
+    settling_time: float
+    steady_state_error: float
+    damping_ratio: float
+    natural_frequency: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def second_order_step(t: np.ndarray, wn: float, zeta: float) -> np.ndarray:
+    """Unit step response of wn^2 / (s^2 + 2 zeta wn s + wn^2) at times t (s)."""
+    if abs(zeta - 1.0) < 1e-6:
+        return 1.0 - (1.0 + wn * t) * np.exp(-wn * t)
+    root = np.sqrt(complex(zeta * zeta - 1.0))
+    s1, s2 = wn * (-zeta + root), wn * (-zeta - root)
+    return np.real(1.0 - (s2 * np.exp(s1 * t) - s1 * np.exp(s2 * t)) / (s2 - s1))
+
+
+def step_metrics(t: np.ndarray, positions: np.ndarray, start, target) -> StepMetrics:
+    """Metrics of the response `positions` (N, 3) at times `t` (N,) s from the step, moving
+    from `start` to `target` (m): progress is the projection on the step direction, 0 to 1."""
+    start, target = np.asarray(start, float), np.asarray(target, float)
+    step = target - start
+    progress = (positions - start) @ step / (step @ step)
+    t10 = t[np.argmax(progress >= 0.1)] if np.any(progress >= 0.1) else math.nan
+    t90 = t[np.argmax(progress >= 0.9)] if np.any(progress >= 0.9) else math.nan
+    outside = np.nonzero(np.abs(progress - 1.0) > SETTLING_BAND)[0]
+    if len(outside) == 0:
+        settling = 0.0
+    elif outside[-1] + 1 < len(t):
+        settling = float(t[outside[-1] + 1])
+    else:
+        settling = math.nan
+    fit = least_squares(lambda p: second_order_step(t, p[0], p[1]) - progress, x0=[2.0, 0.8],
+                        bounds=([1e-3, 0.05], [1e3, 20.0]))
+    return StepMetrics(
+        rise_time=float(t90 - t10),
+        overshoot=float(max(progress.max() - 1.0, 0.0)),
+        settling_time=settling,
+        steady_state_error=float(np.linalg.norm(positions[-1] - target)),
+        damping_ratio=float(fit.x[1]),
+        natural_frequency=float(fit.x[0]),
+    )
+
+
+def waypoint_response(points, dwell: float = 5.0, config: SimConfig = SimConfig()):
+    """Hover at points[0], then hold each next point for `dwell` s. Returns the Flight and
+    one StepMetrics per step (len(points) - 1)."""
+    points = [tuple(float(c) for c in p) for p in points]
+    world = open_world(center=np.mean(points, axis=0),
+                       half_size=10.0 + float(np.ptp(np.asarray(points), axis=0).max()))
+    flight = Simulator(world, config).run(Setpoints(tuple(points), dwell), stop_at_goal=False)
+    log, metrics = flight.log, []
+    for i in range(1, len(points)):
+        window = (log.time >= i * dwell) & (log.time < (i + 1) * dwell)
+        if not np.any(window):
+            break
+        metrics.append(step_metrics(log.time[window] - i * dwell, log.position[window],
+                                    points[i - 1], points[i]))
+    return flight, metrics
+
+
+def step_response(axis: str = "z", size: float = 0.5, duration: float = 5.0,
+                  config: SimConfig = SimConfig()):
+    """A `size` (m) step along `axis` from hover at HOVER_POINT; returns (Flight, StepMetrics)."""
+    start = np.array(HOVER_POINT)
+    target = start.copy()
+    target[AXES[axis]] += size
+    flight, metrics = waypoint_response([start, target], duration, config)
+    return flight, metrics[0]

@@ -1,0 +1,44 @@
+"""Shared fixtures: tiny inline worlds and a helper that runs the CLI in-process."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from quadsim.cli import main
+
+TINY_MAP = {
+    "bounds": {"extents": [0, 4, 0, 3, 0, 2]},
+    "blocks": [
+        {"extents": [1.5, 1.7, 0, 2, 0, 2], "color": [0.8, 0.2, 0.2]},
+        {"extents": [2.6, 2.8, 1, 3, 0, 2]},
+        {"extents": [3.3, 3.5, 0, 0.5, 0, 0.6]},
+    ],
+    "start": [0.5, 0.5, 1.0],
+    "goal": [3.5, 2.5, 1.0],
+    "resolution": 0.2,
+    "margin": 0.2,
+}
+
+
+@pytest.fixture
+def tiny_map(tmp_path):
+    path = tmp_path / "tiny.json"
+    path.write_text(json.dumps(TINY_MAP))
+    return path
+
+
+@pytest.fixture
+def run_cli(capsys):
+    """Run `quadsim ARGS...` in-process: returns (exit code, stdout, stderr)."""
+
+    def run(*args):
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as e:  # argparse usage errors and --help
+            code = e.code
+        out = capsys.readouterr()
+        return code, out.out, out.err
+
+    return run

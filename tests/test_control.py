@@ -1,0 +1,212 @@
+"""Closed loop against MuJoCo: the SE(3) controller, the mixer and the simulator."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import signal
+from scipy.spatial.transform import Rotation
+
+from quadsim.control.mixer import Mixer
+from quadsim.control.se3 import THRUST_HEADROOM, Gains, SE3Controller
+from quadsim.experiments import step_response
+from quadsim.flightlog import Status
+from quadsim.scene import compile_scene
+from quadsim.sim import SimConfig, Simulator, open_world
+from quadsim.trajectory import Circle, Hover, flat_outputs
+from quadsim.vehicle import vehicle_from_model
+from quadsim.world import world_from_dict
+
+
+@pytest.fixture(scope="module")
+def open_sim():
+    return Simulator(open_world())
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    return vehicle_from_model(compile_scene(open_world()))
+
+
+def test_hover_holds_within_1mm_for_10s(open_sim):
+    flight = open_sim.run(Hover((0.0, 0.0, 1.5), 10.0), stop_at_goal=False)
+    assert flight.log.time[-1] >= 10.0
+    assert np.abs(flight.log.position - [0, 0, 1.5]).max() < 1e-3
+
+
+def test_z_step_matches_second_order_model_of_the_gains():
+    _, m = step_response("z", 0.5)
+    kp, kd = 13.0, 7.0
+    model = signal.lti([kp], [1.0, kd, kp])  # z'' = -kd z' - kp (z - r)
+    t, y = signal.step(model, T=np.linspace(0, 5, 50001))
+    rise = t[np.argmax(y >= 0.9)] - t[np.argmax(y >= 0.1)]
+    settle = t[np.nonzero(np.abs(y - 1) > 0.02)[0][-1] + 1]
+    assert rise == pytest.approx(0.89, abs=0.01) and settle == pytest.approx(1.53, abs=0.02)
+    assert m.rise_time == pytest.approx(rise, rel=0.2)
+    assert m.settling_time == pytest.approx(settle, rel=0.2)
+    assert m.overshoot < 0.05
+    assert m.steady_state_error < 0.01
+    assert m.damping_ratio == pytest.approx(kd / (2 * math.sqrt(kp)), rel=0.2)
+
+
+def test_circle_tracked_under_1cm(open_sim):
+    circle = Circle((0.0, 0.0, 1.5), radius=1.0, speed=1.5, laps=2.5)
+    flight = open_sim.run(circle)
+    assert flight.status is Status.REACHED_GOAL, flight.message
+    log = flight.log
+    lap = 2 * math.pi * circle.radius / circle.speed
+    steady = (log.time > lap) & (log.time <= circle.duration)  # after the start-from-rest transient
+    error = np.linalg.norm(log.position[steady] - log.desired_position[steady], axis=1)
+    assert error.mean() < 0.01
+
+
+def test_flying_into_a_wall_is_a_collision_naming_the_block():
+    world = world_from_dict({"bounds": {"extents": [-3, 3, -3, 3, 0, 3]}, "margin": 0.0,
+                             "blocks": [{"extents": [-2, 2, -2, 2, 2.5, 2.6]},
+                                        {"extents": [-0.2, 0.2, 0.8, 1.5, 0, 3]}]})
+    flight = Simulator(world).run(Circle((0.0, 0.0, 1.5), radius=1.0, speed=1.0, laps=1))
+    assert flight.status is Status.COLLISION
+    assert flight.collided_with == "block_1"
+    assert "block_1" in flight.message and "t=" in flight.message
+    assert 0.6 < flight.end_position[1] < 1.3 and abs(flight.end_position[0]) < 0.4
+
+
+class Accelerate:
+    """A reference that demands `accel` (m/s^2) along `direction` for `duration` s."""
+
+    def __init__(self, start, direction, accel, duration=3.0):
+        self.start, self.direction = np.asarray(start, float), np.asarray(direction, float)
+        self.accel, self.duration = accel, duration
+
+    def sample(self, t):
+        t = np.atleast_1d(t)[:, None]
+        a = self.accel * self.direction * np.ones_like(t)
+        return flat_outputs(self.start + 0.5 * a * t**2, a * t, a)
+
+
+def test_more_thrust_than_the_rotors_have_saturates_without_nan(vehicle):
+    world = open_world(half_size=200.0)
+    flight = Simulator(world).run(Accelerate((0, 0, 1.5), (0, 0, 1), 40.0, duration=2.0))
+    log = flight.log
+    assert np.all(np.isfinite(log.position)) and np.all(np.isfinite(log.rotor_commands))
+    # The controller asks for at most THRUST_HEADROOM of the rotors (attitude keeps the rest).
+    assert np.isclose(log.rotor_commands.max(), THRUST_HEADROOM * vehicle.thrust_max[0])
+    assert np.all(log.rotor_thrusts <= vehicle.thrust_max + 1e-12)
+    climb = log.velocity[-1, 2] / log.time[-1]
+    assert climb < THRUST_HEADROOM * vehicle.thrust_max.sum() / vehicle.mass - vehicle.gravity + 0.1
+
+
+def test_runaway_reference_ends_as_a_failure_not_an_exception():
+    world = open_world(half_size=20.0)
+    flight = Simulator(world).run(Accelerate((0, 0, 1.5), (1, 0, 0), 1e4, duration=5.0))
+    assert flight.status in (Status.DIVERGED, Status.OUT_OF_BOUNDS)
+    assert flight.log.time[-1] < 5.0
+
+
+def test_same_inputs_identical_log(open_sim):
+    circle = Circle((0.0, 0.0, 1.5), radius=1.0, speed=2.0, laps=0.5)
+    a, b = open_sim.run(circle), open_sim.run(circle)
+    for name in a.log.__dataclass_fields__:
+        assert np.array_equal(getattr(a.log, name), getattr(b.log, name)), name
+
+
+def test_control_and_physics_rates_are_settings():
+    config = SimConfig(control_rate=250.0, physics_timestep=0.001)
+    sim = Simulator(open_world(), config)
+    assert sim.substeps == 4
+    flight = sim.run(Circle((0.0, 0.0, 1.5), radius=1.0, speed=1.0, laps=0.5))
+    assert flight.ok and np.allclose(np.diff(flight.log.time), 0.004)
+    with pytest.raises(ValueError, match="must divide"):
+        Simulator(open_world(), SimConfig(control_rate=300.0, physics_timestep=0.002))
+
+
+def test_gain_scale_and_integral_term_remove_a_payload_offset():
+    """The report blames its z error on unmodelled weight: with 10% extra mass, PD leaves a
+    steady-state droop of 0.1 g / kp; the integral term removes it."""
+    def droop(gains):
+        sim = Simulator(open_world(), SimConfig(gains=gains))
+        sim.model.body_mass[sim.vehicle.body_id] *= 1.1  # the controller still believes 30 g
+        flight = sim.run(Hover((0.0, 0.0, 1.5), 8.0), stop_at_goal=False)
+        return 1.5 - flight.log.position[-1, 2]
+
+    kp = 13.0
+    assert droop(Gains()) == pytest.approx(0.1 * 9.81 / kp, rel=0.05)
+    assert droop(Gains(ki=(30.0, 30.0, 30.0))) < 0.002
+    assert droop(Gains().scaled(0.7)) == pytest.approx(0.1 * 9.81 / (0.7 * kp), rel=0.05)
+
+
+def _reference_controller(vehicle, gains, qpos, qvel, ref):
+    """The DESIGN.md equations with numpy and scipy, written plainly (no rate feedforward)."""
+    m, J = vehicle.mass, np.diag(vehicle.inertia)
+    p, q, v, w = np.array(qpos[:3]), np.array(qpos[3:]), np.array(qvel[:3]), np.array(qvel[3:])
+    R = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
+    r = np.array(ref)
+    f_des = m * (r[6:9] - np.array(gains.kd) * (v - r[3:6]) - np.array(gains.kp) * (p - r[0:3])
+                 + [0, 0, vehicle.gravity])
+    u1 = f_des @ R[:, 2]
+    b3 = f_des / np.linalg.norm(f_des)
+    b2 = np.cross(b3, [math.cos(r[12]), math.sin(r[12]), 0])
+    b2 /= np.linalg.norm(b2)
+    Rd = np.column_stack([np.cross(b2, b3), b2, b3])
+    S = Rd.T @ R - R.T @ Rd
+    e_r = 0.5 * np.array([S[2, 1], S[0, 2], S[1, 0]])
+    u2 = J @ (-np.array(gains.k_rot) * e_r - np.array(gains.k_rate) * w) + np.cross(w, J @ w)
+    return np.array([u1, *u2]), np.linalg.norm(f_des)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 0.1),
+       st.lists(st.floats(-2, 2), min_size=9, max_size=9),
+       st.lists(st.floats(-3, 3), min_size=9, max_size=9), st.floats(-3, 3))
+def test_controller_matches_plain_numpy_equations(vehicle, quat, state, ref, yaw):
+    q = np.array(quat) / np.linalg.norm(quat)
+    q = q if q[0] >= 0 else -q
+    qpos = [*state[:3], *q]
+    qvel = state[3:]
+    reference = [*ref, 0.0, 0.0, 0.0, yaw, 0.0]  # zero jerk: no rate feedforward
+    gains = Gains()
+    u = SE3Controller(vehicle, gains).compute(qpos, qvel, reference)
+    expected, f_des_norm = _reference_controller(vehicle, gains, qpos, qvel, reference)
+    if f_des_norm > THRUST_HEADROOM * vehicle.thrust_max.sum():
+        return  # thrust-limited: the controller deliberately departs from the plain law
+    assert np.allclose(u, expected, rtol=1e-9, atol=1e-12)
+
+
+def test_mixer_inverts_the_allocation(vehicle):
+    mixer = Mixer(vehicle)
+    A = vehicle.allocation_matrix()
+    wrench = np.array([vehicle.weight, 1e-4, -2e-4, 3e-5])
+    f = np.array(mixer.thrusts(*wrench))
+    assert np.allclose(A @ f, wrench)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(0, 1.0), st.floats(-0.02, 0.02), st.floats(-0.02, 0.02), st.floats(-0.01, 0.01))
+def test_mixer_saturation_keeps_thrust_then_roll_pitch_before_yaw(vehicle, u1, mx, my, mz):
+    mixer = Mixer(vehicle)
+    A = vehicle.allocation_matrix()
+    f = np.array(mixer.thrusts(u1, mx, my, mz))
+    lo, hi = vehicle.thrust_min[0], vehicle.thrust_max[0]
+    assert np.all(f >= lo - 1e-15) and np.all(f <= hi + 1e-15)
+    got = A @ f
+    u1_feasible = min(max(u1, 4 * lo), 4 * hi)
+    assert got[0] == pytest.approx(u1_feasible, abs=1e-12)  # collective thrust always kept
+    rp, rp_got = np.array([mx, my]), got[1:3]
+    if np.linalg.norm(rp) > 0:
+        # Roll/pitch keeps its direction, only its size may shrink.
+        assert np.linalg.norm(rp_got) <= np.linalg.norm(rp) + 1e-12
+        assert abs(rp[0] * rp_got[1] - rp[1] * rp_got[0]) < 1e-12
+        # Roll/pitch is cut only as far as thrust alone forces: a little more is infeasible.
+        scale = np.linalg.norm(rp_got) / np.linalg.norm(rp)
+        if scale < 1 - 1e-9:
+            more = np.linalg.inv(A) @ [u1_feasible, *(1.01 * scale * rp + 1e-9 * np.sign(rp)), 0.0]
+            assert np.any(more < lo - 1e-15) or np.any(more > hi + 1e-15)
+    if abs(got[3] - mz) > 1e-12:
+        # Yaw was cut and roll/pitch was not traded for it: a little more yaw is infeasible.
+        step = 1e-3 * (mz - got[3])
+        more = np.linalg.inv(A) @ [got[0], got[1], got[2], got[3] + step]
+        assert np.any(more < lo - 1e-15) or np.any(more > hi + 1e-15)
