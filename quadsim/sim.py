@@ -55,6 +55,17 @@ def open_world(center=(0.0, 0.0, 1.5), half_size: float = 20.0) -> World:
                            name="open")
 
 
+class FlightInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a flight; `flight` holds the log up to that moment. A caller that knows
+    more (the mission) attaches the flown `world` and its `plan` before passing it on."""
+
+    def __init__(self, flight: Flight):
+        super().__init__(flight.message)
+        self.flight = flight
+        self.world = None
+        self.plan = None
+
+
 class Simulator:
     """A compiled scene with its vehicle, controller and mixer; `run(trajectory)` flies it.
     Each run starts from a fresh MjData, so the same inputs give an identical log."""
@@ -111,49 +122,57 @@ class Simulator:
 
         qpos_log, qvel_log, cmd_log, rotor_log, act_log = [], [], [], [], []
         status, message, collided = Status.TIMEOUT, "", None
-        for k in range(len(rows)):
-            qpos = qpos_arr.tolist()
-            qvel = qvel_arr.tolist()
-            x, y, z = qpos[0], qpos[1], qpos[2]
-            vx, vy, vz, wx, wy, wz = qvel
-            if data.ncon:
-                collided = self._collision_geom(data)
-                status = Status.COLLISION
-                message = f"collided with {collided} at t={k * cfg.control_dt:.3f} s, position " \
-                          f"[{x:.3f}, {y:.3f}, {z:.3f}] m"
-                break
-            if not (xlo <= x <= xhi and ylo <= y <= yhi and zlo <= z <= zhi):
-                status = Status.DIVERGED if not all(map(math.isfinite, qpos)) else Status.OUT_OF_BOUNDS
-                message = f"{status} at t={k * cfg.control_dt:.3f} s, position [{x:.3f}, {y:.3f}, {z:.3f}] m"
-                break
-            v2, w2 = vx * vx + vy * vy + vz * vz, wx * wx + wy * wy + wz * wz
-            if not (v2 < v2max and w2 < w2max):
-                status = Status.DIVERGED
-                message = f"diverged at t={k * cfg.control_dt:.3f} s: speed {math.sqrt(v2):.3g} m/s, " \
-                          f"body rate {math.sqrt(w2):.3g} rad/s"
-                break
-            if k >= k_goal:
-                dx, dy, dz = x - goal[0], y - goal[1], z - goal[2]
-                if dx * dx + dy * dy + dz * dz < tol2 and v2 < slow2:
-                    status, message = Status.REACHED_GOAL, f"reached the goal at t={k * cfg.control_dt:.3f} s"
+        interrupted = False
+        try:
+            for k in range(len(rows)):
+                qpos = qpos_arr.tolist()
+                qvel = qvel_arr.tolist()
+                x, y, z = qpos[0], qpos[1], qpos[2]
+                vx, vy, vz, wx, wy, wz = qvel
+                if data.ncon:
+                    collided = self._collision_geom(data)
+                    status = Status.COLLISION
+                    message = f"collided with {collided} at t={k * cfg.control_dt:.3f} s, position " \
+                              f"[{x:.3f}, {y:.3f}, {z:.3f}] m"
                     break
-            u = compute(qpos, qvel, rows[k])
-            f = thrusts(*u)
-            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = f
-            qpos_log.append(qpos)
-            qvel_log.append(qvel)
-            act_log.append(act.tolist())
-            cmd_log.append(u)
-            rotor_log.append(f)
-            step(model, data, nstep)
-        else:
-            message = f"timed out at t={len(rows) * cfg.control_dt:.3f} s, {cfg.settle_time:g} s after the reference ended"
-        if status is Status.TIMEOUT and not stop_at_goal:
+                if not (xlo <= x <= xhi and ylo <= y <= yhi and zlo <= z <= zhi):
+                    status = Status.DIVERGED if not all(map(math.isfinite, qpos)) else Status.OUT_OF_BOUNDS
+                    message = f"{status} at t={k * cfg.control_dt:.3f} s, position [{x:.3f}, {y:.3f}, {z:.3f}] m"
+                    break
+                v2, w2 = vx * vx + vy * vy + vz * vz, wx * wx + wy * wy + wz * wz
+                if not (v2 < v2max and w2 < w2max):
+                    status = Status.DIVERGED
+                    message = f"diverged at t={k * cfg.control_dt:.3f} s: speed {math.sqrt(v2):.3g} m/s, " \
+                              f"body rate {math.sqrt(w2):.3g} rad/s"
+                    break
+                if k >= k_goal:
+                    dx, dy, dz = x - goal[0], y - goal[1], z - goal[2]
+                    if dx * dx + dy * dy + dz * dz < tol2 and v2 < slow2:
+                        status, message = Status.REACHED_GOAL, f"reached the goal at t={k * cfg.control_dt:.3f} s"
+                        break
+                u = compute(qpos, qvel, rows[k])
+                f = thrusts(*u)
+                ctrl[0], ctrl[1], ctrl[2], ctrl[3] = f
+                qpos_log.append(qpos)
+                qvel_log.append(qvel)
+                act_log.append(act.tolist())
+                cmd_log.append(u)
+                rotor_log.append(f)
+                step(model, data, nstep)
+            else:
+                message = f"timed out at t={len(rows) * cfg.control_dt:.3f} s, {cfg.settle_time:g} s after the reference ended"
+        except KeyboardInterrupt:  # Ctrl-C: keep what was flown, let the caller save it
+            interrupted = True
+            message = f"interrupted by the user at t={len(cmd_log) * cfg.control_dt:.3f} s"
+        if status is Status.TIMEOUT and not stop_at_goal and not interrupted:
             status, message = Status.REACHED_GOAL, "ran to the end of the reference"
         log = self._build_log(times, table, qpos_log, qvel_log, cmd_log, rotor_log, act_log)
         end = log.position[-1] if len(log) else np.asarray(p0)
         end_time = float(log.time[-1]) if len(log) else 0.0
-        return Flight(status, message, end_time, end, collided, log)
+        flight = Flight(status, message, end_time, end, collided, log)
+        if interrupted:
+            raise FlightInterrupted(flight)
+        return flight
 
     def _collision_geom(self, data: mujoco.MjData) -> str:
         for c in data.contact[: data.ncon]:
@@ -163,7 +182,8 @@ class Simulator:
         return "vehicle"
 
     def _build_log(self, times, table, qpos, qvel, cmd, rotor, act) -> FlightLog:
-        n = len(qpos)
+        n = min(map(len, (qpos, qvel, cmd, rotor, act)))  # an interrupt may fall between appends
+        qpos, qvel, cmd, rotor, act = qpos[:n], qvel[:n], cmd[:n], rotor[:n], act[:n]
         qpos = np.array(qpos).reshape(n, 7)
         qvel = np.array(qvel).reshape(n, 6)
         cmd = np.array(cmd, dtype=float).reshape(n, 4)

@@ -63,28 +63,34 @@ class SE3Controller:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the integral; read the constants once (attribute lookups cost per step)."""
         self._ix = self._iy = self._iz = 0.0
-        self._f_max = THRUST_HEADROOM * float(self.vehicle.thrust_max.sum())
+        v, g = self.vehicle, self.gains
+        self._f_max = THRUST_HEADROOM * float(v.thrust_max.sum())
+        self._integral = any(g.ki)
+        self._const = (float(v.mass), float(v.gravity), *map(float, v.inertia),
+                       *g.kp, *g.kd, *g.ki, *g.k_rot, *g.k_rate)
 
     def compute(self, qpos, qvel, ref) -> tuple[float, float, float, float]:
-        g = self.gains
-        m = self.vehicle.mass
-        jx, jy, jz = self.vehicle.inertia
+        (m, grav, jx, jy, jz, kpx, kpy, kpz, kdx, kdy, kdz, kix, kiy, kiz,
+         krx, kry, krz, kwx, kwy, kwz) = self._const
         x, y, z, qw, qx, qy, qz = qpos
         vx, vy, vz, wx, wy, wz = qvel
         (px, py, pz, rvx, rvy, rvz, ax, ay, az, jkx, jky, jkz, psi, psi_rate) = ref
 
         epx, epy, epz = x - px, y - py, z - pz
         evx, evy, evz = vx - rvx, vy - rvy, vz - rvz
-        dt = self.dt
-        ix = min(max(self._ix + epx * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
-        iy = min(max(self._iy + epy * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
-        iz = min(max(self._iz + epz * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
-        self._ix, self._iy, self._iz = ix, iy, iz
-        kp, kd, ki = g.kp, g.kd, g.ki
-        fx = m * (ax - kd[0] * evx - kp[0] * epx - ki[0] * ix)
-        fy = m * (ay - kd[1] * evy - kp[1] * epy - ki[1] * iy)
-        fz = m * (az - kd[2] * evz - kp[2] * epz - ki[2] * iz + self.vehicle.gravity)
+        fx = ax - kdx * evx - kpx * epx
+        fy = ay - kdy * evy - kpy * epy
+        fz = az - kdz * evz - kpz * epz + grav
+        if self._integral:
+            dt = self.dt
+            ix = min(max(self._ix + epx * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+            iy = min(max(self._iy + epy * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+            iz = min(max(self._iz + epz * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+            self._ix, self._iy, self._iz = ix, iy, iz
+            fx, fy, fz = fx - kix * ix, fy - kiy * iy, fz - kiz * iz
+        fx, fy, fz = m * fx, m * fy, m * fz
 
         # Body axes in the world frame: the columns of R.
         r11 = 1.0 - 2.0 * (qy * qy + qz * qz)
@@ -134,9 +140,8 @@ class SE3Controller:
         wdy = hx * b1x + hy * b1y + hz * b1z
         wdz = psi_rate * b3z
 
-        kr, kw = g.k_rot, g.k_rate
         hwx, hwy, hwz = jx * wx, jy * wy, jz * wz
-        mx = jx * (-kr[0] * erx - kw[0] * (wx - wdx)) + (wy * hwz - wz * hwy)
-        my = jy * (-kr[1] * ery - kw[1] * (wy - wdy)) + (wz * hwx - wx * hwz)
-        mz = jz * (-kr[2] * erz - kw[2] * (wz - wdz)) + (wx * hwy - wy * hwx)
+        mx = jx * (-krx * erx - kwx * (wx - wdx)) + (wy * hwz - wz * hwy)
+        my = jy * (-kry * ery - kwy * (wy - wdy)) + (wz * hwx - wx * hwz)
+        mz = jz * (-krz * erz - kwz * (wz - wdz)) + (wx * hwy - wy * hwx)
         return u1, mx, my, mz

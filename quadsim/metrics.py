@@ -1,0 +1,58 @@
+"""What a flight achieved, computed from its FlightLog: the report's Table I and the rest."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from quadsim.flightlog import FlightLog
+from quadsim.vehicle import Vehicle
+from quadsim.world import World
+
+CLEARANCE_CHUNK = 4096  # rows of the (rows, blocks) distance matrix computed at once
+
+
+@dataclass(frozen=True)
+class FlightMetrics:
+    """flight_time: s. path_length: m flown. mean_speed, max_speed: m/s. min_clearance: m from
+    the vehicle's centre to the nearest block over the flown path. peak_rotor_saturation:
+    largest commanded rotor thrust as a fraction of its limit (1 = saturated).
+    mean_abs_position_error, mean_abs_velocity_error: [x, y, z] m and m/s (Table I)."""
+
+    flight_time: float
+    path_length: float
+    mean_speed: float
+    max_speed: float
+    min_clearance: float
+    peak_rotor_saturation: float
+    mean_abs_position_error: tuple[float, float, float]
+    mean_abs_velocity_error: tuple[float, float, float]
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def min_clearance(world: World, positions: np.ndarray) -> float:
+    """Smallest distance (m) from any of (N, 3) positions to any block (inf with no blocks)."""
+    if len(world.blocks) == 0 or len(positions) == 0:
+        return float("inf")
+    return float(min(world.distance_to_blocks(positions[i:i + CLEARANCE_CHUNK]).min()
+                     for i in range(0, len(positions), CLEARANCE_CHUNK)))
+
+
+def flight_metrics(log: FlightLog, world: World, vehicle: Vehicle) -> FlightMetrics:
+    if len(log) == 0:  # ended before its first control step
+        zero = (0.0, 0.0, 0.0)
+        return FlightMetrics(0.0, 0.0, 0.0, 0.0, float("inf"), 0.0, zero, zero)
+    speed = np.linalg.norm(log.velocity, axis=1)
+    return FlightMetrics(
+        flight_time=float(log.time[-1]),
+        path_length=float(np.linalg.norm(np.diff(log.position, axis=0), axis=1).sum()),
+        mean_speed=float(speed.mean()),
+        max_speed=float(speed.max()),
+        min_clearance=min_clearance(world, log.position),
+        peak_rotor_saturation=float((log.rotor_commands / vehicle.thrust_max).max()),
+        mean_abs_position_error=tuple(np.abs(log.position - log.desired_position).mean(axis=0).tolist()),
+        mean_abs_velocity_error=tuple(np.abs(log.velocity - log.desired_velocity).mean(axis=0).tolist()),
+    )
