@@ -1,0 +1,85 @@
+"""`quadsim fly MAP`: check, plan, fly in MuJoCo, print the result, optionally record it."""
+
+from __future__ import annotations
+
+import sys
+
+from quadsim.cli.common import add_controller_args, positive_float, print_json, sim_config_from_args
+from quadsim.errors import QuadsimError
+from quadsim.mission import FlightResult, fly
+from quadsim.planning.pipeline import PLANNERS
+from quadsim.sim import FlightInterrupted
+from quadsim.world import load_world
+
+EXIT_INTERRUPTED = 130
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("fly", help="plan a map and fly it in MuJoCo (the main job)",
+                       description="Check MAP, plan a minimum-snap trajectory from start to goal, fly it with "
+                                   "the SE(3) controller against MuJoCo physics, and print the result: status, "
+                                   "flight time, path length, speeds, clearance, rotor saturation, wall times "
+                                   "and the report's Table I tracking errors. Exit 0 at the goal, 1 when the "
+                                   "flight fails, 2 on bad input, 3 when there is no path.")
+    p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
+    p.add_argument("--speed", type=positive_float, default=1.5, metavar="V",
+                   help="average speed the planner times segments for, m/s (default 1.5)")
+    p.add_argument("--planner", choices=sorted(PLANNERS), default="default",
+                   help="planner configuration (default: default; 'report' is the report's method)")
+    p.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="start point in m (overrides the map's; needed for RotorPy worlds)")
+    p.add_argument("--goal", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="goal point in m (overrides the map's)")
+    p.add_argument("--record", metavar="FILE.rrd", help="record the flight for the rerun viewer")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors; the exit code tells the outcome")
+    add_controller_args(p)
+    p.set_defaults(run=run)
+
+
+def print_result(r: FlightResult) -> None:
+    m = r.metrics
+    ex, ey, ez = m.mean_abs_position_error
+    vx, vy, vz = m.mean_abs_velocity_error
+    print(f"status            {r.flight.status}: {r.flight.message}")
+    print(f"flight time       {m.flight_time:.3f} s (planned {r.plan.total_time:.3f} s)")
+    print(f"path length       {m.path_length:.3f} m flown (planned {r.plan.path_length:.3f} m)")
+    print(f"speed             mean {m.mean_speed:.3f} m/s, max {m.max_speed:.3f} m/s")
+    print(f"min clearance     {m.min_clearance:.3f} m (vehicle centre to nearest block)")
+    print(f"rotor saturation  {m.peak_rotor_saturation:.0%} of the thrust limit at peak")
+    print(f"wall time         planning {r.planning_time * 1e3:.1f} ms, simulation {r.simulation_time * 1e3:.1f} ms "
+          f"({m.flight_time / max(r.simulation_time, 1e-9):.0f}x real time)")
+    print("tracking error    mean absolute (the report's Table I)")
+    print(f"  position (m)    x {ex:.4f}  y {ey:.4f}  z {ez:.4f}")
+    print(f"  velocity (m/s)  x {vx:.4f}  y {vy:.4f}  z {vz:.4f}")
+
+
+def _record(path, result_world, flight, the_plan) -> None:
+    from quadsim.recording import record_flight
+
+    record_flight(path, result_world, flight, the_plan)
+
+
+def run(args) -> int:
+    if args.record is not None and not args.record.endswith(".rrd"):
+        raise QuadsimError(f"--record {args.record}: the recording file must end in .rrd")
+    world = load_world(args.map)
+    try:
+        result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal,
+                     config=sim_config_from_args(args))
+    except FlightInterrupted as e:
+        if args.record:
+            _record(args.record, e.world, e.flight, e.plan)
+            print(f"interrupted: recorded the flight so far to {args.record}", file=sys.stderr)
+        else:
+            print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if args.record:
+        _record(args.record, result.world, result.flight, result.plan)
+    if args.json:
+        print_json({**result.as_dict(), "record": args.record})
+    elif not args.quiet:
+        print_result(result)
+        if args.record:
+            print(f"recording         {args.record} (quadsim replay {args.record})")
+    return 0 if result.ok else 1

@@ -1,0 +1,101 @@
+"""The main job end to end: plan, fly in MuJoCo, measure; the CLI's result and exit codes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from quadsim.mission import fly
+from quadsim.world import load_world, shipped_maps, world_from_dict
+
+from conftest import TINY_MAP
+
+
+@pytest.mark.parametrize("speed", [1.5, 3.0])
+@pytest.mark.parametrize("path", shipped_maps(), ids=lambda p: p.stem)
+def test_every_shipped_map_is_flown_to_its_goal(path, speed):
+    result = fly(load_world(path), speed=speed)
+    assert result.flight.status == "reached_goal", result.flight.message
+    assert result.flight.collided_with is None
+    assert np.linalg.norm(result.flight.end_position - result.world.goal) < 0.05
+    assert result.metrics.min_clearance > 0.05
+
+
+def test_table_one_equals_an_independent_computation():
+    result = fly(world_from_dict(TINY_MAP), speed=2.0)
+    log = result.flight.log
+    n = len(log)
+    pos_err = [sum(abs(log.position[i, a] - log.desired_position[i, a]) for i in range(n)) / n for a in range(3)]
+    vel_err = [sum(abs(log.velocity[i, a] - log.desired_velocity[i, a]) for i in range(n)) / n for a in range(3)]
+    assert np.allclose(result.metrics.mean_abs_position_error, pos_err, rtol=1e-9)
+    assert np.allclose(result.metrics.mean_abs_velocity_error, vel_err, rtol=1e-9)
+    speeds = [float(np.sqrt(v @ v)) for v in log.velocity]
+    assert result.metrics.max_speed == pytest.approx(max(speeds))
+    length = sum(float(np.sqrt((b - a) @ (b - a))) for a, b in zip(log.position, log.position[1:]))
+    assert result.metrics.path_length == pytest.approx(length)
+
+
+def test_fly_json_keys_and_exit_0(tiny_map, run_cli):
+    code, out, err = run_cli("fly", tiny_map, "--json", "--speed", "2")
+    assert code == 0, err
+    r = json.loads(out)
+    for key in ("status", "flight_time", "path_length", "min_clearance", "mean_abs_position_error",
+                "mean_abs_velocity_error", "wall_time", "peak_rotor_saturation", "planning_time"):
+        assert key in r
+    assert r["status"] == "reached_goal" and len(r["mean_abs_position_error"]) == 3
+
+
+def test_fly_text_result_block(run_cli):
+    code, out, _ = run_cli("fly", "map1")
+    assert code == 0
+    for label in ("status", "flight time", "path length", "min clearance", "rotor saturation",
+                  "wall time", "position (m)", "velocity (m/s)"):
+        assert label in out
+
+
+def test_failed_flight_exits_1(tiny_map, run_cli):
+    code, out, _ = run_cli("fly", tiny_map, "--json", "--gain-scale", "0.02")
+    assert code == 1
+    assert json.loads(out)["status"] in ("collision", "timeout", "out_of_bounds", "diverged")
+
+
+def test_quiet_prints_nothing(tiny_map, run_cli):
+    code, out, err = run_cli("fly", tiny_map, "--quiet")
+    assert code == 0 and out == "" and err == ""
+
+
+def test_no_path_exits_3(tmp_path, run_cli):
+    sealed = dict(TINY_MAP, blocks=[{"extents": [2.0, 2.2, 0, 3, 0, 2]}])
+    path = tmp_path / "sealed.json"
+    path.write_text(json.dumps(sealed))
+    code, _, err = run_cli("fly", path)
+    assert code == 3
+    assert len(err.strip().splitlines()) == 1 and "start" in err and "goal" in err
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--speed", "0"], "--speed"),
+    (["--speed", "nan"], "--speed"),
+    (["--start", "1", "2"], "--start"),
+    (["--record", "out.txt"], ".rrd"),
+    (["--planner", "nope"], "--planner"),
+])
+def test_bad_flags_exit_2_with_one_line(tiny_map, run_cli, args, fragment):
+    code, _, err = run_cli("fly", tiny_map, *args)
+    assert code == 2
+    assert fragment in err and "Traceback" not in err
+
+
+def test_start_goal_overrides_for_a_rotorpy_world(tmp_path, run_cli):
+    world = {"bounds": {"extents": [0, 4, 0, 3, 0, 2]}, "blocks": [{"extents": [1.5, 1.7, 0, 2, 0, 2]}]}
+    path = tmp_path / "rotorpy.json"
+    path.write_text(json.dumps(world))
+    code, _, err = run_cli("fly", path)
+    assert code == 2 and "--start" in err
+    code, out, err = run_cli("fly", path, "--start", "0.5", "0.5", "1", "--goal", "3.5", "0.5", "1", "--json")
+    assert code == 0, err
+    assert json.loads(out)["status"] == "reached_goal"
+    code, _, err = run_cli("fly", path, "--start", "1.6", "0.5", "1", "--goal", "3.5", "0.5", "1")
+    assert code == 2 and "start" in err and "inside block 0" in err
