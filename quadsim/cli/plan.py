@@ -1,0 +1,103 @@
+"""`quadsim plan MAP`: plan a minimum-snap trajectory and summarise it (or print JSON, export CSV)."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+from quadsim.cli.output import write_atomically
+from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
+from quadsim.planning.pipeline import PLANNERS, STAGES, plan
+from quadsim.world import load_world
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "plan", help="plan a trajectory (A* + pruning + minimum snap) and print it",
+        description="Plan from the map's start to its goal: occupancy grid, A*, pruning, segment "
+                    "timing, minimum snap, dense collision check (and repair). Prints the waypoints, "
+                    "segment durations, total time, path length, maximum speed and acceleration, "
+                    "and the wall time of each stage. Exit 2 on bad input, 3 if no path exists.")
+    p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
+    p.add_argument("--speed", type=float, default=1.5, metavar="V",
+                   help="v_avg in m/s: naive segment time is length / V, before the planner's "
+                        "Eqn. 7 scaling (default 1.5)")
+    p.add_argument("--planner", choices=sorted(PLANNERS), default="default",
+                   help="planner configuration (default: %(default)s)")
+    p.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="start point in m, overriding the map's")
+    p.add_argument("--goal", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="goal point in m, overriding the map's")
+    p.add_argument("--json", action="store_true", help="print a JSON object instead of text")
+    p.add_argument("--export", metavar="TRAJ.csv",
+                   help="write the trajectory as a Crazyflie polynomial CSV (uav_trajectories / "
+                        "crazyswarm format)")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    world = load_world(args.map)
+    result = plan(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal)
+    if args.export:
+        if result.trajectory.pieces > CRAZYFLIE_MAX_PIECES:
+            warnings.warn(f"{args.export}: {result.trajectory.pieces} pieces exceed the "
+                          f"{CRAZYFLIE_MAX_PIECES} a Crazyflie's trajectory memory holds",
+                          stacklevel=1)
+        write_atomically(args.export, crazyflie_csv(result.trajectory).encode())
+    if args.json:
+        print(json.dumps(_as_dict(result, args)))
+    else:
+        _print_text(result, args)
+    return 0
+
+
+def _as_dict(result, args) -> dict:
+    collision = result.safety.first
+    return {
+        "map": args.map,
+        "planner": result.planner,
+        "speed": args.speed,
+        "start": result.path[0].tolist(),
+        "goal": result.path[-1].tolist(),
+        "waypoints": result.waypoints.tolist(),
+        "segment_durations": result.segment_durations.tolist(),
+        "total_time": result.total_time,
+        "path_length": result.path_length,
+        "astar_cost": result.astar_cost,
+        "max_speed": result.max_speed,
+        "max_acceleration": result.max_acceleration,
+        "clear": result.safety.clear,
+        "first_collision": None if collision is None else
+        {"time": collision.time, "point": collision.point.tolist()},
+        "repairs": result.repairs,
+        "timings_ms": result.timings_ms,
+        "export": args.export,
+    }
+
+
+def _print_text(result, args) -> None:
+    def vec(v) -> str:
+        return "[" + ", ".join(f"{x:7.3f}" for x in v) + "]"
+
+    print(f"map          {args.map}")
+    print(f"planner      {result.planner}  (speed {args.speed:g} m/s)")
+    print(f"waypoints    {len(result.waypoints)}  (A* path: {len(result.path)} points, "
+          f"{result.astar_cost:.2f} m)")
+    for i, w in enumerate(result.waypoints):
+        duration = f"  -> {result.segment_durations[i]:6.3f} s" if i < len(result.segment_durations) else ""
+        print(f"  {i:3d} {vec(w)} m{duration}")
+    print(f"total time   {result.total_time:.3f} s")
+    print(f"path length  {result.path_length:.3f} m (of the trajectory)")
+    print(f"max speed    {result.max_speed:.3f} m/s")
+    print(f"max accel    {result.max_acceleration:.3f} m/s^2")
+    if result.safety.clear:
+        print(f"collision    none (dense check, {result.safety.samples} samples; "
+              f"{result.repairs} repair rounds)")
+    else:
+        c = result.safety.first
+        print(f"collision    first at t = {c.time:.3f} s, {vec(c.point)} m "
+              f"(planner '{result.planner}' does not repair)")
+    print("stage times  " + ", ".join(f"{k} {result.timings_ms[k]:.1f}" for k in STAGES)
+          + f"; total {result.timings_ms['total']:.1f} ms")
+    if args.export:
+        print(f"exported     {args.export} ({result.trajectory.pieces} pieces)")
