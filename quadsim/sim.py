@@ -7,15 +7,17 @@ steps MuJoCo. Logging is a list append per step; arrays are built once at the en
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from quadsim.control.mixer import Mixer
-from quadsim.control.se3 import Gains, SE3Controller
+from quadsim.control.mixer import Mixer, mix
+from quadsim.control.se3 import Gains, controller_constants, se3_wrench
 from quadsim.flightlog import Flight, FlightLog, Status
+from quadsim.jit import compile_kernel, resolve_engine
 from quadsim.scene import compile_scene
 from quadsim.trajectory import Trajectory
 from quadsim.vehicle import Vehicle, vehicle_from_model
@@ -28,7 +30,9 @@ class SimConfig:
     control period. The flight ends at the goal once the reference is over and the vehicle is
     within goal_tolerance (m) of its final point at under goal_speed (m/s); it times out
     settle_time (s) after the reference ends. Faster than max_speed (m/s) or max_body_rate
-    (rad/s), or any non-finite state, is a divergence."""
+    (rad/s), or any non-finite state, is a divergence. engine: "python" runs the control step
+    in CPython; "numba" compiles it (the `fast` extra; ~1 s to compile once per process, then
+    several times faster); "auto" picks numba when it is installed."""
 
     control_rate: float = 500.0
     physics_timestep: float | None = None
@@ -38,6 +42,7 @@ class SimConfig:
     max_speed: float = 50.0
     max_body_rate: float = 100.0
     gains: Gains = field(default_factory=Gains)
+    engine: str = "python"
 
     @property
     def control_dt(self) -> float:
@@ -53,6 +58,31 @@ def open_world(center=(0.0, 0.0, 1.5), half_size: float = 20.0) -> World:
            0.0, c[2] + half_size]
     return world_from_dict({"bounds": {"extents": ext}, "margin": 0.0, "resolution": 1.0},
                            name="open")
+
+
+def control_step(c, integral, mc, qpos, qvel, table, k, ctrl):
+    """One control step: the SE(3) wrench for reference row k, mixed into rotor thrusts that
+    are written to `ctrl`. Returns (u1, Mx, My, Mz, f1, f2, f3, f4). Runs as is in CPython
+    (tuples and lists) or compiled by numba (arrays); see quadsim.jit."""
+    u1, mx, my, mz = se3_wrench(c, integral, qpos, qvel, table[k])
+    f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+    ctrl[0] = f1
+    ctrl[1] = f2
+    ctrl[2] = f3
+    ctrl[3] = f4
+    return u1, mx, my, mz, f1, f2, f3, f4
+
+
+@functools.cache
+def compiled_control_step():
+    """control_step compiled by numba, with the controller and mixer inlined into it."""
+    from numba.extending import register_jitable
+
+    from quadsim.control import mixer, se3
+
+    for fn in (se3.se3_wrench, mixer.mix, mixer._headroom, mixer._room):
+        register_jitable(fn)
+    return compile_kernel(control_step)
 
 
 class FlightInterrupted(KeyboardInterrupt):
@@ -108,10 +138,15 @@ class Simulator:
         data.ctrl[vehicle.actuator_ids] = vehicle.hover_thrust
         mujoco.mj_forward(model, data)
 
-        controller = SE3Controller(vehicle, cfg.gains, cfg.control_dt)
-        compute, thrusts = controller.compute, self.mixer.thrusts
         step, nstep = mujoco.mj_step, self.substeps
         qpos_arr, qvel_arr, ctrl, act = data.qpos, data.qvel, data.ctrl, data.act
+        c = controller_constants(vehicle, cfg.gains, cfg.control_dt)
+        mc = self.mixer.constants
+        compiled = resolve_engine(cfg.engine) == "numba"
+        if compiled:  # numba reads arrays; CPython is fastest on tuples and lists
+            kernel, c, mc, integral, ref = compiled_control_step(), np.array(c), np.array(mc), np.zeros(3), table
+        else:
+            kernel, integral, ref = control_step, [0.0, 0.0, 0.0], rows
         if list(vehicle.actuator_ids) != list(range(model.nu)):
             raise ValueError("the vehicle's actuators must be the model's only actuators")
         xlo, xhi, ylo, yhi, zlo, zhi = self.world.bounds.tolist()
@@ -120,7 +155,7 @@ class Simulator:
         k_goal = int(math.ceil(trajectory.duration / cfg.control_dt)) if stop_at_goal else len(rows)
         tol2, slow2 = cfg.goal_tolerance**2, cfg.goal_speed**2
 
-        qpos_log, qvel_log, cmd_log, rotor_log, act_log = [], [], [], [], []
+        qpos_log, qvel_log, cmd_log, act_log = [], [], [], []
         status, message, collided = Status.TIMEOUT, "", None
         interrupted = False
         try:
@@ -150,14 +185,14 @@ class Simulator:
                     if dx * dx + dy * dy + dz * dz < tol2 and v2 < slow2:
                         status, message = Status.REACHED_GOAL, f"reached the goal at t={k * cfg.control_dt:.3f} s"
                         break
-                u = compute(qpos, qvel, rows[k])
-                f = thrusts(*u)
-                ctrl[0], ctrl[1], ctrl[2], ctrl[3] = f
+                if compiled:
+                    out = kernel(c, integral, mc, qpos_arr, qvel_arr, ref, k, ctrl)
+                else:
+                    out = kernel(c, integral, mc, qpos, qvel, ref, k, ctrl)
                 qpos_log.append(qpos)
                 qvel_log.append(qvel)
                 act_log.append(act.tolist())
-                cmd_log.append(u)
-                rotor_log.append(f)
+                cmd_log.append(out)
                 step(model, data, nstep)
             else:
                 message = f"timed out at t={len(rows) * cfg.control_dt:.3f} s, {cfg.settle_time:g} s after the reference ended"
@@ -166,7 +201,7 @@ class Simulator:
             message = f"interrupted by the user at t={len(cmd_log) * cfg.control_dt:.3f} s"
         if status is Status.TIMEOUT and not stop_at_goal and not interrupted:
             status, message = Status.REACHED_GOAL, "ran to the end of the reference"
-        log = self._build_log(times, table, qpos_log, qvel_log, cmd_log, rotor_log, act_log)
+        log = self._build_log(times, table, qpos_log, qvel_log, cmd_log, act_log)
         end = log.position[-1] if len(log) else np.asarray(p0)
         end_time = float(log.time[-1]) if len(log) else 0.0
         flight = Flight(status, message, end_time, end, collided, log)
@@ -181,12 +216,12 @@ class Simulator:
                     return self._geom_names[g]
         return "vehicle"
 
-    def _build_log(self, times, table, qpos, qvel, cmd, rotor, act) -> FlightLog:
-        n = min(map(len, (qpos, qvel, cmd, rotor, act)))  # an interrupt may fall between appends
-        qpos, qvel, cmd, rotor, act = qpos[:n], qvel[:n], cmd[:n], rotor[:n], act[:n]
-        qpos = np.array(qpos).reshape(n, 7)
-        qvel = np.array(qvel).reshape(n, 6)
-        cmd = np.array(cmd, dtype=float).reshape(n, 4)
+    def _build_log(self, times, table, qpos, qvel, cmd, act) -> FlightLog:
+        n = min(map(len, (qpos, qvel, cmd, act)))  # an interrupt may fall between appends
+        qpos = np.array(qpos[:n]).reshape(n, 7)
+        qvel = np.array(qvel[:n]).reshape(n, 6)
+        cmd = np.array(cmd[:n], dtype=float).reshape(n, 8)  # u1, Mx, My, Mz, four rotor commands
+        act = act[:n]
         thrusts = np.array(act, dtype=float).reshape(n, self.model.nu)
         return FlightLog(
             time=times[:n].copy(),
@@ -200,7 +235,7 @@ class Simulator:
             desired_yaw=table[:n, 12].copy(),
             thrust=cmd[:, 0],
             moments=cmd[:, 1:4],
-            rotor_commands=np.array(rotor, dtype=float).reshape(n, 4),
+            rotor_commands=cmd[:, 4:8],
             rotor_thrusts=thrusts,
             rotor_speeds=self.vehicle.rotor_speeds(thrusts),
         )

@@ -210,3 +210,14 @@ def test_mixer_saturation_keeps_thrust_then_roll_pitch_before_yaw(vehicle, u1, m
         step = 1e-3 * (mz - got[3])
         more = np.linalg.inv(A) @ [got[0], got[1], got[2], got[3] + step]
         assert np.any(more < lo - 1e-15) or np.any(more > hi + 1e-15)
+
+
+def test_numba_engine_gives_the_identical_log():
+    pytest.importorskip("numba", reason="the numba engine needs the fast extra")
+    circle = Circle((0.0, 0.0, 1.5), radius=1.0, speed=2.0, laps=0.5)
+    gains = Gains(ki=(5.0, 5.0, 5.0))  # the integral path too
+    a = Simulator(open_world(), SimConfig(engine="python", gains=gains)).run(circle)
+    b = Simulator(open_world(), SimConfig(engine="numba", gains=gains)).run(circle)
+    assert a.status == b.status and len(a.log) == len(b.log)
+    for name in a.log.__dataclass_fields__:
+        assert np.array_equal(getattr(a.log, name), getattr(b.log, name)), name

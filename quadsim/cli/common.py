@@ -7,6 +7,8 @@ import json
 import math
 
 from quadsim.control.se3 import Gains
+from quadsim.errors import QuadsimError
+from quadsim.jit import ENGINES, resolve_engine
 from quadsim.sim import SimConfig
 
 
@@ -43,13 +45,22 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
                    help="integral gain on position error, 1/s^3, every axis (default 0: off, as in the report)")
     g.add_argument("--control-rate", type=positive_float, default=SimConfig.control_rate, metavar="HZ",
                    help=f"controller rate in Hz (default {SimConfig.control_rate:g})")
+    g.add_argument("--engine", choices=ENGINES, default=SimConfig.engine,
+                   help="run the control step in CPython ('python', the default), compiled with numba "
+                        "('numba', needs pip install 'quadsim[fast]'; ~0.5 s to compile, then faster), or "
+                        "numba when installed ('auto')")
     g.add_argument("--physics-timestep", type=positive_float, default=None, metavar="S",
                    help="MuJoCo timestep in seconds; must divide the control period (default: the model's, 0.002)")
 
 
 def sim_config_from_args(args) -> SimConfig:
     gains = Gains(ki=(args.integral,) * 3).scaled(args.gain_scale)
-    return SimConfig(control_rate=args.control_rate, physics_timestep=args.physics_timestep, gains=gains)
+    try:
+        resolve_engine(args.engine)
+    except ImportError as e:
+        raise QuadsimError(f"--engine {args.engine}: {e}") from None
+    return SimConfig(control_rate=args.control_rate, physics_timestep=args.physics_timestep, gains=gains,
+                     engine=args.engine)
 
 
 def _json_safe(obj):

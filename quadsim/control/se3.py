@@ -48,6 +48,93 @@ INTEGRAL_LIMIT = 0.5  # m s, anti-windup bound on each axis of the position-erro
 THRUST_HEADROOM = 0.9  # fraction of the rotors' total thrust F_des may ask for; the rest keeps attitude authority
 
 
+def controller_constants(vehicle: Vehicle, gains: Gains, dt: float) -> tuple[float, ...]:
+    """The flat tuple `se3_wrench` reads: mass, gravity, inertia, gains, thrust cap, dt, and
+    whether the integral is on (1.0/0.0)."""
+    g = gains
+    return (float(vehicle.mass), float(vehicle.gravity), *map(float, vehicle.inertia),
+            *g.kp, *g.kd, *g.ki, *g.k_rot, *g.k_rate,
+            THRUST_HEADROOM * float(vehicle.thrust_max.sum()), float(dt), 1.0 if any(g.ki) else 0.0)
+
+
+def se3_wrench(c, integral, qpos, qvel, ref):
+    """The control law on plain floats (CPython and numba both run it; see quadsim.jit).
+
+    c: controller_constants(...). integral: [ix, iy, iz] m s, updated in place when the
+    integral is on. qpos, qvel, ref: as SE3Controller.compute. Returns (u1, Mx, My, Mz)."""
+    (m, grav, jx, jy, jz, kpx, kpy, kpz, kdx, kdy, kdz, kix, kiy, kiz,
+     krx, kry, krz, kwx, kwy, kwz, f_max, dt, integral_on) = c
+    x, y, z, qw, qx, qy, qz = qpos
+    vx, vy, vz, wx, wy, wz = qvel
+    (px, py, pz, rvx, rvy, rvz, ax, ay, az, jkx, jky, jkz, psi, psi_rate) = ref
+
+    epx, epy, epz = x - px, y - py, z - pz
+    evx, evy, evz = vx - rvx, vy - rvy, vz - rvz
+    fx = ax - kdx * evx - kpx * epx
+    fy = ay - kdy * evy - kpy * epy
+    fz = az - kdz * evz - kpz * epz + grav
+    if integral_on:
+        ix = min(max(integral[0] + epx * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+        iy = min(max(integral[1] + epy * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+        iz = min(max(integral[2] + epz * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+        integral[0], integral[1], integral[2] = ix, iy, iz
+        fx, fy, fz = fx - kix * ix, fy - kiy * iy, fz - kiz * iz
+    fx, fy, fz = m * fx, m * fy, m * fz
+
+    # Body axes in the world frame: the columns of R.
+    r11 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r21 = 2.0 * (qx * qy + qw * qz)
+    r31 = 2.0 * (qx * qz - qw * qy)
+    r12 = 2.0 * (qx * qy - qw * qz)
+    r22 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r32 = 2.0 * (qy * qz + qw * qx)
+    r13 = 2.0 * (qx * qz + qw * qy)
+    r23 = 2.0 * (qy * qz - qw * qx)
+    r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
+
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    if norm > f_max:  # saturated: keep the vertical demand, cut the horizontal
+        if fz >= f_max:
+            fx, fy, fz = 0.0, 0.0, f_max
+        else:
+            h = math.sqrt(max(f_max * f_max - fz * fz, 0.0) / (fx * fx + fy * fy))
+            fx, fy = fx * h, fy * h
+        norm = f_max
+    u1 = fx * r13 + fy * r23 + fz * r33
+    if norm > 1e-9:
+        b3x, b3y, b3z = fx / norm, fy / norm, fz / norm
+    else:
+        b3x, b3y, b3z, norm = 0.0, 0.0, 1.0, 1e-9
+    c, s = math.cos(psi), math.sin(psi)
+    b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
+    n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
+    b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
+    b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
+
+    # e_R = 1/2 vee(R_d^T R - R^T R_d), from the six entries of M = R_d^T R it needs.
+    m21 = b3x * r12 + b3y * r22 + b3z * r32
+    m12 = b2x * r13 + b2y * r23 + b2z * r33
+    m02 = b1x * r13 + b1y * r23 + b1z * r33
+    m20 = b3x * r11 + b3y * r21 + b3z * r31
+    m10 = b2x * r11 + b2y * r21 + b2z * r31
+    m01 = b1x * r12 + b1y * r22 + b1z * r32
+    erx, ery, erz = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
+
+    # Desired body rates from the reference jerk: h = m/|F| (j - (b3_d . j) b3_d).
+    hs = m / norm
+    bj = b3x * jkx + b3y * jky + b3z * jkz
+    hx, hy, hz = hs * (jkx - bj * b3x), hs * (jky - bj * b3y), hs * (jkz - bj * b3z)
+    wdx = -(hx * b2x + hy * b2y + hz * b2z)
+    wdy = hx * b1x + hy * b1y + hz * b1z
+    wdz = psi_rate * b3z
+
+    hwx, hwy, hwz = jx * wx, jy * wy, jz * wz
+    mx = jx * (-krx * erx - kwx * (wx - wdx)) + (wy * hwz - wz * hwy)
+    my = jy * (-kry * ery - kwy * (wy - wdy)) + (wz * hwx - wx * hwz)
+    mz = jz * (-krz * erz - kwz * (wz - wdz)) + (wx * hwy - wy * hwx)
+    return u1, mx, my, mz
+
+
 @dataclass
 class SE3Controller:
     """compute(qpos, qvel, ref) -> (u1 N, Mx, My, Mz N m, body frame).
@@ -60,88 +147,12 @@ class SE3Controller:
     dt: float = 0.002  # s between calls, for the integral term
 
     def __post_init__(self):
+        self.constants = controller_constants(self.vehicle, self.gains, self.dt)
         self.reset()
 
     def reset(self) -> None:
-        """Forget the integral; read the constants once (attribute lookups cost per step)."""
-        self._ix = self._iy = self._iz = 0.0
-        v, g = self.vehicle, self.gains
-        self._f_max = THRUST_HEADROOM * float(v.thrust_max.sum())
-        self._integral = any(g.ki)
-        self._const = (float(v.mass), float(v.gravity), *map(float, v.inertia),
-                       *g.kp, *g.kd, *g.ki, *g.k_rot, *g.k_rate)
+        """Forget the integral of the position error."""
+        self.integral = [0.0, 0.0, 0.0]
 
     def compute(self, qpos, qvel, ref) -> tuple[float, float, float, float]:
-        (m, grav, jx, jy, jz, kpx, kpy, kpz, kdx, kdy, kdz, kix, kiy, kiz,
-         krx, kry, krz, kwx, kwy, kwz) = self._const
-        x, y, z, qw, qx, qy, qz = qpos
-        vx, vy, vz, wx, wy, wz = qvel
-        (px, py, pz, rvx, rvy, rvz, ax, ay, az, jkx, jky, jkz, psi, psi_rate) = ref
-
-        epx, epy, epz = x - px, y - py, z - pz
-        evx, evy, evz = vx - rvx, vy - rvy, vz - rvz
-        fx = ax - kdx * evx - kpx * epx
-        fy = ay - kdy * evy - kpy * epy
-        fz = az - kdz * evz - kpz * epz + grav
-        if self._integral:
-            dt = self.dt
-            ix = min(max(self._ix + epx * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
-            iy = min(max(self._iy + epy * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
-            iz = min(max(self._iz + epz * dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
-            self._ix, self._iy, self._iz = ix, iy, iz
-            fx, fy, fz = fx - kix * ix, fy - kiy * iy, fz - kiz * iz
-        fx, fy, fz = m * fx, m * fy, m * fz
-
-        # Body axes in the world frame: the columns of R.
-        r11 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r21 = 2.0 * (qx * qy + qw * qz)
-        r31 = 2.0 * (qx * qz - qw * qy)
-        r12 = 2.0 * (qx * qy - qw * qz)
-        r22 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r32 = 2.0 * (qy * qz + qw * qx)
-        r13 = 2.0 * (qx * qz + qw * qy)
-        r23 = 2.0 * (qy * qz - qw * qx)
-        r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-
-        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-        f_max = self._f_max
-        if norm > f_max:  # saturated: keep the vertical demand, cut the horizontal
-            if fz >= f_max:
-                fx, fy, fz = 0.0, 0.0, f_max
-            else:
-                h = math.sqrt(max(f_max * f_max - fz * fz, 0.0) / (fx * fx + fy * fy))
-                fx, fy = fx * h, fy * h
-            norm = f_max
-        u1 = fx * r13 + fy * r23 + fz * r33
-        if norm > 1e-9:
-            b3x, b3y, b3z = fx / norm, fy / norm, fz / norm
-        else:
-            b3x, b3y, b3z, norm = 0.0, 0.0, 1.0, 1e-9
-        c, s = math.cos(psi), math.sin(psi)
-        b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
-        n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
-        b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
-        b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
-
-        # e_R = 1/2 vee(R_d^T R - R^T R_d), from the six entries of M = R_d^T R it needs.
-        m21 = b3x * r12 + b3y * r22 + b3z * r32
-        m12 = b2x * r13 + b2y * r23 + b2z * r33
-        m02 = b1x * r13 + b1y * r23 + b1z * r33
-        m20 = b3x * r11 + b3y * r21 + b3z * r31
-        m10 = b2x * r11 + b2y * r21 + b2z * r31
-        m01 = b1x * r12 + b1y * r22 + b1z * r32
-        erx, ery, erz = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
-
-        # Desired body rates from the reference jerk: h = m/|F| (j - (b3_d . j) b3_d).
-        hs = m / norm
-        bj = b3x * jkx + b3y * jky + b3z * jkz
-        hx, hy, hz = hs * (jkx - bj * b3x), hs * (jky - bj * b3y), hs * (jkz - bj * b3z)
-        wdx = -(hx * b2x + hy * b2y + hz * b2z)
-        wdy = hx * b1x + hy * b1y + hz * b1z
-        wdz = psi_rate * b3z
-
-        hwx, hwy, hwz = jx * wx, jy * wy, jz * wz
-        mx = jx * (-krx * erx - kwx * (wx - wdx)) + (wy * hwz - wz * hwy)
-        my = jy * (-kry * ery - kwy * (wy - wdy)) + (wz * hwx - wx * hwz)
-        mz = jz * (-krz * erz - kwz * (wz - wdz)) + (wx * hwy - wy * hwx)
-        return u1, mx, my, mz
+        return se3_wrench(self.constants, self.integral, qpos, qvel, ref)
