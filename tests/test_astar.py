@@ -21,7 +21,15 @@ def grid_of(occupied, resolution=(1.0, 1.0, 1.0)):
                          resolution=np.asarray(resolution, dtype=float), margin=0.0)
 
 
-def dijkstra_cost(grid, start_vox, goal_vox) -> float:
+def box_free(free, idx, d) -> bool:
+    """Every voxel of the step's box (idx plus any subset of d's components) is free."""
+    for mask in itertools.product(*[(0, 1) if c else (0,) for c in d]):
+        if not free[tuple(np.add(idx, np.multiply(mask, d)))]:
+            return False
+    return True
+
+
+def dijkstra_cost(grid, start_vox, goal_vox, corner_cutting=True) -> float:
     """Reference: the same graph built edge by edge, solved by scipy's Dijkstra."""
     shape = grid.shape
     free = ~grid.occupied
@@ -29,7 +37,8 @@ def dijkstra_cost(grid, start_vox, goal_vox) -> float:
     for idx in zip(*np.nonzero(free)):
         for d in STEPS:
             n = tuple(np.add(idx, d))
-            if all(0 <= n[a] < shape[a] for a in range(3)) and free[n]:
+            if all(0 <= n[a] < shape[a] for a in range(3)) and free[n] and (
+                    corner_cutting or box_free(free, idx, d)):
                 rows.append(np.ravel_multi_index(idx, shape))
                 cols.append(np.ravel_multi_index(n, shape))
                 w.append(float(np.linalg.norm(np.multiply(d, grid.resolution))))
@@ -56,18 +65,18 @@ def grids(draw):
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(grids(), st.sampled_from(HEURISTICS))
-def test_astar_cost_equals_dijkstra(case, heuristic):
+@given(grids(), st.sampled_from(HEURISTICS), st.booleans())
+def test_astar_cost_equals_dijkstra(case, heuristic, corner_cutting):
     grid, s, g, rng = case
     # Exact start/goal points anywhere inside their voxels.
     start = grid.center_of(s) + (rng.random(3) - 0.5) * 0.9 * grid.resolution
     goal = grid.center_of(g) + (rng.random(3) - 0.5) * 0.9 * grid.resolution
-    reference = dijkstra_cost(grid, s, g)
+    reference = dijkstra_cost(grid, s, g, corner_cutting)
     if not np.isfinite(reference):
         with pytest.raises(PlanningError, match="no path from start"):
-            astar(grid, start, goal, heuristic)
+            astar(grid, start, goal, heuristic, corner_cutting)
         return
-    path = astar(grid, start, goal, heuristic)
+    path = astar(grid, start, goal, heuristic, corner_cutting)
     assert path.cost == pytest.approx(reference, rel=1e-9, abs=1e-12)
     # The path is a chain of free, 26-adjacent voxels whose length is the reported cost.
     steps = np.diff(path.voxels, axis=0)
@@ -76,6 +85,19 @@ def test_astar_cost_equals_dijkstra(case, heuristic):
     assert np.linalg.norm(steps * grid.resolution, axis=1).sum() == pytest.approx(path.cost)
     np.testing.assert_array_equal(path.voxels[0], s)
     np.testing.assert_array_equal(path.voxels[-1], g)
+    if not corner_cutting:
+        free = ~grid.occupied
+        assert all(box_free(free, a, b - a) for a, b in zip(path.voxels[:-1], path.voxels[1:]))
+
+
+def test_corner_cutting_is_what_lets_a_path_squeeze_between_diagonal_voxels():
+    occupied = np.zeros((2, 2, 1), dtype=bool)
+    occupied[1, 0, 0] = occupied[0, 1, 0] = True
+    grid = grid_of(occupied)
+    start, goal = grid.center_of([0, 0, 0]), grid.center_of([1, 1, 0])
+    assert astar(grid, start, goal, corner_cutting=True).cost == pytest.approx(np.sqrt(2))
+    with pytest.raises(PlanningError):
+        astar(grid, start, goal, corner_cutting=False)
 
 
 def test_path_begins_at_start_ends_at_goal_through_voxel_centres():

@@ -70,6 +70,7 @@ def _as_dict(result, args) -> dict:
         "first_collision": None if collision is None else
         {"time": collision.time, "point": collision.point.tolist()},
         "repairs": result.repairs,
+        "time_stretch": result.time_stretch,
         "timings_ms": result.timings_ms,
         "export": args.export,
     }
@@ -90,6 +91,8 @@ def _print_text(result, args) -> None:
     print(f"path length  {result.path_length:.3f} m (of the trajectory)")
     print(f"max speed    {result.max_speed:.3f} m/s")
     print(f"max accel    {result.max_acceleration:.3f} m/s^2")
+    if result.time_stretch > 1:
+        print(f"time stretch {result.time_stretch:.3f} (keeps the demanded descent within the limit)")
     if result.safety.clear:
         print(f"collision    none (dense check, {result.safety.samples} samples; "
               f"{result.repairs} repair rounds)")

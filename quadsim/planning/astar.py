@@ -1,20 +1,22 @@
 """A* on the 26-connected voxel grid, optimal, vectorised with numpy.
 
 Edges join each free voxel to its 26 neighbours with their Euclidean length in metres (so
-anisotropic resolutions are handled). A heap-based A* in pure Python manages ~1e5
-expansions a second, far too slow for grids of millions of voxels, so this is a
-label-correcting A* over a bucket queue (delta-stepping on the A*-reduced costs): every open
-node whose f = g + h falls in the lowest bucket of width `bucket` is expanded at once as one
-array operation. A node may be expanded more than once (its g can still drop after it was
-expanded), which costs a few percent of extra expansions and keeps the search exact: the
-search stops only when no open node has f below the goal's g, which with a consistent
-heuristic proves the goal's g optimal (to 1e-9 relative).
+anisotropic resolutions are handled); optionally without corner cutting. A heap-based A* in
+pure Python manages about 1e5 expansions a second (measured: 4 s for the 3.2e5 expansions of
+a 2.4 M voxel forest), far too slow for large grids, so this is a label-correcting A* over a
+bucket queue (delta-stepping on the A*-reduced costs): every open node whose f = g + h falls
+in the lowest bucket (BUCKET_VOXELS voxels wide) is expanded at once, as array operations
+over all its 26 neighbours. A node may be expanded more than once (its g can still drop after
+it was expanded), which costs a few percent of extra expansions and keeps the search exact:
+it stops only when no open node has f below the goal's g, which with an admissible heuristic
+proves the goal's g optimal (to 1e-9 relative). The same forest takes 0.15-0.3 s.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import combinations
 
 import numpy as np
 
@@ -29,6 +31,37 @@ _TIE = 1e-9
 
 _STEPS = np.array([(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
                    if dx or dy or dz])  # (26, 3)
+
+
+def _step_index(step) -> int:
+    return int(np.flatnonzero((_STEPS == step).all(axis=1))[0])
+
+
+def _sub_steps(step: np.ndarray, nonzero: int) -> list[int]:
+    """Indices of the steps that keep `nonzero` of `step`'s non-zero components."""
+    out = []
+    for keep in combinations(np.flatnonzero(step), nonzero):
+        sub = np.zeros(3, dtype=int)
+        sub[list(keep)] = step[list(keep)]
+        out.append(_step_index(sub))
+    return out
+
+
+_NONZERO = np.abs(_STEPS).sum(axis=1)
+_EDGE = np.flatnonzero(_NONZERO == 2)  # (12,) two-axis diagonals
+_CORNER = np.flatnonzero(_NONZERO == 3)  # (8,) three-axis diagonals
+_EDGE_FACES = np.array([_sub_steps(_STEPS[e], 1) for e in _EDGE])  # (12, 2)
+_CORNER_EDGES = np.array([_sub_steps(_STEPS[c], 2) for c in _CORNER])  # (8, 3)
+
+
+def _uncut(free: np.ndarray) -> np.ndarray:
+    """(B, 26) bool: the step is allowed without corner cutting, from (B, 26) neighbour
+    freedom: a two-axis diagonal needs both face neighbours it spans free, a three-axis
+    diagonal needs its three two-axis diagonals allowed (which covers the faces)."""
+    ok = free.copy()
+    ok[:, _EDGE] &= free[:, _EDGE_FACES].all(axis=2)
+    ok[:, _CORNER] &= ok[:, _CORNER_EDGES].all(axis=2)
+    return ok
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,12 +83,17 @@ class GridPath:
 
 
 def astar(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray,
-          heuristic: str = "octile") -> GridPath:
+          heuristic: str = "octile", corner_cutting: bool = True) -> GridPath:
     """Shortest 26-connected path between the voxels holding `start` and `goal` ((3,) metres).
 
     heuristic: "octile" (the exact obstacle-free lattice distance, so the tightest admissible
-    one) or "euclidean" (the report's; same result, more expansions). Both voxels must be free
-    (the pipeline frees them; see `pipeline.plan`). Raises PlanningError when no path exists.
+    one) or "euclidean" (the report's; same result, more expansions).
+    corner_cutting: allow a diagonal step whose box holds an occupied voxel (plain
+    26-connectivity, the report's). Such a step touches that voxel's edge or corner, so no
+    smooth curve through the step's ends can stay in free voxels; without corner cutting a
+    diagonal step needs every voxel of its 2 x 2 (x 2) box free, and the path keeps a gap.
+    Both voxels must be free (the pipeline frees them; see `pipeline.plan`). Raises
+    PlanningError when no path exists.
     """
     if heuristic not in HEURISTICS:
         raise ValueError(f"heuristic must be one of {HEURISTICS}, got {heuristic!r}")
@@ -114,7 +152,11 @@ def astar(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray,
         expansions += batch.size
         nbr = (batch[:, None] + offsets).ravel()
         cand = (g[batch][:, None] + lengths).ravel()
-        hit = np.flatnonzero(cand < g[nbr])
+        g_nbr = g[nbr]
+        better = cand < g_nbr
+        if not corner_cutting:
+            better &= _uncut((g_nbr > -np.inf).reshape(-1, len(offsets))).ravel()
+        hit = np.flatnonzero(better)
         if hit.size == 0:
             continue
         nbr, cand = nbr[hit], cand[hit]
@@ -166,10 +208,18 @@ def _heuristic(kind: str, shape: tuple[int, int, int], goal: np.ndarray,
     if kind == "euclidean":
         return np.sqrt((n[0] * res[0]) ** 2 + (n[1] * res[1]) ** 2 + (n[2] * res[2]) ** 2)
     if np.all(res == res[0]):
+        # sqrt3 lo + sqrt2 (mid - lo) + (hi - mid) with mid = sum - lo - hi, written so that
+        # only three full-grid temporaries are made (the rest is 2-D or in place).
+        n = [a.astype(float) * res[0] for a in n]
         lo = np.minimum(np.minimum(n[0], n[1]), n[2])
         hi = np.maximum(np.maximum(n[0], n[1]), n[2])
-        mid = n[0] + n[1] + n[2] - lo - hi
-        return res[0] * (math.sqrt(3) * lo + math.sqrt(2) * (mid - lo) + (hi - mid))
+        total = (n[0] + n[1]) + n[2]
+        lo *= math.sqrt(3) - 2 * math.sqrt(2) + 1
+        hi *= 2 - math.sqrt(2)
+        total *= math.sqrt(2) - 1
+        lo += hi
+        lo += total
+        return lo
     counts = np.stack(np.broadcast_arrays(*n), axis=-1).reshape(-1, 3)
     order = np.argsort(counts, axis=1)
     ns = np.take_along_axis(counts, order, axis=1).astype(float)

@@ -2,8 +2,9 @@
 
 `PLANNERS` names the configurations: "report" is the report's method exactly (Euclidean
 A*, co-linear + proximity pruning, Eqn. 7 timing, no repair); "default" goes past it where
-the report says it fell short (octile A*, line-of-sight pruning, the same Eqn. 7 timing, and
-insertion repair until the dense check is clear).
+the report says it fell short (octile A* without corner cutting, line-of-sight pruning, the
+same Eqn. 7 timing, insertion repair until the dense check is clear, and a time stretch that
+keeps the demanded descent within what a quadrotor can do).
 """
 
 from __future__ import annotations
@@ -21,11 +22,12 @@ from quadsim.planning.astar import HEURISTICS, astar
 from quadsim.planning.minsnap import MinSnapTrajectory, minimum_snap
 from quadsim.planning.occupancy import OccupancyGrid, build_occupancy
 from quadsim.planning.safety import MAX_REPAIR_ROUNDS, SafetyReport, check, repair
-from quadsim.planning.timing import METHODS, REPORT_ALPHA, segment_durations
+from quadsim.planning.timing import METHODS, REPORT_ALPHA, descent_stretch, segment_durations
 from quadsim.world import World
 
 PRUNERS = ("colinear+proximity", "line_of_sight")
-STAGES = ("occupancy", "astar", "prune", "timing", "minsnap", "safety")
+STAGES = ("occupancy", "astar", "prune", "timing", "minsnap", "safety", "feasibility")
+GRAVITY = 9.81  # m/s^2
 # Samples per second of trajectory for the Plan's speed/acceleration/length summaries.
 _SUMMARY_RATE = 1000.0
 
@@ -35,16 +37,23 @@ class PlannerConfig:
     """A planner configuration.
 
     heuristic: A* heuristic, "octile" or "euclidean" (same path cost, different effort).
+    corner_cutting: A* may take diagonal steps past an occupied voxel's edge or corner
+        (plain 26-connectivity, the report's); off, the path keeps a gap a smooth trajectory
+        can use, which the repair needs to converge.
     pruning: "colinear+proximity" (the report's) or "line_of_sight".
     colinear_cap: most successive co-linear points dropped (report's manual parameter).
     proximity_voxels: proximity pruning merges points closer than this many largest voxel
         edges (1.75, just over sqrt(3), merges neighbouring voxels in any direction).
     timing: "naive" (L / v) or "eqn7" (sqrt(alpha L / v)); alpha in seconds.
     repair: insert waypoints until the dense collision check is clear.
+    max_descent_g: the largest downward acceleration the trajectory may demand, in g; all
+        durations are stretched alike until it holds (None: no limit). At 1 the vehicle
+        would free-fall with zero thrust; 0.8 keeps a fifth of hover thrust to steer with.
     """
 
     name: str
     heuristic: str = "octile"
+    corner_cutting: bool = False
     pruning: str = "line_of_sight"
     colinear_cap: int = 3
     proximity_voxels: float = 1.75
@@ -52,6 +61,7 @@ class PlannerConfig:
     alpha: float = REPORT_ALPHA
     repair: bool = True
     max_repair_rounds: int = MAX_REPAIR_ROUNDS
+    max_descent_g: float | None = 0.8
 
     def __post_init__(self):
         for field, value, allowed in (("heuristic", self.heuristic, HEURISTICS),
@@ -63,8 +73,9 @@ class PlannerConfig:
 
 PLANNERS: dict[str, PlannerConfig] = {
     "default": PlannerConfig(name="default"),
-    "report": PlannerConfig(name="report", heuristic="euclidean", pruning="colinear+proximity",
-                            timing="eqn7", repair=False),
+    "report": PlannerConfig(name="report", heuristic="euclidean", corner_cutting=True,
+                            pruning="colinear+proximity", timing="eqn7", repair=False,
+                            max_descent_g=None),
 }
 
 
@@ -78,6 +89,7 @@ class Plan:
     trajectory: the minimum-snap trajectory (Trajectory protocol).
     safety: the dense collision check of `trajectory` against the inflated grid.
     repairs: repair rounds run (0 if none were needed or the planner does not repair).
+    time_stretch: factor (>= 1) applied to every duration for the descent limit.
     astar_cost: m, length of the A* voxel-centre chain (what A* minimised).
     timings_ms: wall time of each stage in STAGES, plus "total"; "safety" includes repairs.
     planner: the configuration's name.
@@ -89,6 +101,7 @@ class Plan:
     trajectory: MinSnapTrajectory
     safety: SafetyReport
     repairs: int
+    time_stretch: float
     astar_cost: float
     timings_ms: dict[str, float]
     planner: str
@@ -152,7 +165,7 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig = "defau
 
     grid = _free_voxels(build_occupancy(world), np.stack([world.start, world.goal]))
     clock.lap("occupancy")
-    found = astar(grid, world.start, world.goal, config.heuristic)
+    found = astar(grid, world.start, world.goal, config.heuristic, config.corner_cutting)
     path = found.points
     clock.lap("astar")
     if config.pruning == "line_of_sight":
@@ -177,10 +190,16 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig = "defau
             path, u, trajectory, report, grid,
             lambda w: minimum_snap(w, timed(w)), config.max_repair_rounds)
     clock.lap("safety")
+    stretch = 1.0
+    if config.max_descent_g is not None:
+        stretch = descent_stretch(trajectory, config.max_descent_g * GRAVITY)
+        if stretch > 1.0:
+            trajectory = minimum_snap(trajectory.waypoints, trajectory.durations * stretch)
+    clock.lap("feasibility")
     timings["total"] = (time.perf_counter() - t_begin) * 1e3
     return Plan(path=path, waypoints=trajectory.waypoints,
                 segment_durations=trajectory.durations, trajectory=trajectory, safety=report,
-                repairs=rounds, astar_cost=found.cost, timings_ms=timings, planner=config.name)
+                repairs=rounds, time_stretch=stretch, astar_cost=found.cost, timings_ms=timings, planner=config.name)
 
 
 def _config(planner: str | PlannerConfig) -> PlannerConfig:
