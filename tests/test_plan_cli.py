@@ -82,3 +82,11 @@ def test_export_into_a_missing_directory_is_exit_2(run_cli, tiny_map, tmp_path):
 def test_unknown_map_is_exit_2(run_cli):
     code, _, err = run_cli("plan", "no_such_map")
     assert code == 2 and "no such file or shipped map" in err
+
+
+def test_export_warns_when_the_crazyflie_cannot_hold_every_piece(run_cli, tmp_path):
+    target = tmp_path / "long.csv"
+    code, out, err = run_cli("plan", "switchback", "--planner", "report", "--export", target)
+    pieces = len(target.read_text().splitlines()) - 1
+    assert code == 0 and pieces > 31
+    assert f"warning: {target}: {pieces} pieces exceed the 31" in err

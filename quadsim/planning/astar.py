@@ -24,7 +24,9 @@ from quadsim.errors import PlanningError
 from quadsim.planning.occupancy import OccupancyGrid
 
 HEURISTICS = ("octile", "euclidean")
-# Bucket width in units of the smallest voxel edge; 1 was fastest of 0.5, 1, 2, 4 on a forest.
+# Bucket width in units of the smallest voxel edge: of 0.5, 1, 2 and 3, widths 1 and 2 were
+# fastest on the shipped maps and the 2.4 M voxel forest (wider re-expands more, narrower
+# runs more, smaller batches).
 BUCKET_VOXELS = 1.0
 # Relative slack when comparing f values: ties between equal-cost paths differ by rounding only.
 _TIE = 1e-9
