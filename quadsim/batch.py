@@ -1,0 +1,561 @@
+"""Many independent flights stepped together: `fly_batch(flights, trajectories) -> [Flight]`.
+
+A sweep's flights share nothing but the code that runs them, so they are stepped side by side:
+one control step of every flight still in the air is one pass of numpy over arrays with a
+flight axis (termination checks, the SE(3) controller, the mixer), then one call of MuJoCo's
+native rollout (`mujoco.rollout`), which steps each flight's own state in C without returning
+to Python. Each flight ends on its own, exactly as `Simulator.run` would end it, and the
+logs are those of `Simulator.run`, bit for bit (tests/test_batch.py):
+
+- the reference table is `Simulator.reference_table` of each flight;
+- the controller and mixer below are `SE3Controller.compute` and `Mixer.thrusts` rewritten
+  over arrays with the same IEEE operations in the same order (no reductions, no fused
+  multiply-add, cos/sin of the yaw reference from `math`), so each flight's numbers are the
+  scalar ones; the mixer's saturated case, rare, calls the scalar `Mixer.thrusts` per flight;
+- the rollout restores each flight's full physics state (time, qpos, qvel, act) before its
+  step, so stepping a saved state is stepping the MjData it came from;
+- contacts: the batch model is the Simulator's scene plus one contact sensor that counts
+  every contact (the `ncon` that `Simulator.run` reads), and the geom named in a collision
+  message is found from the same state with `mj_forward`.
+
+One exception to bit identity, with physics substeps (a physics timestep shorter than the
+control period) only: the rollout starts each control step's constraint solver from zero
+acceleration where `Simulator.run` starts it from the last substep's; the two agree to the
+solver's tolerance, and only while the vehicle touches something inside a control step
+without ending the flight.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from quadsim.control.se3 import INTEGRAL_LIMIT, THRUST_HEADROOM
+from quadsim.flightlog import Flight, FlightLog, Status
+from quadsim.scene import build_spec
+from quadsim.sim import SimConfig, Simulator
+from quadsim.trajectory import Trajectory
+from quadsim.world import World
+
+CHUNK = 256  # control steps of reference rows gathered, and of log rows buffered, at once
+CONTACT_SENSOR = "quadsim_batch_contacts"
+_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+# Columns of a log row: qpos (7), qvel (6), act (4), command u1 Mx My Mz (4), rotor commands (4).
+_QPOS, _QVEL, _ACT, _CMD, _ROTOR, _NCOL = 0, 7, 13, 17, 21, 25
+# Rows of the per-flight constants matrix (see _constants); triples are x, y, z rows in order.
+_K_NAMES = ("m", "g", "jx", "jy", "jz", "kpx", "kpy", "kpz", "kdx", "kdy", "kdz", "kix", "kiy", "kiz",
+            "nkrx", "nkry", "nkrz", "kwx", "kwy", "kwz", "fmax", "integral", "dt",
+            "xlo", "ylo", "zlo", "xhi", "yhi", "zhi", "v2max", "w2max", "gx", "gy", "gz", "tol2", "slow2",
+            "lo", "hi") + tuple(f"mix{r}{c}" for c in range(4) for r in range(4))
+_K = {name: i for i, name in enumerate(_K_NAMES)}
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C during `fly_batch`; `flights` holds every flight up to that moment, in order
+    (the ones still flying end "interrupted by the user")."""
+
+    def __init__(self, flights: list[Flight]):
+        super().__init__("batch interrupted by the user")
+        self.flights = flights
+
+
+@dataclass
+class _Scene:
+    """A Simulator's scene compiled once more with the contact-counting sensor."""
+
+    simulator: Simulator
+    model: mujoco.MjModel
+    contact_adr: int
+    scratch: mujoco.MjData
+    geom_names: list[str]
+    quad_geoms: frozenset[int]
+
+
+def _scene(simulator: Simulator) -> _Scene:
+    cfg = simulator.config
+    spec = build_spec(simulator.world, timestep=cfg.physics_timestep)
+    sensor = spec.add_sensor(name=CONTACT_SENSOR, type=mujoco.mjtSensor.mjSENS_CONTACT)
+    # No matching criteria: every contact counts, as data.ncon does; data "found" = the count.
+    sensor.intprm = [1 << mujoco.mjtConDataField.mjCONDATA_FOUND.value, 0, 1]
+    model = spec.compile()
+    ref = simulator.model
+    for attr in ("nq", "nv", "na", "nu", "ngeom", "nbody"):
+        if getattr(model, attr) != getattr(ref, attr) or model.opt.timestep != ref.opt.timestep:
+            raise ValueError(f"the batch scene of {simulator.world.name} differs from the "
+                             f"Simulator's ({attr}); fly_batch needs a Simulator built by "
+                             f"Simulator(world, config)")
+    vehicle = simulator.vehicle
+    if list(vehicle.actuator_ids) != list(range(model.nu)):
+        raise ValueError("the vehicle's actuators must be the model's only actuators")
+    names = [model.geom(i).name for i in range(model.ngeom)]
+    quad = frozenset(i for i in range(model.ngeom) if model.geom_bodyid[i] == vehicle.body_id)
+    return _Scene(simulator, model, int(model.sensor(CONTACT_SENSOR).adr[0]), mujoco.MjData(model),
+                  names, quad)
+
+
+@dataclass
+class _Flight:
+    """One flight's fixed inputs and its growing log."""
+
+    scene: _Scene
+    times: np.ndarray
+    table: np.ndarray
+    stop_at_goal: bool
+    k_goal: int
+    state0: np.ndarray
+    contacts0: float
+    log: np.ndarray  # (N, _NCOL)
+
+
+def _prepare(scene: _Scene, trajectory: Trajectory, stop_at_goal: bool) -> _Flight:
+    sim, cfg, vehicle, model = scene.simulator, scene.simulator.config, scene.simulator.vehicle, scene.model
+    times, table = sim.reference_table(trajectory)
+    d = scene.scratch
+    mujoco.mj_resetData(model, d)
+    p0, yaw0 = table[0, 0:3], table[0, 12]
+    d.qpos[0:3] = p0
+    d.qpos[3:7] = [math.cos(yaw0 / 2), 0.0, 0.0, math.sin(yaw0 / 2)]
+    d.act[vehicle.actuator_ids] = vehicle.hover_thrust
+    d.ctrl[vehicle.actuator_ids] = vehicle.hover_thrust
+    mujoco.mj_forward(model, d)
+    state0 = np.empty(mujoco.mj_stateSize(model, _FULL))
+    mujoco.mj_getState(model, d, state0, _FULL)
+    n = len(table)
+    k_goal = int(math.ceil(trajectory.duration / cfg.control_dt)) if stop_at_goal else n
+    return _Flight(scene, times, table, stop_at_goal, k_goal, state0,
+                   float(d.sensordata[scene.contact_adr]), np.empty((n, _NCOL)))
+
+
+def _constants(f: _Flight) -> list[float]:
+    """The column of the constants matrix for one flight, in _K_NAMES order, with the float
+    conversions of the controller's and the mixer's constants and of Simulator.run's limits.
+    nkr is -k_rot: the scalar law's `-krx * erx` is (-krx) * erx."""
+    sim = f.scene.simulator
+    cfg, v, g = sim.config, sim.vehicle, sim.config.gains
+    xlo, xhi, ylo, yhi, zlo, zhi = sim.world.bounds.tolist()
+    inv = np.linalg.inv(v.allocation_matrix())  # as Mixer: rotor thrusts = inv @ [u1, Mx, My, Mz]
+    return [float(v.mass), float(v.gravity), *map(float, v.inertia),
+            *g.kp, *g.kd, *g.ki, *(-k for k in g.k_rot), *g.k_rate,
+            THRUST_HEADROOM * float(v.thrust_max.sum()), float(any(g.ki)), cfg.control_dt,
+            xlo, ylo, zlo, xhi, yhi, zhi, cfg.max_speed**2, cfg.max_body_rate**2,
+            *f.table[-1, 0:3].tolist(), cfg.goal_tolerance**2, cfg.goal_speed**2,
+            float(v.thrust_min.max()), float(v.thrust_max.min()),
+            *[float(inv[r, c]) for c in range(4) for r in range(4)]]
+
+
+def fly_batch(flights: Sequence[Simulator | World], trajectories: Sequence[Trajectory],
+              config: SimConfig | None = None, stop_at_goal: bool | Sequence[bool] = True,
+              threads: int = 0) -> list[Flight]:
+    """Fly `trajectories[i]` with `flights[i]` for every i, all stepped together; return the
+    Flights in order, each equal to `Simulator(...).run(trajectories[i], stop_at_goal)`.
+
+    flights: Simulators (each with its own world and config) or Worlds (flown with `config`,
+        default SimConfig()); flights may differ in world, gains, rates and length. The same
+        Simulator or World object may appear many times: its scene is compiled once.
+    stop_at_goal: one bool for all flights or one per flight (see Simulator.run).
+    threads: 0 steps every flight on the calling thread (one core); n > 1 lets MuJoCo's
+        rollout spread each step's physics over n threads (the numpy part stays on one).
+    A KeyboardInterrupt raises BatchInterrupted carrying the flights so far.
+    """
+    flights, trajectories = list(flights), list(trajectories)
+    if len(flights) != len(trajectories):
+        raise ValueError(f"fly_batch needs one trajectory per flight: got {len(flights)} flights "
+                         f"and {len(trajectories)} trajectories")
+    if isinstance(stop_at_goal, (bool, np.bool_)):
+        stops = [bool(stop_at_goal)] * len(flights)
+    else:
+        stops = [bool(s) for s in stop_at_goal]
+        if len(stops) != len(flights):
+            raise ValueError(f"stop_at_goal: expected one bool or {len(flights)}, got {len(stops)}")
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 0:
+        raise ValueError(f"threads must be a non-negative integer, got {threads!r}")
+    if config is not None and not isinstance(config, SimConfig):
+        raise TypeError(f"config must be a SimConfig, got {type(config).__name__}")
+    scenes: dict[int, _Scene] = {}
+    prepared = []
+    for item, trajectory, stop in zip(flights, trajectories, stops):
+        key = id(item)
+        if key not in scenes:
+            if isinstance(item, Simulator):
+                sim = item
+            elif isinstance(item, World):
+                sim = Simulator(item, config if config is not None else SimConfig())
+            else:
+                raise TypeError(f"fly_batch flies Simulators or Worlds, got {type(item).__name__}")
+            scenes[key] = _scene(sim)
+        prepared.append(_prepare(scenes[key], trajectory, stop))
+    if not prepared:
+        return []
+    return _Batch(prepared, threads).run()
+
+
+class _Rows:
+    """Named views of the rows of the constants matrix (one attribute lookup per use)."""
+
+    def __init__(self, k: np.ndarray):
+        I = _K
+        self.m, self.g, self.fmax, self.dt = k[I["m"]], k[I["g"]], k[I["fmax"]], k[I["dt"]]
+        self.j = k[I["jx"]:I["jx"] + 3]
+        self.jx, self.jy, self.jz = self.j
+        self.kp, self.kd, self.ki = k[I["kpx"]:I["kpx"] + 3], k[I["kdx"]:I["kdx"] + 3], k[I["kix"]:I["kix"] + 3]
+        self.nkr, self.kw = k[I["nkrx"]:I["nkrx"] + 3], k[I["kwx"]:I["kwx"] + 3]
+        self.integral = k[I["integral"]] != 0.0
+        self.any_integral = bool(self.integral.any())
+        self.lo3, self.hi3 = k[I["xlo"]:I["xlo"] + 3], k[I["xhi"]:I["xhi"] + 3]
+        self.v2max, self.w2max = k[I["v2max"]], k[I["w2max"]]
+        self.goal3, self.tol2, self.slow2 = k[I["gx"]:I["gx"] + 3], k[I["tol2"]], k[I["slow2"]]
+        self.lo, self.hi = k[I["lo"]], k[I["hi"]]
+        m0 = I["mix00"]
+        self.mix = k[m0:m0 + 4], k[m0 + 4:m0 + 8], k[m0 + 8:m0 + 12], k[m0 + 12:m0 + 16]
+
+
+class _Batch:
+    """The lock-step loop over the flights still in the air (the "active" set).
+
+    Arrays with a flight axis hold only the active flights, in the order of `self.ids`
+    (sorted by scene, so that each scene's flights are one contiguous slice, stepped by one
+    rollout call in place); they are cut down, never reordered, when flights end. Per-flight
+    constants are the rows of `self.k` (see _K_NAMES), named by `self.c`; state is
+    `self.state` (active, nstate), MuJoCo's mjSTATE_FULLPHYSICS [time, qpos, qvel, act]."""
+
+    def __init__(self, flights: list[_Flight], threads: int):
+        self.flights = flights
+        self.results: list[Flight | None] = [None] * len(flights)
+        self.scenes = list({id(f.scene): f.scene for f in flights}.values())
+        scene_index = np.array([self.scenes.index(f.scene) for f in flights])
+        self.ids = np.argsort(scene_index, kind="stable")
+        self.scene_of = scene_index[self.ids]
+        self.k = np.array([_constants(flights[i]) for i in self.ids.tolist()]).T.copy()
+        self.k_goal = np.array([flights[i].k_goal for i in self.ids.tolist()])
+        self.n_rows = np.array([len(flights[i].table) for i in self.ids.tolist()])
+        self.state = np.stack([flights[i].state0 for i in self.ids.tolist()])
+        self.contacts = np.array([flights[i].contacts0 for i in self.ids.tolist()])
+        self.integral = np.zeros((3, len(flights)))
+        self.pre_state = self.state  # the state each flight's last physics substep started from
+        # One pool for the batch; with threads=0 the rollout runs on this thread.
+        self.rollout = mujoco.rollout.Rollout(nthread=threads if threads > 1 else 0)
+        self.datas = {id(s): [mujoco.MjData(s.model) for _ in range(max(threads, 1))] for s in self.scenes}
+        self.ref = np.zeros((CHUNK, 16, len(flights)))
+        self.buf = np.empty((CHUNK, _NCOL, len(flights)))
+        self.k0 = 0
+        self._regroup()
+
+    # -- the loop -----------------------------------------------------------------------
+    def run(self) -> list[Flight]:
+        k = 0
+        try:
+            while len(self.ids):
+                if k % CHUNK == 0:
+                    self._flush(k)
+                    self._gather(k)
+                x = np.ascontiguousarray(self.state.T)  # (nstate, active): rows are contiguous
+                if self._check(k, x):
+                    if not len(self.ids):
+                        break
+                    x = np.ascontiguousarray(self.state.T)
+                j = k - self.k0
+                u = self._control(x, self.ref[j])
+                rotor = self._mix(u)
+                buf = self.buf[j]
+                buf[_QPOS:_CMD] = x[1:18]
+                buf[_CMD:_ROTOR] = u
+                buf[_ROTOR:_NCOL] = rotor
+                self._step(rotor)
+                k += 1
+        except KeyboardInterrupt:
+            self._interrupt(k)
+        return self.results
+
+    # -- reference rows and log rows, CHUNK steps at a time -----------------------------
+    def _gather(self, k0: int) -> None:
+        """ref: (CHUNK, 16, active), the reference rows k0.. (the 14 columns the controller
+        reads, then cos and sin of the yaw reference, from `math` as the scalar law takes them)."""
+        ref = self.ref
+        for col, i in enumerate(self.ids.tolist()):
+            rows = self.flights[i].table[k0:k0 + CHUNK]
+            n = len(rows)
+            if not n:
+                continue
+            ref[:n, :14, col] = rows
+            psi = rows[:, 12]
+            if np.all(psi == psi[0]):
+                ref[:n, 14, col], ref[:n, 15, col] = math.cos(psi[0]), math.sin(psi[0])
+            else:
+                ref[:n, 14, col] = [math.cos(p) for p in psi.tolist()]
+                ref[:n, 15, col] = [math.sin(p) for p in psi.tolist()]
+        self.k0 = k0
+
+    def _flush(self, k: int, cols=None) -> None:
+        """Copy the buffered log rows k0..k-1 of the active flights (or of `cols`) to their logs."""
+        n = k - self.k0
+        if n <= 0:
+            return
+        for col in (range(len(self.ids)) if cols is None else cols):
+            self.flights[self.ids[col]].log[self.k0:k] = self.buf[:n, :, col]
+
+    # -- termination: Simulator.run's checks, in its order ------------------------------
+    def _check(self, k: int, x: np.ndarray) -> bool:
+        """End the flights that Simulator.run would end before step k; True if any ended."""
+        c = self.c
+        p = x[1:4]
+        inside = ((c.lo3 <= p) & (p <= c.hi3)).all(axis=0)
+        sq = x[8:14] * x[8:14]
+        v2 = sq[0] + sq[1] + sq[2]
+        w2 = sq[3] + sq[4] + sq[5]
+        stop = (self.contacts > 0) | ~inside | ~((v2 < c.v2max) & (w2 < c.w2max))
+        goal = None
+        if k >= self.k_goal_min:
+            d = p - c.goal3
+            d *= d
+            goal = (self.k_goal <= k) & (d[0] + d[1] + d[2] < c.tol2) & (v2 < c.slow2)
+            stop |= goal
+        if k >= self.n_rows_min:
+            stop |= self.n_rows <= k
+        if not stop.any():
+            return False
+        self._end(k, np.flatnonzero(stop), x, inside, v2, w2)
+        return True
+
+    def _end(self, k: int, cols: np.ndarray, x: np.ndarray, inside, v2, w2) -> None:
+        self._flush(k, cols)
+        for col in cols.tolist():
+            f = self.flights[self.ids[col]]
+            cfg = f.scene.simulator.config
+            dt = cfg.control_dt
+            px, py, pz = float(x[1, col]), float(x[2, col]), float(x[3, col])
+            collided = None
+            if k >= len(f.table):
+                status = Status.TIMEOUT
+                message = f"timed out at t={len(f.table) * dt:.3f} s, {cfg.settle_time:g} s after the reference ended"
+                if not f.stop_at_goal:
+                    status, message = Status.REACHED_GOAL, "ran to the end of the reference"
+            elif self.contacts[col] > 0:
+                collided = self._collision_geom(f, col)
+                status = Status.COLLISION
+                message = (f"collided with {collided} at t={k * dt:.3f} s, position "
+                           f"[{px:.3f}, {py:.3f}, {pz:.3f}] m")
+            elif not inside[col]:
+                finite = all(map(math.isfinite, x[1:8, col].tolist()))
+                status = Status.DIVERGED if not finite else Status.OUT_OF_BOUNDS
+                message = f"{status} at t={k * dt:.3f} s, position [{px:.3f}, {py:.3f}, {pz:.3f}] m"
+            elif not (v2[col] < self.c.v2max[col] and w2[col] < self.c.w2max[col]):
+                status = Status.DIVERGED
+                message = (f"diverged at t={k * dt:.3f} s: speed {math.sqrt(v2[col]):.3g} m/s, "
+                           f"body rate {math.sqrt(w2[col]):.3g} rad/s")
+            else:
+                status, message = Status.REACHED_GOAL, f"reached the goal at t={k * dt:.3f} s"
+            self.results[self.ids[col]] = _flight(f, k, status, message, collided)
+        self._keep(np.setdiff1d(np.arange(len(self.ids)), cols))
+
+    def _collision_geom(self, f: _Flight, col: int) -> str:
+        """The first non-vehicle geom among the contacts of the flight's last physics substep,
+        recomputed from the state that substep started from (collisions depend on it alone)."""
+        scene = f.scene
+        d = scene.scratch
+        mujoco.mj_setState(scene.model, d, self.pre_state[col], _FULL)
+        mujoco.mj_forward(scene.model, d)
+        for contact in d.contact[: d.ncon]:
+            for g in (contact.geom1, contact.geom2):
+                if g not in scene.quad_geoms:
+                    return scene.geom_names[g]
+        return "vehicle"
+
+    def _interrupt(self, k: int) -> None:
+        self._flush(k)
+        for i in self.ids.tolist():
+            f = self.flights[i]
+            dt = f.scene.simulator.config.control_dt
+            self.results[i] = _flight(f, k, Status.TIMEOUT, f"interrupted by the user at t={k * dt:.3f} s", None)
+        raise BatchInterrupted(self.results)
+
+    def _keep(self, cols: np.ndarray) -> None:
+        """Cut every array with a flight axis down to the active flights `cols`."""
+        self.ids, self.scene_of = self.ids[cols], self.scene_of[cols]
+        self.k = np.ascontiguousarray(self.k[:, cols])
+        self.k_goal, self.n_rows = self.k_goal[cols], self.n_rows[cols]
+        self.state = np.ascontiguousarray(self.state[cols])
+        self.pre_state = np.ascontiguousarray(self.pre_state[cols])
+        self.contacts = self.contacts[cols]
+        self.integral = np.ascontiguousarray(self.integral[:, cols])
+        self.ref = np.ascontiguousarray(self.ref[:, :, cols])
+        self.buf = np.ascontiguousarray(self.buf[:, :, cols])
+        self._regroup()
+
+    # -- the controller: se3 law over the flight axis, the scalar operations in their order --
+    def _control(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """(4, active) [u1, Mx, My, Mz] for the states x and reference rows r (16, active)."""
+        c = self.c
+        m = c.m
+        qw, qx, qy, qz = x[4], x[5], x[6], x[7]
+        w = x[11:14]
+        ep = x[1:4] - r[0:3]
+        f = r[6:9] - c.kd * (x[8:11] - r[3:6])
+        f -= c.kp * ep
+        f[2] += c.g
+        if c.any_integral:
+            acc = np.minimum(np.maximum(self.integral + ep * c.dt, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+            self.integral = np.where(c.integral, acc, self.integral)
+            f = np.where(c.integral, f - c.ki * self.integral, f)
+        f *= m
+        fx, fy, fz = f
+
+        qxx, qyy, qzz = x[5:8] * x[5:8]
+        qxy, qxz, qyz = qx * qy, qx * qz, qy * qz
+        qwx, qwy, qwz = qw * x[5:8]
+        r11 = 1.0 - 2.0 * (qyy + qzz)
+        r21 = 2.0 * (qxy + qwz)
+        r31 = 2.0 * (qxz - qwy)
+        r12 = 2.0 * (qxy - qwz)
+        r22 = 1.0 - 2.0 * (qxx + qzz)
+        r32 = 2.0 * (qyz + qwx)
+        r13 = 2.0 * (qxz + qwy)
+        r23 = 2.0 * (qyz - qwx)
+        r33 = 1.0 - 2.0 * (qxx + qyy)
+
+        ff = f * f
+        norm = np.sqrt(ff[0] + ff[1] + ff[2])
+        f_max = c.fmax
+        saturated = norm > f_max
+        if saturated.any():  # keep the vertical demand, cut the horizontal
+            top = saturated & (fz >= f_max)
+            cut = saturated & ~top
+            with np.errstate(divide="ignore", invalid="ignore"):  # lanes not cut may divide by 0
+                h = np.sqrt(np.maximum(f_max * f_max - fz * fz, 0.0) / (fx * fx + fy * fy))
+                fx = np.where(top, 0.0, np.where(cut, fx * h, fx))
+                fy = np.where(top, 0.0, np.where(cut, fy * h, fy))
+            fz = np.where(top, f_max, fz)
+            norm = np.where(saturated, f_max, norm)
+            f = np.stack([fx, fy, fz])
+        u1 = fx * r13 + fy * r23 + fz * r33
+        thrusting = norm > 1e-9
+        if thrusting.all():
+            b3 = f / norm
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                b3 = np.where(thrusting, f / norm, np.array([[0.0], [0.0], [1.0]]))
+            norm = np.where(thrusting, norm, 1e-9)
+        b3x, b3y, b3z = b3
+        cos, sin = r[14], r[15]
+        b2 = np.empty_like(b3)
+        np.multiply(-b3z, sin, out=b2[0])
+        np.multiply(b3z, cos, out=b2[1])
+        np.subtract(b3x * sin, b3y * cos, out=b2[2])
+        bb = b2 * b2
+        b2 /= np.sqrt(bb[0] + bb[1] + bb[2])
+        b2x, b2y, b2z = b2
+        b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
+
+        e_r = np.empty_like(b3)
+        np.subtract(b3x * r12 + b3y * r22 + b3z * r32, b2x * r13 + b2y * r23 + b2z * r33, out=e_r[0])
+        np.subtract(b1x * r13 + b1y * r23 + b1z * r33, b3x * r11 + b3y * r21 + b3z * r31, out=e_r[1])
+        np.subtract(b2x * r11 + b2y * r21 + b2z * r31, b1x * r12 + b1y * r22 + b1z * r32, out=e_r[2])
+        e_r *= 0.5
+
+        jerk = r[9:12]
+        bj = b3 * jerk
+        hv = (m / norm) * (jerk - (bj[0] + bj[1] + bj[2]) * b3)
+        hx, hy, hz = hv
+        w_d = np.empty_like(b3)
+        np.negative(hx * b2x + hy * b2y + hz * b2z, out=w_d[0])
+        np.add(hx * b1x + hy * b1y, hz * b1z, out=w_d[1])
+        np.multiply(r[13], b3z, out=w_d[2])
+
+        wx, wy, wz = w
+        hwx, hwy, hwz = c.j * w
+        out = np.empty((4, len(u1)))
+        out[0] = u1
+        moments = out[1:4]
+        np.multiply(c.nkr, e_r, out=moments)
+        moments -= c.kw * (w - w_d)
+        moments *= c.j
+        moments[0] += wy * hwz - wz * hwy
+        moments[1] += wz * hwx - wx * hwz
+        moments[2] += wx * hwy - wy * hwx
+        return out
+
+    # -- the mixer: Mixer.thrusts over the flight axis ----------------------------------
+    def _mix(self, u: np.ndarray) -> np.ndarray:
+        """(4, active) rotor thrusts, N; saturated flights (rare) go through the scalar mixer."""
+        c = self.c
+        m0, m1, m2, m3 = c.mix
+        u1, mx, my, mz = u
+        rotor = m0 * u1
+        rotor += m1 * mx
+        rotor += m2 * my
+        rotor += m3 * mz
+        ok = ((c.lo <= rotor) & (rotor <= c.hi)).all(axis=0)
+        if not ok.all():
+            for col in np.flatnonzero(~ok).tolist():
+                mixer = self.flights[self.ids[col]].scene.simulator.mixer
+                rotor[:, col] = mixer.thrusts(*u[:, col].tolist())
+        return rotor
+
+    # -- physics: one rollout call per scene, in place on its slice ---------------------
+    def _regroup(self) -> None:
+        """Named constant rows, gates, and per scene: its slice, substeps and buffers."""
+        self.c = _Rows(self.k)
+        self.k_goal_min = int(self.k_goal.min()) if len(self.ids) else 0
+        self.n_rows_min = int(self.n_rows.min()) if len(self.ids) else 0
+        self.groups = []
+        nstate = self.state.shape[1]
+        for s_index, scene in enumerate(self.scenes):
+            cols = np.flatnonzero(self.scene_of == s_index)
+            if not len(cols):
+                continue
+            a, b = int(cols[0]), int(cols[-1]) + 1
+            n, nstep = b - a, scene.simulator.substeps
+            self.groups.append((a, b, [scene.model] * n, self.datas[id(scene)], nstep, scene.contact_adr,
+                                np.empty((n, nstep, nstate)), np.empty((n, nstep, scene.model.nsensordata))))
+
+    def _step(self, rotor: np.ndarray) -> None:
+        control = np.ascontiguousarray(rotor.T)  # (active, 4)
+        state0, state, pre = self.state, np.empty_like(self.state), None
+        for a, b, models, datas, nstep, adr, out, sens in self.groups:
+            if nstep == 1:
+                ctrl = control[a:b, None, :]
+            else:
+                ctrl = np.ascontiguousarray(np.broadcast_to(control[a:b, None, :], (b - a, nstep, 4)))
+                if pre is None:
+                    pre = state0.copy()
+            self.rollout.rollout(models, datas, state0[a:b], ctrl, skip_checks=True, nstep=nstep,
+                                 state=out, sensordata=sens)
+            state[a:b] = out[:, -1]
+            self.contacts[a:b] = sens[:, -1, adr]
+            if nstep > 1:
+                pre[a:b] = out[:, -2]
+        self.pre_state = state0 if pre is None else pre
+        self.state = state
+
+
+def _flight(f: _Flight, n: int, status: Status, message: str, collided: str | None) -> Flight:
+    """The Flight of `f` after `n` logged control steps, built as Simulator._build_log builds it."""
+    sim, log, table = f.scene.simulator, f.log[:n], f.table
+    qpos = log[:, _QPOS:_QVEL].copy()
+    qvel = log[:, _QVEL:_ACT].copy()
+    thrusts = log[:, _ACT:_CMD].copy()
+    cmd = log[:, _CMD:_ROTOR].copy()
+    flight_log = FlightLog(
+        time=f.times[:n].copy(),
+        position=qpos[:, 0:3],
+        velocity=qvel[:, 0:3],
+        attitude=qpos[:, 3:7],
+        body_rates=qvel[:, 3:6],
+        desired_position=table[:n, 0:3].copy(),
+        desired_velocity=table[:n, 3:6].copy(),
+        desired_acceleration=table[:n, 6:9].copy(),
+        desired_yaw=table[:n, 12].copy(),
+        thrust=cmd[:, 0],
+        moments=cmd[:, 1:4],
+        rotor_commands=log[:, _ROTOR:_NCOL].copy(),
+        rotor_thrusts=thrusts,
+        rotor_speeds=sim.vehicle.rotor_speeds(thrusts),
+    )
+    end = flight_log.position[-1] if n else np.asarray(table[0, 0:3])
+    end_time = float(flight_log.time[-1]) if n else 0.0
+    f.log = None  # the FlightLog holds the rows now
+    return Flight(status, message, end_time, end, collided, flight_log)
