@@ -20,7 +20,7 @@ from quadsim.errors import MapError
 DEFAULT_RESOLUTION = 0.2  # m, the report's voxel size
 DEFAULT_MARGIN = 0.175  # m, the report's safety margin
 DEFAULT_COLOR = [0.55, 0.55, 0.6]
-# A* needs about 20 bytes a voxel (occupancy, cost, parent, state); 1e8 voxels is ~2 GB.
+# A* needs about 34 bytes a voxel (occupancy, costs, parents, open set); 1e8 voxels is ~3.4 GB.
 MAX_VOXELS = 100_000_000
 
 KNOWN_KEYS = {"bounds", "blocks", "start", "goal", "resolution", "margin"}
