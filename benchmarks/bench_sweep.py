@@ -1,0 +1,90 @@
+"""Sweep throughput on 1 and 2 workers, and the full sweep over every shipped map.
+
+    python benchmarks/bench_sweep.py                      # both parts (about 2 minutes on 2 cores)
+    python benchmarks/bench_sweep.py --part throughput --repeats 5
+    python benchmarks/bench_sweep.py --part sweep --out sweep.csv --plot sweep.png
+
+1. Throughput: the same 360 flights (every shipped map, 1 to 8 m/s in steps of 0.5, both
+   planners, twice) flown by a pool of 1 worker and of 2, interleaved, `--repeats` times
+   each; prints the median flights a second of each, over the whole run (pool start-up
+   included) and from the first row to the last (steady state), and their ratio against the
+   target (two workers on two cores: at least 1.7x one).
+2. The sweep: every shipped map at 1 to 8 m/s in steps of 0.5, report and default planners,
+   on all cores; prints the summary table per map and planner (what the README shows).
+Wall times depend on the machine and its load; the numbers are medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from quadsim import sweep
+from quadsim.world import shipped_maps
+
+THROUGHPUT_TARGET = 1.7  # two workers against one, on two cores
+THROUGHPUT_SPEEDS = "1:8:0.5"
+THROUGHPUT_REPEAT = 2  # flights a setting: enough flights that pool start-up (~0.5 s) is a few %
+SWEEP_SPEEDS = "1:8:0.5"
+PLANNERS = ("report", "default")
+
+
+def throughput(repeats: int) -> None:
+    tasks = sweep.make_tasks(shipped_maps(), sweep.parse_speeds(THROUGHPUT_SPEEDS), PLANNERS, THROUGHPUT_REPEAT)
+    whole: dict[int, list[float]] = {1: [], 2: []}  # flights/s over the whole run
+    steady: dict[int, list[float]] = {1: [], 2: []}  # flights/s from the first row to the last
+    for _ in range(repeats):
+        for workers in whole:
+            t0 = time.perf_counter()
+            done = [time.perf_counter() for _ in sweep.run_tasks(tasks, workers=workers)]
+            whole[workers].append(len(done) / (done[-1] - t0))
+            steady[workers].append((len(done) - 1) / (done[-1] - done[0]))
+    print(f"throughput: {len(tasks)} flights ({len(shipped_maps())} maps x speeds {THROUGHPUT_SPEEDS} x "
+          f"{len(PLANNERS)} planners x {THROUGHPUT_REPEAT}), medians of {repeats} runs, flights/s")
+    for name, rates in (("whole run, pool start-up included", whole), ("steady state, first row to last", steady)):
+        one, two = (statistics.median(rates[w]) for w in (1, 2))
+        verdict = "meets" if two / one >= THROUGHPUT_TARGET else "misses"
+        print(f"  {name}: 1 worker {one:.2f}, 2 workers {two:.2f}: {two / one:.2f}x "
+              f"({verdict} the target of {THROUGHPUT_TARGET}x)")
+        for w in rates:
+            print(f"    runs, {w} worker{'s' if w > 1 else ''}: {', '.join(f'{r:.2f}' for r in rates[w])}")
+
+
+def full_sweep(out: Path, plot: Path | None) -> None:
+    tasks = sweep.make_tasks(shipped_maps(), sweep.parse_speeds(SWEEP_SPEEDS), PLANNERS)
+    t0 = time.perf_counter()
+    with sweep.RowTable(out) as table:
+        sweep.run_sweep(tasks, table)
+    elapsed = time.perf_counter() - t0
+    rows = list(sweep.read_table(out))
+    print(f"\nsweep: {len(rows)} flights (every shipped map x speeds {SWEEP_SPEEDS} x {', '.join(PLANNERS)}) "
+          f"in {elapsed:.1f} s on {sweep.default_workers()} workers; rows in {out}\n")
+    print(sweep.summary_markdown(sweep.summarize(rows)))
+    statuses: dict[str, int] = {}
+    for r in rows:
+        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    print("\nstatuses: " + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())))
+    if plot is not None:
+        print(f"plot in {sweep.plot_sweep(rows, plot)}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--part", choices=("throughput", "sweep", "all"), default="all")
+    parser.add_argument("--repeats", type=int, default=3, help="throughput runs per worker count (default 3)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="rows of the full sweep (default: a temporary CSV)")
+    parser.add_argument("--plot", type=Path, default=None, help="plot the full sweep to this PNG")
+    args = parser.parse_args()
+    if args.part in ("throughput", "all"):
+        throughput(args.repeats)
+    if args.part in ("sweep", "all"):
+        with tempfile.TemporaryDirectory() as tmp:
+            full_sweep(args.out or Path(tmp) / "sweep.csv", args.plot)
+
+
+if __name__ == "__main__":
+    main()

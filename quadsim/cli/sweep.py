@@ -1,0 +1,146 @@
+"""`quadsim sweep MAP... --speeds SPEC`: fly maps x planners x speeds x repeats in parallel,
+headless, a row a flight, with a progress bar, a summary and an optional plot."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from tqdm import tqdm
+
+from quadsim import sweep
+from quadsim.cli.common import add_controller_args, positive_float, sim_config_from_args
+from quadsim.errors import QuadsimError
+from quadsim.planning.pipeline import PLANNERS
+
+EXIT_OK, EXIT_BROKEN_FLIGHTS, EXIT_INTERRUPTED = 0, 1, 130
+
+
+def speeds_arg(text: str) -> tuple[float, ...]:
+    try:
+        return sweep.parse_speeds(text)
+    except sweep.SweepError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def planners_arg(text: str) -> tuple[str, ...]:
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",")))
+    unknown = [n for n in names if n not in PLANNERS]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown planner '{','.join(unknown)}'; choose from "
+                                         f"{', '.join(sorted(PLANNERS))} (comma-separated for several)")
+    return names
+
+
+def whole_number(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got '{text}'")
+    return value
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "sweep", help="benchmark: fly maps x planners x speeds in parallel, a table row a flight",
+        description="Fly every MAP with every planner at every speed (and --repeat times), in parallel on "
+                    "this machine's cores or on a Ray cluster. Each flight becomes a row (the values "
+                    "'quadsim fly --json' prints, plus the repeat) written to --out as it finishes, so an "
+                    "interrupted sweep keeps what it flew and --resume skips it. Statuses: the simulator's "
+                    f"({sweep.OK}, collision, out_of_bounds, diverged, timeout: never settled at the goal), "
+                    f"{sweep.NO_PATH}, {sweep.ERROR} (the flight raised) and {sweep.WALL_TIMEOUT} (past "
+                    "--flight-timeout). At the end: a summary per map and planner. Exit 0 when the sweep "
+                    f"finished, 1 when some flight ended as {sweep.ERROR} or {sweep.WALL_TIMEOUT}, 2 on bad "
+                    "input, 130 when interrupted.")
+    p.add_argument("maps", nargs="+", metavar="MAP", help="map files or shipped map names (e.g. map1 maps/*.json)")
+    p.add_argument("--speeds", type=speeds_arg, required=True, metavar="SPEC",
+                   help="requested average speeds, m/s: a list (1,2,4) or START:STOP:STEP (1:8:0.5, "
+                        "which includes STOP when it falls on the grid)")
+    p.add_argument("--planner", type=planners_arg, default=("default",), metavar="A,B",
+                   help=f"planner configurations, comma-separated, from {', '.join(sorted(PLANNERS))} "
+                        "(default: default)")
+    p.add_argument("--repeat", type=whole_number, default=1, metavar="N",
+                   help="fly each setting N times (flights are deterministic: repeats measure wall time); default 1")
+    p.add_argument("--workers", type=whole_number, default=None, metavar="N",
+                   help=f"flights at once (default: the cores, {sweep.default_workers()} here; with --ray, "
+                        "the cluster's CPUs)")
+    p.add_argument("--out", default="sweep.csv", metavar="FILE",
+                   help="results file, a row a flight: .csv, .json (JSON Lines, as is .jsonl) or .parquet "
+                        "(needs quadsim[parquet]); default sweep.csv")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the sweep in --out: skip every setting that already has a row")
+    p.add_argument("--flight-timeout", type=positive_float, default=sweep.DEFAULT_FLIGHT_TIMEOUT, metavar="S",
+                   help=f"wall-time limit of one flight, s, after which its row says {sweep.WALL_TIMEOUT} "
+                        f"(default {sweep.DEFAULT_FLIGHT_TIMEOUT:g})")
+    p.add_argument("--record-dir", metavar="DIR",
+                   help="record every flight to DIR/MAP_PLANNER_vSPEED_rREPEAT.rrd (on a Ray cluster, on "
+                        "the node that flew it)")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="plot success and flight time against speed (needs quadsim[plot])")
+    p.add_argument("--ray", metavar="ADDRESS",
+                   help="fly on Ray instead of local processes: 'auto' (the running cluster), HOST:PORT, or "
+                        "'local' (a private Ray instance here); needs quadsim[ray]")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary; the exit code tells")
+    add_controller_args(p)
+    p.set_defaults(run=run)
+
+
+class _Progress:
+    """The live bar on stderr: flights done, ETA, and running counts of the outcomes."""
+
+    def __init__(self, total: int, skipped: int, quiet: bool):
+        self.counts = {"ok": 0, "failed": 0, "errors": 0}  # failed: short of the goal, a result
+        desc = f"sweep ({skipped} done before)" if skipped else "sweep"
+        self.bar = tqdm(total=total, desc=desc, unit="flight", file=sys.stderr, disable=quiet,
+                        dynamic_ncols=True)
+        self._show()
+
+    def update(self, row: dict) -> None:
+        status = row["status"]
+        self.counts["errors" if status in sweep.BROKEN else "ok" if status == sweep.OK else "failed"] += 1
+        self._show()
+        self.bar.update()
+
+    def _show(self) -> None:
+        self.bar.set_postfix_str(", ".join(f"{k} {v}" for k, v in self.counts.items()), refresh=False)
+
+
+def run(args) -> int:
+    if args.plot is not None:
+        if not args.plot.endswith(".png"):
+            raise QuadsimError(f"--plot {args.plot}: the plot is a PNG; give a file ending in .png")
+        sweep.require_extra("plot", "--plot")
+    if args.ray is not None:
+        sweep.require_extra("ray", "--ray")
+    tasks = sweep.make_tasks(args.maps, args.speeds, args.planner, args.repeat, sim_config_from_args(args),
+                             args.record_dir)
+    with sweep.RowTable(args.out, resume=args.resume) as table:
+        todo = table.pending(tasks)
+        flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout)  # connects, or says why not
+        progress = _Progress(len(todo), len(tasks) - len(todo), args.quiet)
+        try:
+            for row in flights:
+                table.write(row)
+                progress.update(row)
+        except KeyboardInterrupt:
+            progress.bar.close()
+            print(f"interrupted: {len(table.done)} rows kept in {args.out}; run the same command with "
+                  "--resume to finish", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        finally:
+            progress.bar.close()
+    rows = list(sweep.read_table(args.out))
+    if not args.quiet:
+        print(sweep.summary_markdown(sweep.summarize(rows)))
+        print(f"\n{len(rows)} rows in {args.out}")
+    if args.plot is not None:
+        sweep.plot_sweep(rows, args.plot)
+        if not args.quiet:
+            print(f"plot in {args.plot}")
+    broken = sum(r["status"] in sweep.BROKEN for r in rows)
+    if broken:
+        print(f"warning: {broken} flights ended as {sweep.ERROR} or {sweep.WALL_TIMEOUT}; see their "
+              f"'message' in {args.out}", file=sys.stderr)
+    return EXIT_BROKEN_FLIGHTS if broken else EXIT_OK
