@@ -4,9 +4,11 @@ __version__ = "0.1.0"
 
 from quadsim.errors import MapError, PlanningError, QuadsimError  # noqa: E402
 from quadsim.planning.pipeline import PLANNERS, Plan, plan  # noqa: E402
+from quadsim.recording import record_flight  # noqa: E402
 from quadsim.scene import compile_scene, scene_xml  # noqa: E402
 from quadsim import sweep  # noqa: E402
 from quadsim.world import World, load_world, world_from_dict  # noqa: E402
 
 __all__ = ["World", "load_world", "world_from_dict", "compile_scene", "scene_xml",
-           "plan", "Plan", "PLANNERS", "sweep", "MapError", "PlanningError", "QuadsimError"]
+           "plan", "Plan", "PLANNERS", "record_flight", "sweep", "MapError", "PlanningError",
+           "QuadsimError"]

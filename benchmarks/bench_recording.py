@@ -1,0 +1,156 @@
+"""What recording a flight to .rrd adds to the flight's wall time.
+
+    python benchmarks/bench_recording.py [--seconds 30] [--repeats 21] [--phases]
+
+Flies a `--seconds` long circle (1 m radius, 1.5 m/s) in an open world, then, interleaved so that
+machine noise hits both alike, times `Simulator.run` and `record_flight` (warm: rerun already
+imported and used once in this process) and prints medians, 10th/90th percentiles and the ratio.
+It also times, in a fresh subprocess, `import rerun` and the first `record_flight` of a process
+(what a single `quadsim fly --record` pays). `--phases` splits a warm recording into its stages
+(stream and blueprint setup, static scene, time series, event, flush, close) using the module's
+internal helpers, to show where the time goes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from quadsim.recording import record_flight
+from quadsim.sim import Simulator, open_world
+from quadsim.trajectory import Circle
+
+
+def circle(seconds: float) -> Circle:
+    radius, speed = 1.0, 1.5
+    return Circle(center=(0.0, 0.0, 1.5), radius=radius, speed=speed,
+                  laps=seconds * speed / (2 * math.pi * radius))
+
+
+def stats(ms: list[float]) -> str:
+    p10, p50, p90 = np.percentile(ms, [10, 50, 90])
+    return f"median {p50:7.2f} ms   (p10 {p10:7.2f}, p90 {p90:7.2f}, n={len(ms)})"
+
+
+def cold(pickled: str, out_dir: str) -> None:
+    """In a fresh process: time `import rerun` and the first record_flight; print JSON."""
+    with open(pickled, "rb") as f:
+        world, flight = pickle.load(f)
+    t0 = time.perf_counter()
+    import rerun  # noqa: F401
+    import rerun.blueprint  # noqa: F401
+    t1 = time.perf_counter()
+    record_flight(Path(out_dir) / "cold.rrd", world, flight)
+    t2 = time.perf_counter()
+    record_flight(Path(out_dir) / "second.rrd", world, flight)
+    t3 = time.perf_counter()
+    print(json.dumps({"import_ms": (t1 - t0) * 1e3, "first_ms": (t2 - t1) * 1e3,
+                      "second_ms": (t3 - t2) * 1e3, "pandas_loaded": "pandas" in sys.modules}))
+
+
+def phases(world, flight, out_dir: Path, repeats: int) -> None:
+    """record_flight's steps, timed one by one (they use the module's internal helpers)."""
+    import rerun as rr
+
+    from quadsim import recording as R
+
+    names = ["stream + open file", "time series (9 entities)", "event", "static scene",
+             "blueprint", "close (flush + footer)", "rename"]
+    rows = []
+    for i in range(repeats + 1):
+        path, tmp = out_dir / f"p{i}.rrd", out_dir / f".p{i}.rrd.part"
+        t = [time.perf_counter()]
+        rec = rr.RecordingStream("quadsim", recording_id=uuid.uuid4(), send_properties=False)
+        rec.save(tmp)
+        t.append(time.perf_counter())
+        R._log_states(rec, [R._time_column(flight.log.time)], flight.log)
+        t.append(time.perf_counter())
+        R._log_event(rec, flight)
+        t.append(time.perf_counter())
+        rec.send_recording_name(world.name)
+        R._log_world(rec, world)
+        R._log_vehicle_model(rec, True)
+        t.append(time.perf_counter())
+        rec.send_blueprint(R.default_blueprint(world), make_active=True, make_default=True)
+        t.append(time.perf_counter())
+        rec.disconnect()
+        t.append(time.perf_counter())
+        os.replace(tmp, path)
+        t.append(time.perf_counter())
+        path.unlink()
+        if i:  # the first is a warm-up
+            rows.append(np.diff(t) * 1e3)
+    med = np.median(rows, axis=0)
+    print("\nwarm record_flight by step (medians; rerun encodes in its own threads meanwhile, "
+          "so the close waits for what is left):")
+    for name, ms in zip(names, med):
+        print(f"  {name:28s} {ms:6.2f} ms")
+    print(f"  {'sum':28s} {med.sum():6.2f} ms")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=30.0, help="reference duration, s (default 30)")
+    ap.add_argument("--repeats", type=int, default=21, help="timed repeats (default 21)")
+    ap.add_argument("--phases", action="store_true", help="also split a warm recording into stages")
+    ap.add_argument("--cold", nargs=2, metavar=("PICKLE", "DIR"), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.cold:
+        cold(*args.cold)
+        return 0
+
+    world, trajectory = open_world(), circle(args.seconds)
+    t0 = time.perf_counter()
+    sim = Simulator(world)
+    compile_ms = (time.perf_counter() - t0) * 1e3
+    flight = sim.run(trajectory)
+    log = flight.log
+    print(f"flight: {trajectory.duration:.1f} s circle, {len(log)} control steps, {flight.status}; "
+          f"scene compile {compile_ms:.1f} ms")
+
+    with tempfile.TemporaryDirectory(prefix="bench_recording_") as d:
+        out = Path(d)
+        record_flight(out / "warmup.rrd", world, flight)  # rerun's one-off start-up, measured below
+        size = (out / "warmup.rrd").stat().st_size
+        sim_ms, rec_ms = [], []
+        for i in range(args.repeats):
+            t0 = time.perf_counter()
+            sim.run(trajectory)
+            t1 = time.perf_counter()
+            path = record_flight(out / f"f{i}.rrd", world, flight)
+            t2 = time.perf_counter()
+            path.unlink()
+            sim_ms.append((t1 - t0) * 1e3)
+            rec_ms.append((t2 - t1) * 1e3)
+        print(f"Simulator.run       {stats(sim_ms)}")
+        print(f"record_flight warm  {stats(rec_ms)}   file {size / 1e6:.2f} MB")
+        ratio = np.median(rec_ms) / np.median(sim_ms)
+        print(f"ratio record/sim    {ratio:.1%} (target <= 10%)")
+
+        pickled = out / "flight.pkl"
+        with open(pickled, "wb") as f:
+            pickle.dump((world, flight), f)
+        res = subprocess.run([sys.executable, __file__, "--cold", str(pickled), d],
+                             capture_output=True, text=True, check=True)
+        c = json.loads(res.stdout.strip().splitlines()[-1])
+        print(f"fresh process: import rerun {c['import_ms']:.0f} ms, first record_flight "
+              f"{c['first_ms']:.0f} ms, second {c['second_ms']:.0f} ms"
+              + (" (pyarrow imported pandas on first use)" if c["pandas_loaded"] else ""))
+        if args.phases:
+            phases(world, flight, out, args.repeats)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

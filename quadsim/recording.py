@@ -1,0 +1,634 @@
+"""Flights recorded to rerun `.rrd` files: one file per flight, with a default blueprint.
+
+`record_flight(path, world, flight, plan)` writes a self-contained recording that the rerun viewer
+(`quadsim replay FILE.rrd`) opens as a 3D view of the scene beside time-series panels.
+
+Layout of a recording (entity paths; "static" = timeless, the rest over the `sim_time` timeline,
+a duration in seconds from the flight start, one row per logged control step):
+
+    world/bounds            static  Boxes3D wireframe of the map bounds
+    world/obstacles         static  Boxes3D, one per block, in the block colors, labelled block_i
+    world/start, world/goal static  Points3D (absent when the map has none)
+    plan/path               static  LineStrips3D, the A* path          (absent without a plan)
+    plan/waypoints          static  Points3D, the pruned waypoints     (absent without a plan)
+    plan/trajectory         static  LineStrips3D, the trajectory sampled at TRAJECTORY_SAMPLE_RATE
+    vehicle                 columns Transform3D (translation + quaternion), TransformAxes3D static
+    vehicle/body            static  the vehicle's MJCF geoms: boxes, capsules, cylinders, spheres
+    flight/desired_position columns Points3D, the reference at each step
+    flight/trail            columns LineStrips3D, one segment per step; the blueprint shows it from
+                                    the start up to the time cursor, so it draws the path so far
+    events                  one row at the end time: a TextLog naming what happened ("collision
+                                    with block_3") and a Points3D marker at the end position
+    timeseries/position     columns Scalars x ref, y ref, z ref, x, y, z (m)
+    timeseries/velocity     columns Scalars x ref, y ref, z ref, x, y, z (m/s)
+    timeseries/position_error, timeseries/velocity_error
+                            columns Scalars x, y, z of actual - desired (m, m/s)
+    timeseries/rotor_speeds columns Scalars rotor 1..4 (rad/s)
+    timeseries/thrust       columns Scalars collective thrust command u1 (N)
+
+Everything time-varying goes through `send_columns`, one call per entity: per-axis series share
+one entity (several scalars a row) so that a 30 s flight costs a handful of calls, not 15,000.
+
+rerun is imported on first use, so `import quadsim` stays fast for commands that never record.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import uuid
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from quadsim.errors import RecordingError
+from quadsim.flightlog import Flight, FlightLog, Status
+from quadsim.world import World
+
+if TYPE_CHECKING:
+    import rerun.blueprint as rrb
+
+TIMELINE = "sim_time"
+TRAJECTORY_SAMPLE_RATE = 100.0  # Hz: the planned trajectory is drawn from this many samples a second
+MAX_TRAJECTORY_SAMPLES = 20_000  # cap on the samples of one planned trajectory
+AXIS_LENGTH = 0.2  # m, the vehicle's body axes as drawn (the vehicle is 9 cm across)
+
+ENTITIES_STATIC = ("world/bounds", "world/obstacles", "world/start", "world/goal",
+                   "plan/path", "plan/waypoints", "plan/trajectory")
+ENTITIES_TIME_SERIES = ("vehicle", "flight/desired_position", "flight/trail",
+                        "timeseries/position", "timeseries/velocity",
+                        "timeseries/position_error", "timeseries/velocity_error",
+                        "timeseries/rotor_speeds", "timeseries/thrust")
+ENTITIES_EVENTS = ("events",)
+
+_AXIS_COLORS = ((228, 26, 28), (77, 175, 74), (55, 126, 184))  # x red, y green, z blue
+_REF_COLORS = ((251, 154, 153), (178, 223, 138), (166, 206, 227))  # the same hues, lighter
+_ROTOR_COLORS = ((228, 26, 28), (255, 127, 0), (55, 126, 184), (152, 78, 163))
+_EVENT_TEXT = {
+    Status.REACHED_GOAL: "reached the goal",
+    Status.OUT_OF_BOUNDS: "left the map bounds",
+    Status.DIVERGED: "diverged",
+    Status.TIMEOUT: "timed out",
+}
+_EVENT_LEVEL = {Status.REACHED_GOAL: "INFO", Status.TIMEOUT: "WARN"}  # the rest: ERROR
+
+
+def xyzw_from_wxyz(q: np.ndarray) -> np.ndarray:
+    """Quaternions (..., 4) from MuJoCo's [w, x, y, z] to rerun's (and scipy's) [x, y, z, w]."""
+    q = np.asarray(q)
+    return q[..., [1, 2, 3, 0]]
+
+
+def event_text(flight: Flight) -> str:
+    """What ended the flight, in a few words: "collision with block_3", "reached the goal"."""
+    if flight.status is Status.COLLISION:
+        return f"collision with {flight.collided_with or 'an obstacle'}"
+    return _EVENT_TEXT.get(flight.status, str(flight.status))
+
+
+def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = None, *,
+                  vehicle_mesh: bool = True, application_id: str = "quadsim") -> Path:
+    """Write one flight to the rerun recording `path` (.rrd) and return its path.
+
+    world: the map flown. flight: the simulator's result (its log may end early: a crash still
+    gives a complete file). plan: anything with `path` (K, 3) m, `waypoints` (M, 3) m and
+    `trajectory` (`.duration` s, `.sample(t)`), any of them None, or None for no plan.
+    vehicle_mesh: draw the vehicle's geoms (else only its body axes).
+    application_id: the rerun application the recording belongs to (viewers group by it).
+
+    The file appears whole under `path` or not at all: it is written beside `path` under a
+    temporary name and renamed into place; on any error (KeyboardInterrupt too) the temporary
+    file is removed. Raises RecordingError when the folder does not exist or rerun is disabled.
+    """
+    import rerun as rr
+    from rerun.error_utils import catch_and_log_exceptions
+
+    path = Path(path)
+    folder = path.parent
+    if not folder.is_dir():
+        raise RecordingError(f"{path}: directory {folder} does not exist")
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory, not a file name")
+    rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4(), send_properties=False)
+    if not rec.is_enabled():
+        raise RecordingError(f"{path}: rerun logging is disabled (RERUN=off in the environment); "
+                             "unset RERUN to record flights")
+    tmp = _create_temporary(path)
+    try:
+        # strict: any misuse of the rerun API raises here instead of warning and writing less.
+        with catch_and_log_exceptions("record_flight", strict=True):
+            rec.save(tmp)
+            _log_recording(rec, world, flight, plan, vehicle_mesh)
+            # The blueprint goes last (as the default one): building it is Python work that
+            # overlaps with rerun encoding the columns in its own threads.
+            rec.send_blueprint(default_blueprint(world), make_active=True, make_default=True)
+            rec.disconnect()  # flushes, writes the footer and closes the file
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            rec.disconnect()  # close the file (if open) before removing it
+        finally:
+            tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _create_temporary(path: Path) -> Path:
+    """A new empty file beside `path`, named so that no reader mistakes it for the recording;
+    created with the usual permissions (0666 less the umask), unlike mkstemp's 0600."""
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.part")
+    try:
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+    except OSError as e:
+        raise RecordingError(f"{path}: cannot create a file in {path.parent} ({e.strerror})") from None
+    return tmp
+
+
+def _log_recording(rec, world: World, flight: Flight, plan: Any, vehicle_mesh: bool) -> None:
+    """Everything but the blueprint; the big columns first, so that rerun's encoder starts."""
+    log = flight.log
+    if len(log):
+        _log_states(rec, [_time_column(log.time)], log)
+    _log_event(rec, flight)
+    rec.send_recording_name(f"{world.name}: {event_text(flight)}")
+    _log_world(rec, world)
+    if plan is not None:
+        _log_plan(rec, plan)
+    _log_vehicle_model(rec, vehicle_mesh)
+
+
+def _time_column(seconds: np.ndarray):
+    """`sim_time` values, s, rounded to whole nanoseconds (rerun truncates float seconds)."""
+    import rerun as rr
+
+    return rr.TimeColumn(TIMELINE, duration=np.round(np.asarray(seconds, dtype=float) * 1e9)
+                         .astype("timedelta64[ns]"))
+
+
+def _log_world(rec, world: World) -> None:
+    import rerun as rr
+
+    from quadsim.scene import block_name
+
+    lo, hi = world.lower, world.upper
+    rec.log("world/bounds", rr.Boxes3D(mins=[lo], sizes=[hi - lo], colors=[(160, 160, 170)],
+                                       fill_mode=rr.components.FillMode.MajorWireframe,
+                                       radii=0.01), static=True)
+    if len(world.blocks):
+        mins, maxs = world.blocks[:, 0::2], world.blocks[:, 1::2]
+        colors = np.round(np.clip(world.colors, 0, 1) * 255).astype(np.uint8)
+        rec.log("world/obstacles", rr.Boxes3D(
+            mins=mins, sizes=maxs - mins, colors=colors, fill_mode=rr.components.FillMode.Solid,
+            labels=[block_name(i) for i in range(len(mins))], show_labels=False), static=True)
+    for key, point, color in (("start", world.start, (46, 204, 64)),
+                              ("goal", world.goal, (255, 65, 54))):
+        if point is not None:
+            rec.log(f"world/{key}", rr.Points3D([point], colors=[color], radii=0.06,
+                                                labels=[key], show_labels=True), static=True)
+
+
+def _log_plan(rec, plan: Any) -> None:
+    import rerun as rr
+
+    path = getattr(plan, "path", None)
+    if path is not None and len(path):
+        rec.log("plan/path", rr.LineStrips3D([np.asarray(path, dtype=float)],
+                                             colors=[(255, 220, 0)], radii=0.008), static=True)
+    waypoints = getattr(plan, "waypoints", None)
+    if waypoints is not None and len(waypoints):
+        rec.log("plan/waypoints", rr.Points3D(np.asarray(waypoints, dtype=float),
+                                              colors=[(255, 140, 0)], radii=0.035), static=True)
+    trajectory = getattr(plan, "trajectory", None)
+    if trajectory is not None:
+        duration = float(trajectory.duration)
+        n = int(min(max(math.ceil(duration * TRAJECTORY_SAMPLE_RATE), 1), MAX_TRAJECTORY_SAMPLES)) + 1
+        points = trajectory.sample(np.linspace(0.0, duration, n)).position
+        rec.log("plan/trajectory", rr.LineStrips3D([points], colors=[(0, 190, 255)], radii=0.006),
+                static=True)
+
+
+def _log_vehicle_model(rec, vehicle_mesh: bool) -> None:
+    import rerun as rr
+
+    rec.log("vehicle", rr.TransformAxes3D(AXIS_LENGTH), static=True)
+    if vehicle_mesh:
+        rec.log("vehicle/body", *_vehicle_shapes(), static=True)
+
+
+@functools.cache
+def _vehicle_shapes() -> tuple:
+    """The vehicle body's geoms from assets/crazyflie.xml as rerun archetypes, one per geom type
+    (compiled once a process). Body frame, metres."""
+    import mujoco
+    import rerun as rr
+
+    from quadsim.scene import VEHICLE_BODY, VEHICLE_XML
+
+    model = mujoco.MjModel.from_xml_path(str(VEHICLE_XML))
+    body = model.body(VEHICLE_BODY).id
+    kinds: dict[int, list[int]] = {}
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] == body:
+            kinds.setdefault(int(model.geom_type[g]), []).append(g)
+    solid = rr.components.FillMode.Solid
+    shapes = []
+    for kind, ids in kinds.items():
+        pos, size, quat_wxyz = model.geom_pos[ids], model.geom_size[ids], model.geom_quat[ids]
+        quat = xyzw_from_wxyz(quat_wxyz)
+        colors = np.round(model.geom_rgba[ids] * 255).astype(np.uint8)
+        if kind == mujoco.mjtGeom.mjGEOM_BOX:
+            shapes.append(rr.Boxes3D(centers=pos, half_sizes=size, quaternions=quat, colors=colors,
+                                     fill_mode=solid))
+        elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            shapes.append(rr.Cylinders3D(lengths=2 * size[:, 1], radii=size[:, 0], centers=pos,
+                                         quaternions=quat, colors=colors, fill_mode=solid))
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            # rerun's capsule runs from its translation along its +z; MuJoCo's is centred on pos.
+            axis = np.array([_rotation_matrix(q)[:, 2] for q in quat_wxyz])
+            shapes.append(rr.Capsules3D(lengths=2 * size[:, 1], radii=size[:, 0],
+                                        translations=pos - axis * size[:, 1:2], quaternions=quat,
+                                        colors=colors))
+        elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            shapes.append(rr.Ellipsoids3D(centers=pos, half_sizes=np.repeat(size[:, :1], 3, axis=1),
+                                          colors=colors, fill_mode=solid))
+    return tuple(shapes)
+
+
+def _rotation_matrix(q_wxyz: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    m = np.zeros(9)
+    mujoco.mju_quat2Mat(m, q_wxyz)
+    return m.reshape(3, 3)
+
+
+def _log_states(rec, times: list, log: FlightLog) -> None:
+    """The time-varying entities: one send_columns call each, one row per control step."""
+    import rerun as rr
+
+    p, v = log.position, log.velocity
+    pd, vd = log.desired_position, log.desired_velocity
+    n = len(log)
+    position, velocity = np.empty((n, 6)), np.empty((n, 6))
+    position[:, :3], position[:, 3:] = pd, p
+    velocity[:, :3], velocity[:, 3:] = vd, v
+    series = {"position": position, "velocity": velocity,
+              "position_error": np.subtract(p, pd), "velocity_error": np.subtract(v, vd),
+              "rotor_speeds": log.rotor_speeds, "thrust": log.thrust}
+    for name, values in series.items():
+        rec.send_columns(f"timeseries/{name}", indexes=times, columns=[_scalars_column(values)])
+    T = rr.Transform3D
+    rec.send_columns("vehicle", indexes=times, columns=[
+        _vector_column(T.descriptor_translation(), rr.components.Translation3DBatch, p),
+        _vector_column(T.descriptor_quaternion(), rr.components.RotationQuatBatch,
+                       xyzw_from_wxyz(log.attitude))])
+    rec.send_columns("flight/desired_position", indexes=times, columns=[
+        _vector_column(rr.Points3D.descriptor_positions(), rr.components.Position3DBatch, pd)])
+    rec.send_columns("flight/trail", indexes=times, columns=[_segments_column(p)])
+    for entity, style in _styles(log.rotor_speeds.shape[1]):
+        rec.log(entity, style, static=True)
+
+
+@functools.cache
+def _styles(rotors: int) -> tuple:
+    """Static looks of the time-varying entities (names and colours of the series)."""
+    import rerun as rr
+
+    def axes(ref: bool):
+        names, colors, widths = ["x", "y", "z"], list(_AXIS_COLORS), [1.5] * 3
+        if ref:  # the reference first, wide and pale, so that the flown line draws on top of it
+            names = ["x ref", "y ref", "z ref"] + names
+            colors = list(_REF_COLORS) + colors
+            widths = [4.0] * 3 + widths
+        return rr.SeriesLines(names=names, colors=colors, widths=widths)
+
+    return (
+        ("timeseries/position", axes(ref=True)),
+        ("timeseries/velocity", axes(ref=True)),
+        ("timeseries/position_error", axes(ref=False)),
+        ("timeseries/velocity_error", axes(ref=False)),
+        ("timeseries/rotor_speeds", rr.SeriesLines(names=[f"rotor {i + 1}" for i in range(rotors)],
+                                                   colors=[_ROTOR_COLORS[i % 4] for i in range(rotors)])),
+        ("timeseries/thrust", rr.SeriesLines(names=["u1"], colors=[(90, 90, 90)])),
+        ("flight/desired_position", rr.Points3D.from_fields(colors=[(0, 190, 255)], radii=0.025)),
+        ("flight/trail", rr.LineStrips3D.from_fields(colors=[(230, 60, 200)], radii=0.005)),
+        ("events", rr.Points3D.from_fields(show_labels=True)),
+    )
+
+
+# The columns below are handed to arrow as flat buffers: the archetypes' `columns()` copy the data
+# once more and build offsets with numpy (a Python loop for line strips); this way the Python side
+# of a 30 s flight takes about a third less (benchmarks/bench_recording.py --phases).
+
+def _scalars_column(values: np.ndarray):
+    """(N, k) or (N,) values as a Scalars column: N rows of k scalars."""
+    import pyarrow as pa
+    import rerun as rr
+
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    n = len(values)
+    k = values.size // n if n else 1
+    batch = rr.components.ScalarBatch(pa.array(values.reshape(-1)))
+    return rr.ComponentColumn(rr.Scalars.descriptor_scalars(), batch, offsets=_offsets(n, k))
+
+
+@functools.lru_cache(maxsize=32)
+def _offsets(n: int, k: int) -> np.ndarray:
+    """[0, k, 2k, ... nk] as int32: the offsets of n rows of k items (shared, never written)."""
+    offsets = np.arange(0, n * k + 1, k, dtype=np.int32)
+    offsets.flags.writeable = False
+    return offsets
+
+
+@functools.cache
+def _arrow_type(batch_type: type, shape: tuple[int, ...]):
+    """The arrow type rerun stores `batch_type` as, asked of rerun once (never retyped here)."""
+    return batch_type(np.zeros(shape, np.float32)).as_arrow_array().type
+
+
+def _vector_column(descriptor, batch_type: type, values: np.ndarray):
+    """(N, k) float vectors (positions, quaternions) as a column of one vector a row."""
+    import pyarrow as pa
+    import rerun as rr
+
+    values = np.ascontiguousarray(values, dtype=np.float32)
+    n, k = values.shape
+    arrow_type = _arrow_type(batch_type, (1, k))
+    array = pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), type=arrow_type)
+    return rr.ComponentColumn(descriptor, batch_type(array), offsets=_offsets(n, 1))
+
+
+def _segments_column(p: np.ndarray):
+    """(N, 3) positions as a LineStrips3D column: row k holds the segment [p_{k-1}, p_k] (row 0
+    a point), so that the rows up to the time cursor draw the path flown so far."""
+    import pyarrow as pa
+    import rerun as rr
+
+    n = len(p)
+    ends = np.empty((n, 2, 3), dtype=np.float32)
+    ends[:, 1] = p
+    ends[1:, 0] = p[:-1]
+    ends[0, 0] = p[0]
+    batch_type = rr.components.LineStrip3DBatch
+    strip_type = _arrow_type(batch_type, (1, 2, 3))
+    points = pa.FixedSizeListArray.from_arrays(pa.array(ends.reshape(-1)), type=strip_type.value_type)
+    strips = pa.ListArray.from_arrays(pa.array(_offsets(n, 2)), points, type=strip_type)
+    return rr.ComponentColumn(rr.LineStrips3D.descriptor_strips(), batch_type(strips),
+                              offsets=_offsets(n, 1))
+
+
+def _log_event(rec, flight: Flight) -> None:
+    """What ended the flight, at its end time: a TextLog and a labelled marker in the scene."""
+    import rerun as rr
+
+    at = [_time_column(np.array([float(flight.end_time)]))]
+    what = event_text(flight)
+    message = flight.message
+    text = message if message.startswith(what) else f"{what}: {message}" if message else what
+    level = _EVENT_LEVEL.get(flight.status, "ERROR")
+    color = (46, 204, 64) if flight.ok else (255, 65, 54)
+    end = np.asarray(flight.end_position, dtype=float).reshape(1, 3)
+    columns = [*rr.TextLog.columns(text=[text], level=[level]),
+               *rr.Points3D.columns(positions=end, labels=[what], colors=[color], radii=[0.05])]
+    rec.send_columns("events", indexes=at, columns=columns)
+
+
+def default_blueprint(world: World) -> "rrb.Blueprint":
+    """The viewer layout: the 3D scene (eye above a corner of the map) beside the time series."""
+    return _blueprint(tuple(float(x) for x in world.bounds))
+
+
+@functools.lru_cache(maxsize=16)
+def _blueprint(bounds: tuple[float, ...]) -> "rrb.Blueprint":
+    import rerun.blueprint as rrb
+
+    lo, hi = np.array(bounds[0::2]), np.array(bounds[1::2])
+    center, span = (lo + hi) / 2, hi - lo
+    # Looking down at the map from behind its -x, -y corner, high enough to see over the walls.
+    eye = center + np.array([-0.35, -0.8, 0.0]) * span + [0.0, 0.0, 1.3 * max(span[:2].max(), span[2])]
+    so_far = rrb.VisibleTimeRanges(rrb.VisibleTimeRange(
+        TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative()))
+    scene = rrb.Spatial3DView(
+        name="scene", origin="/",
+        contents=["/world/**", "/plan/**", "/vehicle/**", "/flight/**", "/events"],
+        overrides={"flight/trail": so_far},
+        eye_controls=rrb.EyeControls3D(position=eye, look_target=center, eye_up=(0, 0, 1)))
+
+    def plot(entity: str, name: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(name=name, origin=f"/timeseries/{entity}")
+
+    left = rrb.Vertical(scene, rrb.TextLogView(name="events", origin="/events"), row_shares=[7, 1])
+    right = rrb.Vertical(
+        plot("position", "position (m)"),
+        plot("velocity", "velocity (m/s)"),
+        rrb.Horizontal(plot("position_error", "position error (m)"),
+                       plot("velocity_error", "velocity error (m/s)")),
+        rrb.Horizontal(plot("rotor_speeds", "rotor speeds (rad/s)"), plot("thrust", "thrust u1 (N)")),
+        row_shares=[3, 3, 2, 2],
+    )
+    # The time cursor starts at the end ("following" the latest data): the whole flight shows at
+    # once, and the play button replays it.
+    return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[3, 2]),
+                         rrb.TimePanel(timeline=TIMELINE, state="collapsed", play_state="following"),
+                         collapse_panels=True)
+
+
+# --- Replay: open a recording in the rerun viewer, or render it headless to a PNG ---------------
+
+RRD_MAGIC_PREFIX = b"RRF"  # every .rrd starts with "RRF" and a format digit ("RRF2" since 0.23)
+SCREENSHOT_SIZE = (1600, 900)  # px, the headless viewer's window
+VIEWER_TIMEOUT = 120.0  # s, for the headless viewer to start, load and paint
+VULKAN_HINT = ("headless rendering needs a Vulkan driver; on Debian/Ubuntu: "
+               "apt-get install mesa-vulkan-drivers (software rendering, no GPU needed)")
+
+
+def check_recording(path: str | Path) -> Path:
+    """`path` if it is a readable rerun recording (.rrd), else RecordingError saying why."""
+    import warnings
+
+    path = Path(path)
+    if not path.exists():
+        raise RecordingError(f"{path}: no such file")
+    if not path.is_file():
+        raise RecordingError(f"{path}: not a file")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(RRD_MAGIC_PREFIX) + 1)
+    except OSError as e:
+        raise RecordingError(f"{path}: cannot read the file ({e.strerror})") from None
+    if not head.startswith(RRD_MAGIC_PREFIX):
+        raise RecordingError(f"{path}: not a rerun recording (an .rrd file starts with "
+                             f"{RRD_MAGIC_PREFIX.decode()!r}, this one with {head!r})")
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "no footer": a streamed or old file, still viewable
+        try:
+            stores = RrdReader(path).recordings()
+        except (RuntimeError, ValueError, OSError) as e:
+            reason = str(e).replace(f"Failed to read RRD file at {path}: ", "")
+            raise RecordingError(f"{path}: not a readable rerun recording ({reason})") from None
+    if not stores:
+        raise RecordingError(f"{path}: the file holds no recording (a blueprint only?)")
+    return path
+
+
+def rerun_executable() -> str:
+    """The rerun viewer binary shipped with rerun-sdk (the one `rerun` on the PATH would run)."""
+    import sys
+
+    import rerun_cli
+
+    base = Path(rerun_cli.__file__).parent
+    if sys.platform == "darwin":
+        candidates = [base / "Rerun.app" / "Contents" / "MacOS" / "Rerun", base / "rerun"]
+    elif sys.platform.startswith("win"):
+        candidates = [base / "rerun.exe"]
+    else:
+        candidates = [base / "rerun"]
+    for candidate in candidates:
+        if candidate.is_file():
+            return str(candidate)
+    raise RecordingError(f"the rerun viewer is missing from rerun-sdk (looked for "
+                         f"{', '.join(map(str, candidates))}); reinstall rerun-sdk")
+
+
+def view(path: str | Path) -> None:
+    """Open the recording `path` in the rerun viewer and wait until the viewer is closed (an
+    already running viewer gets the file instead, and this returns at once)."""
+    import subprocess
+    import sys
+
+    path = check_recording(path)
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        raise RecordingError(f"{path}: no display to open the viewer on (DISPLAY and "
+                             "WAYLAND_DISPLAY are unset); render it with --screenshot out.png")
+    code = subprocess.run([rerun_executable(), str(path)]).returncode
+    if code != 0:
+        raise RecordingError(f"{path}: the rerun viewer exited with code {code}")
+
+
+def screenshot(path: str | Path, out: str | Path, *, at: float | None = None,
+               size: tuple[int, int] = SCREENSHOT_SIZE, timeout: float = VIEWER_TIMEOUT) -> Path:
+    """Render the recording `path` with its blueprint in a headless rerun viewer to the PNG `out`.
+
+    at: the time cursor on `sim_time`, s (None: the end of the flight). size: (width, height) px.
+    The viewer runs on a free port of 127.0.0.1 and is stopped afterwards; the PNG appears whole
+    under `out` or not at all. Raises RecordingError (e.g. when there is no Vulkan driver)."""
+    import tempfile
+
+    path = check_recording(path).resolve()
+    out = Path(out)
+    if not out.parent.is_dir():
+        raise RecordingError(f"{out}: directory {out.parent} does not exist")
+    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:12]}.png")
+    with tempfile.TemporaryFile() as log:
+        viewer = _HeadlessViewer(path, size, log)
+        try:
+            viewer.render(tmp, at, timeout)
+            os.replace(tmp, out)
+        except RecordingError:
+            raise
+        except Exception as e:  # the experimental ViewerClient raises RuntimeError and others
+            raise viewer.failure(f"headless screenshot failed ({type(e).__name__}: {e})") from None
+        finally:
+            viewer.stop()
+            tmp.unlink(missing_ok=True)
+    return out
+
+
+class _HeadlessViewer:
+    """A rerun viewer without a window on a free port of 127.0.0.1, driven by rerun's (experimental)
+    ViewerClient; its output goes to `log` so that a failure can say why."""
+
+    def __init__(self, path: Path, size: tuple[int, int], log):
+        import socket
+        import subprocess
+
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = s.getsockname()[1]
+        env = dict(os.environ)
+        env.setdefault("WGPU_BACKEND", "vulkan")
+        env.setdefault("RUST_LOG", "error")  # the viewer shows log lines as pop-ups in the picture
+        env["RERUN_APP_ONLY"] = "true"  # what rerun's own spawn sets: no first-run analytics prompt
+        self.path, self.log = path, log
+        # The file goes on the command line, not through the client: then the viewer does not
+        # announce its port in a pop-up that would show in the picture.
+        self.proc = subprocess.Popen(
+            [rerun_executable(), "--headless", "--bind", "127.0.0.1", "--port", str(self.port),
+             "--hide-welcome-screen", "--window-size", f"{size[0]}x{size[1]}", str(path)],
+            env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
+
+    def render(self, png: Path, at: float | None, timeout: float) -> None:
+        import time
+
+        from rerun.experimental import ViewerClient
+
+        deadline = time.monotonic() + timeout
+        client, state = None, None
+        while state is None:  # until the viewer answers
+            self._check(deadline, "start")
+            try:
+                client = ViewerClient.connect(f"rerun+http://127.0.0.1:{self.port}/proxy")
+                state = client.get_state()
+            except Exception:  # not listening yet
+                time.sleep(0.05)
+        while True:  # until the file has loaded
+            rec = [r for r in state.recordings if r.store_id == state.active_recording]
+            ends = [t.end for r in rec for t in r.timelines if t.name == TIMELINE]
+            if rec and not state.loading and None not in ends:
+                break
+            self._check(deadline, "load the recording")
+            time.sleep(0.05)
+            state = client.get_state()
+        if ends:
+            end = ends[0] / 1e9
+            client.set_time(TIMELINE, duration=end if at is None else min(max(at, 0.0), end),
+                            play_state="paused")
+        # The viewer fetches chunks on demand and eases plot axes into place: take pictures
+        # until two in a row are the same.
+        previous = None
+        while True:
+            picture = client.take_screenshot()
+            if picture and picture == previous:
+                break
+            self._check(deadline, "settle on a picture")
+            previous = picture
+            time.sleep(0.2)
+        png.write_bytes(picture)
+
+    def _check(self, deadline: float, what: str) -> None:
+        import time
+
+        if self.proc.poll() is not None:
+            raise self.failure(f"the headless rerun viewer exited with code {self.proc.returncode}")
+        if time.monotonic() > deadline:
+            raise self.failure(f"the headless rerun viewer did not {what} in time")
+
+    def failure(self, what: str) -> RecordingError:
+        """RecordingError naming `what` went wrong, with the viewer's last words and a hint."""
+        self.log.flush()
+        self.log.seek(0)
+        lines = [ln.strip() for ln in self.log.read().decode(errors="replace").splitlines()
+                 if ln.strip() and "XDG_RUNTIME_DIR" not in ln]
+        # The reason is the panic message or an error line, not the last one (a bug-report link).
+        reasons = ([ln.split("panicked at ", 1)[1].strip("'") for ln in lines if "panicked at " in ln]
+                   or [ln for ln in lines if "error" in ln.lower()] or lines[-1:])
+        detail = f": {reasons[0]}" if reasons else ""
+        graphics = any(w in ln.lower() for ln in lines for w in ("adapter", "vulkan", "wgpu"))
+        return RecordingError(f"{self.path}: {what}{detail}" + (f"; {VULKAN_HINT}" if graphics else ""))
+
+    def stop(self) -> None:
+        import subprocess
+
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
