@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from quadsim.atomic import replaced_atomically
 from quadsim.errors import RecordingError
 from quadsim.flightlog import Flight, FlightLog, Status
 from quadsim.world import World
@@ -106,44 +107,22 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
     from rerun.error_utils import catch_and_log_exceptions
 
     path = Path(path)
-    folder = path.parent
-    if not folder.is_dir():
-        raise RecordingError(f"{path}: directory {folder} does not exist")
-    if path.is_dir():
-        raise RecordingError(f"{path}: is a directory, not a file name")
     rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4(), send_properties=False)
     if not rec.is_enabled():
         raise RecordingError(f"{path}: rerun logging is disabled (RERUN=off in the environment); "
                              "unset RERUN to record flights")
-    tmp = _create_temporary(path)
-    try:
-        # strict: any misuse of the rerun API raises here instead of warning and writing less.
-        with catch_and_log_exceptions("record_flight", strict=True):
-            rec.save(tmp)
-            _log_recording(rec, world, flight, plan, vehicle_mesh)
-            # The blueprint goes last (as the default one): building it is Python work that
-            # overlaps with rerun encoding the columns in its own threads.
-            rec.send_blueprint(default_blueprint(world), make_active=True, make_default=True)
-            rec.disconnect()  # flushes, writes the footer and closes the file
-        os.replace(tmp, path)
-    except BaseException:
+    with replaced_atomically(path, RecordingError) as tmp:
         try:
-            rec.disconnect()  # close the file (if open) before removing it
+            # strict: any misuse of the rerun API raises here instead of warning and writing less.
+            with catch_and_log_exceptions("record_flight", strict=True):
+                rec.save(tmp)
+                _log_recording(rec, world, flight, plan, vehicle_mesh)
+                # The blueprint goes last (as the default one): building it is Python work that
+                # overlaps with rerun encoding the columns in its own threads.
+                rec.send_blueprint(default_blueprint(world), make_active=True, make_default=True)
         finally:
-            tmp.unlink(missing_ok=True)
-        raise
+            rec.disconnect()  # flushes, writes the footer and closes the file
     return path
-
-
-def _create_temporary(path: Path) -> Path:
-    """A new empty file beside `path`, named so that no reader mistakes it for the recording;
-    created with the usual permissions (0666 less the umask), unlike mkstemp's 0600."""
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.part")
-    try:
-        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-    except OSError as e:
-        raise RecordingError(f"{path}: cannot create a file in {path.parent} ({e.strerror})") from None
-    return tmp
 
 
 def _log_recording(rec, world: World, flight: Flight, plan: Any, vehicle_mesh: bool) -> None:

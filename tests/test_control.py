@@ -196,7 +196,7 @@ def test_mixer_saturation_keeps_thrust_then_roll_pitch_before_yaw(vehicle, u1, m
     u1_feasible = min(max(u1, 4 * lo), 4 * hi)
     assert got[0] == pytest.approx(u1_feasible, abs=1e-12)  # collective thrust always kept
     rp, rp_got = np.array([mx, my]), got[1:3]
-    if np.linalg.norm(rp) > 0:
+    if np.linalg.norm(rp) > 1e-9:  # below that, rounding in A @ f swamps the moment itself
         # Roll/pitch keeps its direction, only its size may shrink.
         assert np.linalg.norm(rp_got) <= np.linalg.norm(rp) + 1e-12
         assert abs(rp[0] * rp_got[1] - rp[1] * rp_got[0]) < 1e-12

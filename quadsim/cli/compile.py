@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from quadsim.cli.output import write_atomically
+from quadsim.atomic import write_atomically
 from quadsim.scene import scene_xml
 from quadsim.world import load_world
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import warnings
 
-from quadsim.cli.output import write_atomically
+from quadsim.atomic import write_atomically
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
 from quadsim.planning.pipeline import PLANNERS, STAGES, plan
 from quadsim.world import load_world
