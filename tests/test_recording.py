@@ -21,7 +21,8 @@ from scipy.spatial.transform import Rotation
 from quadsim import recording
 from quadsim.errors import RecordingError
 from quadsim.flightlog import Flight, FlightLog, Status
-from quadsim.recording import TIMELINE, record_flight, rerun_executable, xyzw_from_wxyz
+from quadsim.recording import TIMELINE, record_flight, xyzw_from_wxyz
+from quadsim.replay import rerun_executable
 from quadsim.sim import Simulator
 from quadsim.trajectory import Circle
 from quadsim.world import world_from_dict

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from quadsim.errors import RecordingError
-from quadsim.recording import SCREENSHOT_SIZE, VULKAN_HINT
+from quadsim.replay import SCREENSHOT_SIZE, VULKAN_HINT
 
 
 def add_parser(sub) -> None:
@@ -39,15 +39,15 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def run(args) -> int:
-    from quadsim import recording
+    from quadsim import replay
 
     if args.screenshot is None:
         if args.at is not None:
             raise RecordingError("--at needs --screenshot (in the viewer, move the time cursor)")
-        recording.view(args.file)
+        replay.view(args.file)
         return 0
     if not args.screenshot.lower().endswith(".png"):
         raise RecordingError(f"--screenshot {args.screenshot}: the picture must end in .png")
-    out = recording.screenshot(args.file, args.screenshot, at=args.at, size=args.size)
+    out = replay.screenshot(args.file, args.screenshot, at=args.at, size=args.size)
     print(f"screenshot  {out}")
     return 0
