@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from quadsim.flightlog import Flight
 from quadsim.metrics import FlightMetrics, flight_metrics
 from quadsim.planning.pipeline import Plan, plan
-from quadsim.sim import FlightInterrupted, SimConfig, Simulator
+from quadsim.sim import FlightError, FlightInterrupted, SimConfig, Simulator
 from quadsim.world import World
 
 
@@ -57,7 +57,7 @@ def fly(world: World, speed: float = 1.5, planner: str = "default", start=None, 
     simulator = Simulator(flown_world, config)
     try:
         flight = simulator.run(the_plan.trajectory)
-    except FlightInterrupted as e:  # hand the caller what it needs to save the partial flight
+    except (FlightInterrupted, FlightError) as e:  # hand the caller what it needs to save the partial flight
         e.world, e.plan = flown_world, the_plan
         raise
     t2 = time.perf_counter()

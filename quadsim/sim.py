@@ -85,15 +85,23 @@ def compiled_control_step():
     return compile_kernel(control_step)
 
 
-class FlightInterrupted(KeyboardInterrupt):
-    """Ctrl-C during a flight; `flight` holds the log up to that moment. A caller that knows
-    more (the mission) attaches the flown `world` and its `plan` before passing it on."""
+class _FlightStopped:
+    """A flight that stopped early; `flight` holds the log up to that moment, so it can still
+    be recorded. A caller that knows more (the mission) attaches the flown `world` and `plan`."""
 
     def __init__(self, flight: Flight):
         super().__init__(flight.message)
         self.flight = flight
         self.world = None
         self.plan = None
+
+
+class FlightInterrupted(_FlightStopped, KeyboardInterrupt):
+    """Ctrl-C during a flight."""
+
+
+class FlightError(_FlightStopped, RuntimeError):
+    """An exception inside the loop (a bug, not a failed flight); raised from the original."""
 
 
 class Simulator:
@@ -157,7 +165,7 @@ class Simulator:
 
         qpos_log, qvel_log, cmd_log, act_log = [], [], [], []
         status, message, collided = Status.TIMEOUT, "", None
-        interrupted = False
+        stopped, k = None, 0
         try:
             for k in range(len(rows)):
                 qpos = qpos_arr.tolist()
@@ -196,17 +204,20 @@ class Simulator:
                 step(model, data, nstep)
             else:
                 message = f"timed out at t={len(rows) * cfg.control_dt:.3f} s, {cfg.settle_time:g} s after the reference ended"
-        except KeyboardInterrupt:  # Ctrl-C: keep what was flown, let the caller save it
-            interrupted = True
-            message = f"interrupted by the user at t={len(cmd_log) * cfg.control_dt:.3f} s"
-        if status is Status.TIMEOUT and not stop_at_goal and not interrupted:
+        except BaseException as e:  # Ctrl-C or a bug: keep what was flown, let the caller save it
+            stopped = e
+            what = "interrupted by the user" if isinstance(e, KeyboardInterrupt) else f"{type(e).__name__}: {e}"
+            message = f"{what} at t={k * cfg.control_dt:.3f} s"
+        if status is Status.TIMEOUT and not stop_at_goal and stopped is None:
             status, message = Status.REACHED_GOAL, "ran to the end of the reference"
         log = self._build_log(times, table, qpos_log, qvel_log, cmd_log, act_log)
         end = log.position[-1] if len(log) else np.asarray(p0)
         end_time = float(log.time[-1]) if len(log) else 0.0
         flight = Flight(status, message, end_time, end, collided, log)
-        if interrupted:
-            raise FlightInterrupted(flight)
+        if isinstance(stopped, KeyboardInterrupt):
+            raise FlightInterrupted(flight) from stopped
+        if stopped is not None:
+            raise FlightError(flight) from stopped
         return flight
 
     def _collision_geom(self, data: mujoco.MjData) -> str:

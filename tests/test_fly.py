@@ -99,3 +99,44 @@ def test_start_goal_overrides_for_a_rotorpy_world(tmp_path, run_cli):
     assert json.loads(out)["status"] == "reached_goal"
     code, _, err = run_cli("fly", path, "--start", "1.6", "0.5", "1", "--goal", "3.5", "0.5", "1")
     assert code == 2 and "start" in err and "inside block 0" in err
+
+
+def _step_then_raise(monkeypatch, exc, after=500):
+    """mj_step raises `exc` after `after` calls, as Ctrl-C or a bug would mid-flight."""
+    import quadsim.sim as sim
+
+    real, calls = sim.mujoco.mj_step, [0]
+
+    def step(model, data, nstep=1):
+        calls[0] += 1
+        if calls[0] > after:
+            raise exc
+        real(model, data, nstep)
+
+    monkeypatch.setattr(sim.mujoco, "mj_step", step)
+
+
+@pytest.mark.parametrize("exc, code", [(KeyboardInterrupt(), 130), (RuntimeError("boom"), None)])
+def test_interrupted_or_raising_flight_still_records_a_complete_file(tiny_map, tmp_path, run_cli,
+                                                                     monkeypatch, exc, code):
+    import subprocess
+
+    from rerun.chunk import RrdReader
+
+    from quadsim.replay import rerun_executable
+
+    (tmp_path / "out").mkdir()
+    out = tmp_path / "out" / "partial.rrd"
+    _step_then_raise(monkeypatch, exc)
+    if code is None:
+        with pytest.raises(RuntimeError, match="boom"):
+            run_cli("fly", tiny_map, "--record", out)
+    else:
+        got, _, err = run_cli("fly", tiny_map, "--record", out)
+        assert got == code and "interrupted by the user at t=1.000 s" in err and "recorded" in err
+    assert [p.name for p in out.parent.iterdir()] == ["partial.rrd"]  # no temporary left
+    verify = subprocess.run([rerun_executable(), "rrd", "verify", str(out)], capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stderr
+    rows = sum(chunk.num_rows for chunk in RrdReader(str(out)).stream().to_chunks()
+               if chunk.entity_path == "/vehicle" and not chunk.is_static)
+    assert rows == 501  # the states at t = 0 .. 1.000 s, each with the command computed from it

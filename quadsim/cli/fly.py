@@ -8,7 +8,7 @@ from quadsim.cli.common import add_controller_args, positive_float, print_json, 
 from quadsim.errors import QuadsimError
 from quadsim.mission import FlightResult, fly
 from quadsim.planning.pipeline import PLANNERS
-from quadsim.sim import FlightInterrupted
+from quadsim.sim import FlightError, FlightInterrupted
 from quadsim.world import load_world
 
 EXIT_INTERRUPTED = 130
@@ -67,12 +67,14 @@ def run(args) -> int:
     try:
         result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal,
                      config=sim_config_from_args(args))
-    except FlightInterrupted as e:
+    except (FlightInterrupted, FlightError) as e:
         if args.record:
             _record(args.record, e.world, e.flight, e.plan)
-            print(f"interrupted: recorded the flight so far to {args.record}", file=sys.stderr)
-        else:
-            print("interrupted", file=sys.stderr)
+            print(f"{e.flight.message}: recorded the flight so far to {args.record}", file=sys.stderr)
+        if isinstance(e, FlightError):
+            raise  # a bug in quadsim, not a user mistake: the traceback helps
+        if not args.record:
+            print(e.flight.message, file=sys.stderr)
         return EXIT_INTERRUPTED
     if args.record:
         _record(args.record, result.world, result.flight, result.plan)
