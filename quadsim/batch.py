@@ -8,10 +8,12 @@ to Python. Each flight ends on its own, exactly as `Simulator.run` would end it,
 logs are those of `Simulator.run`, bit for bit (tests/test_batch.py):
 
 - the reference table is `Simulator.reference_table` of each flight;
-- the controller and mixer below are `SE3Controller.compute` and `Mixer.thrusts` rewritten
-  over arrays with the same IEEE operations in the same order (no reductions, no fused
-  multiply-add, cos/sin of the yaw reference from `math`), so each flight's numbers are the
-  scalar ones; the mixer's saturated case, rare, calls the scalar `Mixer.thrusts` per flight;
+- engine "numpy": the controller and mixer below are the scalar control law
+  (quadsim.control.se3.se3_wrench, quadsim.control.mixer.mix) rewritten over arrays with the
+  same IEEE operations in the same order (no reductions, no fused multiply-add, cos/sin of
+  the yaw reference from `math`), so each flight's numbers are the scalar ones; the mixer's
+  saturated case, rare, calls the scalar `Mixer.thrusts` per flight. Engine "numba" (the
+  `fast` extra) loops Simulator's own compiled control step over the flights instead;
 - the rollout restores each flight's full physics state (time, qpos, qvel, act) before its
   step, so stepping a saved state is stepping the MjData it came from;
 - contacts: the batch model is the Simulator's scene plus one contact sensor that counts
@@ -27,6 +29,7 @@ without ending the flight.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -35,13 +38,15 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from quadsim.control.se3 import INTEGRAL_LIMIT, THRUST_HEADROOM
+from quadsim.control.se3 import INTEGRAL_LIMIT, THRUST_HEADROOM, controller_constants
 from quadsim.flightlog import Flight, FlightLog, Status
+from quadsim.jit import numba_available
 from quadsim.scene import build_spec
 from quadsim.sim import SimConfig, Simulator
 from quadsim.trajectory import Trajectory
 from quadsim.world import World
 
+ENGINES = ("auto", "numpy", "numba")
 CHUNK = 256  # control steps of reference rows gathered, and of log rows buffered, at once
 CONTACT_SENSOR = "quadsim_batch_contacts"
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
@@ -150,7 +155,7 @@ def _constants(f: _Flight) -> list[float]:
 
 def fly_batch(flights: Sequence[Simulator | World], trajectories: Sequence[Trajectory],
               config: SimConfig | None = None, stop_at_goal: bool | Sequence[bool] = True,
-              threads: int = 0) -> list[Flight]:
+              threads: int = 0, engine: str = "auto") -> list[Flight]:
     """Fly `trajectories[i]` with `flights[i]` for every i, all stepped together; return the
     Flights in order, each equal to `Simulator(...).run(trajectories[i], stop_at_goal)`.
 
@@ -160,6 +165,10 @@ def fly_batch(flights: Sequence[Simulator | World], trajectories: Sequence[Traje
     stop_at_goal: one bool for all flights or one per flight (see Simulator.run).
     threads: 0 steps every flight on the calling thread (one core); n > 1 lets MuJoCo's
         rollout spread each step's physics over n threads (the numpy part stays on one).
+    engine: "numpy" runs the controller and mixer as numpy over the flight axis; "numba"
+        runs Simulator's compiled control step over the flights in one call (the `fast`
+        extra; its fixed cost a step is ~1/3 of numpy's, which matters when few flights are
+        left); "auto" picks numba when it is installed. Both give the same flights.
     A KeyboardInterrupt raises BatchInterrupted carrying the flights so far.
     """
     flights, trajectories = list(flights), list(trajectories)
@@ -174,6 +183,12 @@ def fly_batch(flights: Sequence[Simulator | World], trajectories: Sequence[Traje
             raise ValueError(f"stop_at_goal: expected one bool or {len(flights)}, got {len(stops)}")
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 0:
         raise ValueError(f"threads must be a non-negative integer, got {threads!r}")
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "auto":
+        engine = "numba" if numba_available() else "numpy"
+    elif engine == "numba" and not numba_available():
+        raise ImportError("engine 'numba' needs numba: pip install 'quadsim[fast]'")
     if config is not None and not isinstance(config, SimConfig):
         raise TypeError(f"config must be a SimConfig, got {type(config).__name__}")
     scenes: dict[int, _Scene] = {}
@@ -191,7 +206,7 @@ def fly_batch(flights: Sequence[Simulator | World], trajectories: Sequence[Traje
         prepared.append(_prepare(scenes[key], trajectory, stop))
     if not prepared:
         return []
-    return _Batch(prepared, threads).run()
+    return _Batch(prepared, threads, engine == "numba").run()
 
 
 class _Rows:
@@ -223,8 +238,9 @@ class _Batch:
     constants are the rows of `self.k` (see _K_NAMES), named by `self.c`; state is
     `self.state` (active, nstate), MuJoCo's mjSTATE_FULLPHYSICS [time, qpos, qvel, act]."""
 
-    def __init__(self, flights: list[_Flight], threads: int):
+    def __init__(self, flights: list[_Flight], threads: int, compiled: bool = False):
         self.flights = flights
+        self.compiled = compiled
         self.results: list[Flight | None] = [None] * len(flights)
         self.scenes = list({id(f.scene): f.scene for f in flights}.values())
         scene_index = np.array([self.scenes.index(f.scene) for f in flights])
@@ -242,6 +258,14 @@ class _Batch:
         self.datas = {id(s): [mujoco.MjData(s.model) for _ in range(max(threads, 1))] for s in self.scenes}
         self.ref = np.zeros((CHUNK, 16, len(flights)))
         self.buf = np.empty((CHUNK, _NCOL, len(flights)))
+        if compiled:  # the compiled control step's inputs, one row a flight
+            self.kernel = _compiled_batch_step()
+            sims = [flights[i].scene.simulator for i in self.ids.tolist()]
+            self.cc = np.array([controller_constants(s.vehicle, s.config.gains, s.config.control_dt) for s in sims])
+            self.mc = np.array([s.mixer.constants for s in sims])
+            self.integral_rows = np.zeros((len(flights), 3))
+            self.ref_rows = np.zeros((len(flights), CHUNK, 14))
+            self.out = np.empty((8, len(flights)))
         self.k0 = 0
         self._regroup()
 
@@ -259,8 +283,14 @@ class _Batch:
                         break
                     x = np.ascontiguousarray(self.state.T)
                 j = k - self.k0
-                u = self._control(x, self.ref[j])
-                rotor = self._mix(u)
+                if self.compiled:
+                    out = self.out
+                    self.kernel(self.cc, self.integral_rows, self.mc, self.state, self.ref_rows, j,
+                                np.empty((len(self.ids), 4)), out)
+                    u, rotor = out[0:4], out[4:8]
+                else:
+                    u = self._control(x, self.ref[j])
+                    rotor = self._mix(u)
                 buf = self.buf[j]
                 buf[_QPOS:_CMD] = x[1:18]
                 buf[_CMD:_ROTOR] = u
@@ -280,6 +310,9 @@ class _Batch:
             rows = self.flights[i].table[k0:k0 + CHUNK]
             n = len(rows)
             if not n:
+                continue
+            if self.compiled:
+                self.ref_rows[col, :n] = rows
                 continue
             ref[:n, :14, col] = rows
             psi = rows[:, 12]
@@ -384,6 +417,10 @@ class _Batch:
         self.integral = np.ascontiguousarray(self.integral[:, cols])
         self.ref = np.ascontiguousarray(self.ref[:, :, cols])
         self.buf = np.ascontiguousarray(self.buf[:, :, cols])
+        if self.compiled:
+            self.cc, self.mc = self.cc[cols], self.mc[cols]
+            self.integral_rows, self.ref_rows = self.integral_rows[cols], self.ref_rows[cols]
+            self.out = np.empty((8, len(cols)))
         self._regroup()
 
     # -- the controller: se3 law over the flight axis, the scalar operations in their order --
@@ -530,6 +567,28 @@ class _Batch:
                 pre[a:b] = out[:, -2]
         self.pre_state = state0 if pre is None else pre
         self.state = state
+
+
+@functools.cache
+def _compiled_batch_step():
+    """Simulator's compiled control step (quadsim.sim.compiled_control_step: the same
+    controller and mixer code as the python engine) looped over the flights in one call:
+    kernel(c (A, nc), integral (A, 3), mc (A, nm), state (A, nstate), ref (A, CHUNK, 14), j,
+    ctrl (A, 4), out (8, A)) writes [u1, Mx, My, Mz, f1..f4] of flight i into out[:, i]."""
+    import numba
+
+    from quadsim.sim import compiled_control_step
+
+    step = compiled_control_step()
+
+    @numba.njit(nogil=True)
+    def kernel(c, integral, mc, state, ref, j, ctrl, out):
+        for i in range(state.shape[0]):
+            r = step(c[i], integral[i], mc[i], state[i, 1:8], state[i, 8:14], ref[i], j, ctrl[i])
+            for q in range(8):
+                out[q, i] = r[q]
+
+    return kernel
 
 
 def _flight(f: _Flight, n: int, status: Status, message: str, collided: str | None) -> Flight:

@@ -13,9 +13,13 @@ from hypothesis import strategies as st
 from quadsim.batch import fly_batch
 from quadsim.control.se3 import Gains
 from quadsim.flightlog import Status
+from quadsim.jit import numba_available
 from quadsim.sim import SimConfig, Simulator, open_world
 from quadsim.trajectory import Circle, Hover, Setpoints, flat_outputs
 from quadsim.world import world_from_dict
+
+ENGINES = ["numpy"] + (["numba"] if numba_available() else [])
+engines = pytest.mark.parametrize("engine", ENGINES)
 
 WALL_MAP = {
     "bounds": {"extents": [0, 4, 0, 3, 0, 2.5]},
@@ -56,9 +60,9 @@ def assert_same_flight(batch, single):
         assert np.array_equal(a, b), f"{field.name}: max difference {np.max(np.abs(a - b))}"
 
 
-def fly_both(simulators, trajectories, stop_at_goal=True):
+def fly_both(simulators, trajectories, stop_at_goal=True, engine="numpy"):
     stops = stop_at_goal if isinstance(stop_at_goal, list) else [stop_at_goal] * len(trajectories)
-    batch = fly_batch(simulators, trajectories, stop_at_goal=stop_at_goal)
+    batch = fly_batch(simulators, trajectories, stop_at_goal=stop_at_goal, engine=engine)
     singles = [s.run(t, stop) for s, t, stop in zip(simulators, trajectories, stops)]
     for b, s in zip(batch, singles):
         assert_same_flight(b, s)
@@ -75,7 +79,8 @@ def wall_sim():
     return Simulator(world_from_dict(WALL_MAP, name="wall"))
 
 
-def test_mixed_flights_of_different_lengths_match_simulator_run(open_sim, wall_sim):
+@engines
+def test_mixed_flights_of_different_lengths_match_simulator_run(open_sim, wall_sim, engine):
     """Every ending, several scenes, different lengths, in one batch."""
     c = (0.0, 0.0, 1.5)
     sims = [open_sim, open_sim, open_sim, open_sim, wall_sim, wall_sim, open_sim, open_sim]
@@ -89,7 +94,7 @@ def test_mixed_flights_of_different_lengths_match_simulator_run(open_sim, wall_s
         Setpoints((c, (25.0, 0.0, 1.5)), 4.0),                      # out of bounds
         Circle(c, 1.0, 1.5, 0.25),
     ]
-    flights = fly_both(sims, trajectories)
+    flights = fly_both(sims, trajectories, engine=engine)
     statuses = [f.status for f in flights]
     assert statuses.count(Status.REACHED_GOAL) == 5
     assert statuses[4:7] == [Status.COLLISION, Status.COLLISION, Status.OUT_OF_BOUNDS]
@@ -97,16 +102,18 @@ def test_mixed_flights_of_different_lengths_match_simulator_run(open_sim, wall_s
     assert len({len(f.log) for f in flights}) == len(flights)
 
 
-def test_run_to_the_end_and_timeout_match(open_sim):
+@engines
+def test_run_to_the_end_and_timeout_match(open_sim, engine):
     impossible = Simulator(open_world(), SimConfig(goal_tolerance=1e-12, settle_time=0.5))
     c = (0.0, 0.0, 1.5)
     flights = fly_both([open_sim, impossible, open_sim], [Hover(c, 1.0), Circle(c, 1.0, 1.5, 0.25), Hover(c, 0.5)],
-                       stop_at_goal=[False, True, True])
+                       stop_at_goal=[False, True, True], engine=engine)
     assert flights[0].message == "ran to the end of the reference"
     assert flights[1].status is Status.TIMEOUT
 
 
-def test_divergence_integral_gains_and_substeps_match():
+@engines
+def test_divergence_integral_gains_and_substeps_match(engine):
     """Per-flight configs: a speed limit that trips, the integral term on, gains scaled, and
     control at 250 Hz over 500 Hz physics (two substeps a control step)."""
     world = open_world()
@@ -117,7 +124,7 @@ def test_divergence_integral_gains_and_substeps_match():
     coarse = Simulator(world, SimConfig(control_rate=250.0))
     flights = fly_both([slow, integral, soft, coarse],
                        [Setpoints((c, (3.0, 0.0, 1.5)), 3.0), Circle(c, 1.0, 1.5, 0.5),
-                        Circle(c, 1.0, 1.5, 0.5), Circle(c, 1.0, 1.5, 0.5)])
+                        Circle(c, 1.0, 1.5, 0.5), Circle(c, 1.0, 1.5, 0.5)], engine=engine)
     assert flights[0].status is Status.DIVERGED and "speed" in flights[0].message
     assert coarse.substeps == 2
 
@@ -139,13 +146,14 @@ def test_threads_give_the_same_flights(open_sim):
         assert_same_flight(a, b)
 
 
+@engines
 @settings(max_examples=8, deadline=None, derandomize=True)
 @given(st.lists(st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(0.3, 4)), min_size=1, max_size=3),
        st.floats(0.3, 1.5))
-def test_random_setpoint_flights_match(open_sim, points, dwell):
+def test_random_setpoint_flights_match(open_sim, engine, points, dwell):
     start = (0.0, 0.0, 1.5)
     trajectories = [Setpoints((start, *points), dwell), Setpoints((start, *points[::-1]), dwell / 2)]
-    fly_both([open_sim, open_sim], trajectories)
+    fly_both([open_sim, open_sim], trajectories, engine=engine)
 
 
 def test_bad_arguments_are_rejected(open_sim):
@@ -157,5 +165,7 @@ def test_bad_arguments_are_rejected(open_sim):
         fly_batch([open_sim], [hover], stop_at_goal=[True, False])
     with pytest.raises(TypeError, match="Simulators or Worlds"):
         fly_batch(["map1"], [hover])
+    with pytest.raises(ValueError, match="engine must be one of"):
+        fly_batch([open_sim], [hover], engine="cuda")
     with pytest.raises(ValueError, match="threads"):
         fly_batch([open_sim], [hover], threads=-1)
