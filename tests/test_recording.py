@@ -65,6 +65,14 @@ def read(path: Path) -> dict[str, list]:
     return chunks
 
 
+def _without_timestamps(batch):
+    """The batch minus its nanosecond timestamp columns (pyarrow needs pandas to show those)."""
+    import pyarrow as pa
+
+    keep = [i for i, f in enumerate(batch.schema) if not pa.types.is_timestamp(f.type)]
+    return batch.select(keep)
+
+
 def column(chunks: list, suffix: str) -> list:
     """Per-row values of the component whose column name ends with `suffix`, over the
     temporal chunks of one entity (rows in time order)."""
@@ -143,7 +151,7 @@ def test_recording_holds_every_entity_with_one_row_per_control_step(flown, tmp_p
     reader = RrdReader(path)
     assert reader.recordings()[0].application_id == "quadsim"
     assert len(reader.blueprints()) == 1
-    blueprint = " ".join(str(c.to_record_batch().to_pylist())
+    blueprint = " ".join(str(_without_timestamps(c.to_record_batch()).to_pylist())
                          for c in reader.stream(store=reader.blueprints()[0]).to_chunks())
     for view in ("scene", "position (m)", "velocity (m/s)", "position error (m)",
                  "velocity error (m/s)", "rotor speeds (rad/s)", "thrust u1 (N)", "events"):
