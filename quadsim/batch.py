@@ -39,7 +39,7 @@ import mujoco.rollout
 import numpy as np
 
 from quadsim.control.se3 import INTEGRAL_LIMIT, THRUST_HEADROOM, controller_constants
-from quadsim.flightlog import Flight, FlightLog, Status
+from quadsim.flightlog import RAN_TO_END, Flight, FlightLog, Status, end_message
 from quadsim.jit import numba_available
 from quadsim.scene import build_spec
 from quadsim.sim import SimConfig, Simulator
@@ -118,16 +118,10 @@ class _Flight:
 
 
 def _prepare(scene: _Scene, trajectory: Trajectory, stop_at_goal: bool) -> _Flight:
-    sim, cfg, vehicle, model = scene.simulator, scene.simulator.config, scene.simulator.vehicle, scene.model
+    sim, cfg, model = scene.simulator, scene.simulator.config, scene.model
     times, table = sim.reference_table(trajectory)
     d = scene.scratch
-    mujoco.mj_resetData(model, d)
-    p0, yaw0 = table[0, 0:3], table[0, 12]
-    d.qpos[0:3] = p0
-    d.qpos[3:7] = [math.cos(yaw0 / 2), 0.0, 0.0, math.sin(yaw0 / 2)]
-    d.act[vehicle.actuator_ids] = vehicle.hover_thrust
-    d.ctrl[vehicle.actuator_ids] = vehicle.hover_thrust
-    mujoco.mj_forward(model, d)
+    sim.start_hovering(model, d, table)
     state0 = np.empty(mujoco.mj_stateSize(model, _FULL))
     mujoco.mj_getState(model, d, state0, _FULL)
     n = len(table)
@@ -360,28 +354,26 @@ class _Batch:
             f = self.flights[self.ids[col]]
             cfg = f.scene.simulator.config
             dt = cfg.control_dt
-            px, py, pz = float(x[1, col]), float(x[2, col]), float(x[3, col])
+            position = x[1:4, col].tolist()
             collided = None
             if k >= len(f.table):
                 status = Status.TIMEOUT
-                message = f"timed out at t={len(f.table) * dt:.3f} s, {cfg.settle_time:g} s after the reference ended"
+                message = end_message(status, len(f.table) * dt, settle_time=cfg.settle_time)
                 if not f.stop_at_goal:
-                    status, message = Status.REACHED_GOAL, "ran to the end of the reference"
+                    status, message = Status.REACHED_GOAL, RAN_TO_END
             elif self.contacts[col] > 0:
-                collided = self._collision_geom(f, col)
-                status = Status.COLLISION
-                message = (f"collided with {collided} at t={k * dt:.3f} s, position "
-                           f"[{px:.3f}, {py:.3f}, {pz:.3f}] m")
+                status, collided = Status.COLLISION, self._collision_geom(f, col)
+                message = end_message(status, k * dt, position, collided=collided)
             elif not inside[col]:
                 finite = all(map(math.isfinite, x[1:8, col].tolist()))
                 status = Status.DIVERGED if not finite else Status.OUT_OF_BOUNDS
-                message = f"{status} at t={k * dt:.3f} s, position [{px:.3f}, {py:.3f}, {pz:.3f}] m"
+                message = end_message(status, k * dt, position)
             elif not (v2[col] < self.c.v2max[col] and w2[col] < self.c.w2max[col]):
                 status = Status.DIVERGED
-                message = (f"diverged at t={k * dt:.3f} s: speed {math.sqrt(v2[col]):.3g} m/s, "
-                           f"body rate {math.sqrt(w2[col]):.3g} rad/s")
+                message = end_message(status, k * dt, speed=math.sqrt(v2[col]), body_rate=math.sqrt(w2[col]))
             else:
-                status, message = Status.REACHED_GOAL, f"reached the goal at t={k * dt:.3f} s"
+                status = Status.REACHED_GOAL
+                message = end_message(status, k * dt)
             self.results[self.ids[col]] = _flight(f, k, status, message, collided)
         self._keep(np.setdiff1d(np.arange(len(self.ids)), cols))
 

@@ -21,6 +21,25 @@ class Status(str, Enum):
         return self.value
 
 
+def end_message(status: Status, t: float, position=None, *, collided: str | None = None,
+                speed: float = 0.0, body_rate: float = 0.0, settle_time: float = 0.0) -> str:
+    """The one sentence that says how a flight ended at time t (s); position: (3,) m."""
+    where = "" if position is None else \
+        f", position [{position[0]:.3f}, {position[1]:.3f}, {position[2]:.3f}] m"
+    if status is Status.COLLISION:
+        return f"collided with {collided} at t={t:.3f} s{where}"
+    if status is Status.REACHED_GOAL:
+        return f"reached the goal at t={t:.3f} s"
+    if status is Status.TIMEOUT:
+        return f"timed out at t={t:.3f} s, {settle_time:g} s after the reference ended"
+    if status is Status.DIVERGED and position is None:
+        return f"diverged at t={t:.3f} s: speed {speed:.3g} m/s, body rate {body_rate:.3g} rad/s"
+    return f"{status} at t={t:.3f} s{where}"
+
+
+RAN_TO_END = "ran to the end of the reference"
+
+
 @dataclass(frozen=True, eq=False)
 class FlightLog:
     """Arrays over the N control steps, world frame and SI units unless noted.

@@ -16,7 +16,7 @@ import numpy as np
 
 from quadsim.control.mixer import Mixer, mix
 from quadsim.control.se3 import Gains, controller_constants, se3_wrench
-from quadsim.flightlog import Flight, FlightLog, Status
+from quadsim.flightlog import RAN_TO_END, Flight, FlightLog, Status, end_message
 from quadsim.jit import compile_kernel, resolve_engine
 from quadsim.scene import compile_scene
 from quadsim.trajectory import Trajectory
@@ -132,6 +132,18 @@ class Simulator:
         rows = np.column_stack([r.position, r.velocity, r.acceleration, r.jerk, r.yaw, r.yaw_rate])
         return t, rows
 
+    def start_hovering(self, model: mujoco.MjModel, data: mujoco.MjData, table: np.ndarray) -> None:
+        """Put `data` (of `model`: this scene's, or a copy with extra sensors) at rest at the
+        reference's first point and yaw, rotors at hover thrust."""
+        vehicle = self.vehicle
+        mujoco.mj_resetData(model, data)
+        yaw0 = table[0, 12]
+        data.qpos[0:3] = table[0, 0:3]
+        data.qpos[3:7] = [math.cos(yaw0 / 2), 0.0, 0.0, math.sin(yaw0 / 2)]
+        data.act[vehicle.actuator_ids] = vehicle.hover_thrust
+        data.ctrl[vehicle.actuator_ids] = vehicle.hover_thrust
+        mujoco.mj_forward(model, data)
+
     def run(self, trajectory: Trajectory, stop_at_goal: bool = True) -> Flight:
         """Fly `trajectory` from rest at its first point; with stop_at_goal=False the flight
         runs to the timeout unless it fails first (used by step responses)."""
@@ -139,12 +151,8 @@ class Simulator:
         data = mujoco.MjData(model)
         times, table = self.reference_table(trajectory)
         rows = table.tolist()
-        p0, yaw0 = table[0, 0:3], table[0, 12]
-        data.qpos[0:3] = p0
-        data.qpos[3:7] = [math.cos(yaw0 / 2), 0.0, 0.0, math.sin(yaw0 / 2)]
-        data.act[vehicle.actuator_ids] = vehicle.hover_thrust
-        data.ctrl[vehicle.actuator_ids] = vehicle.hover_thrust
-        mujoco.mj_forward(model, data)
+        p0 = table[0, 0:3]
+        self.start_hovering(model, data, table)
 
         step, nstep = mujoco.mj_step, self.substeps
         qpos_arr, qvel_arr, ctrl, act = data.qpos, data.qvel, data.ctrl, data.act
@@ -158,6 +166,7 @@ class Simulator:
         if list(vehicle.actuator_ids) != list(range(model.nu)):
             raise ValueError("the vehicle's actuators must be the model's only actuators")
         xlo, xhi, ylo, yhi, zlo, zhi = self.world.bounds.tolist()
+        dt = cfg.control_dt
         v2max, w2max = cfg.max_speed**2, cfg.max_body_rate**2
         goal = table[-1, 0:3].tolist()
         k_goal = int(math.ceil(trajectory.duration / cfg.control_dt)) if stop_at_goal else len(rows)
@@ -173,25 +182,23 @@ class Simulator:
                 x, y, z = qpos[0], qpos[1], qpos[2]
                 vx, vy, vz, wx, wy, wz = qvel
                 if data.ncon:
-                    collided = self._collision_geom(data)
-                    status = Status.COLLISION
-                    message = f"collided with {collided} at t={k * cfg.control_dt:.3f} s, position " \
-                              f"[{x:.3f}, {y:.3f}, {z:.3f}] m"
+                    status, collided = Status.COLLISION, self._collision_geom(data)
+                    message = end_message(status, k * dt, qpos, collided=collided)
                     break
                 if not (xlo <= x <= xhi and ylo <= y <= yhi and zlo <= z <= zhi):
                     status = Status.DIVERGED if not all(map(math.isfinite, qpos)) else Status.OUT_OF_BOUNDS
-                    message = f"{status} at t={k * cfg.control_dt:.3f} s, position [{x:.3f}, {y:.3f}, {z:.3f}] m"
+                    message = end_message(status, k * dt, qpos)
                     break
                 v2, w2 = vx * vx + vy * vy + vz * vz, wx * wx + wy * wy + wz * wz
                 if not (v2 < v2max and w2 < w2max):
                     status = Status.DIVERGED
-                    message = f"diverged at t={k * cfg.control_dt:.3f} s: speed {math.sqrt(v2):.3g} m/s, " \
-                              f"body rate {math.sqrt(w2):.3g} rad/s"
+                    message = end_message(status, k * dt, speed=math.sqrt(v2), body_rate=math.sqrt(w2))
                     break
                 if k >= k_goal:
                     dx, dy, dz = x - goal[0], y - goal[1], z - goal[2]
                     if dx * dx + dy * dy + dz * dz < tol2 and v2 < slow2:
-                        status, message = Status.REACHED_GOAL, f"reached the goal at t={k * cfg.control_dt:.3f} s"
+                        status = Status.REACHED_GOAL
+                        message = end_message(status, k * dt)
                         break
                 if compiled:
                     out = kernel(c, integral, mc, qpos_arr, qvel_arr, ref, k, ctrl)
@@ -203,13 +210,13 @@ class Simulator:
                 cmd_log.append(out)
                 step(model, data, nstep)
             else:
-                message = f"timed out at t={len(rows) * cfg.control_dt:.3f} s, {cfg.settle_time:g} s after the reference ended"
+                message = end_message(status, len(rows) * dt, settle_time=cfg.settle_time)
         except BaseException as e:  # Ctrl-C or a bug: keep what was flown, let the caller save it
             stopped = e
             what = "interrupted by the user" if isinstance(e, KeyboardInterrupt) else f"{type(e).__name__}: {e}"
-            message = f"{what} at t={k * cfg.control_dt:.3f} s"
+            message = f"{what} at t={k * dt:.3f} s"
         if status is Status.TIMEOUT and not stop_at_goal and stopped is None:
-            status, message = Status.REACHED_GOAL, "ran to the end of the reference"
+            status, message = Status.REACHED_GOAL, RAN_TO_END
         log = self._build_log(times, table, qpos_log, qvel_log, cmd_log, act_log)
         end = log.position[-1] if len(log) else np.asarray(p0)
         end_time = float(log.time[-1]) if len(log) else 0.0
