@@ -451,13 +451,13 @@ class _Batch:
         f_max = c.fmax
         saturated = norm > f_max
         if saturated.any():  # keep the vertical demand, cut the horizontal
-            top = saturated & (fz >= f_max)
+            top = saturated & ((fz >= f_max) | (fz <= -f_max))
             cut = saturated & ~top
             with np.errstate(divide="ignore", invalid="ignore"):  # lanes not cut may divide by 0
-                h = np.sqrt(np.maximum(f_max * f_max - fz * fz, 0.0) / (fx * fx + fy * fy))
+                h = np.sqrt((f_max * f_max - fz * fz) / (fx * fx + fy * fy))
                 fx = np.where(top, 0.0, np.where(cut, fx * h, fx))
                 fy = np.where(top, 0.0, np.where(cut, fy * h, fy))
-            fz = np.where(top, f_max, fz)
+            fz = np.where(top, np.minimum(np.maximum(fz, -f_max), f_max), fz)
             norm = np.where(saturated, f_max, norm)
             f = np.stack([fx, fy, fz])
         u1 = fx * r13 + fy * r23 + fz * r33
@@ -475,7 +475,13 @@ class _Batch:
         np.multiply(b3z, cos, out=b2[1])
         np.subtract(b3x * sin, b3y * cos, out=b2[2])
         bb = b2 * b2
-        b2 /= np.sqrt(bb[0] + bb[1] + bb[2])
+        n2 = np.sqrt(bb[0] + bb[1] + bb[2])
+        across = n2 > 1e-9
+        if across.all():
+            b2 /= n2
+        else:  # thrust horizontal along the heading: as se3_wrench, b2 = (-sin, cos, 0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                b2 = np.where(across, b2 / n2, np.stack([-sin, cos, np.zeros_like(cos)]))
         b2x, b2y, b2z = b2
         b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
 

@@ -1,9 +1,7 @@
 """Optional compilation of the per-step kernel with numba (the `fast` extra).
 
 The controller and mixer are written once, in plain float arithmetic that both CPython and
-numba run. `jitable` marks a function numba may inline into compiled code (it is returned
-unchanged, so CPython callers see the same function); `compile_kernel` compiles the
-simulator's step kernel, or says which extra to install.
+numba run; `compile_kernel` compiles a kernel built on them, or says which extra to install.
 """
 
 from __future__ import annotations
@@ -15,15 +13,6 @@ ENGINES = ("auto", "python", "numba")
 
 def numba_available() -> bool:
     return importlib.util.find_spec("numba") is not None
-
-
-def jitable(fn):
-    """Mark `fn` as callable from numba-compiled code; CPython keeps calling it as is."""
-    if numba_available():
-        from numba.extending import register_jitable
-
-        return register_jitable(fn)
-    return fn
 
 
 def resolve_engine(engine: str) -> str:
@@ -38,7 +27,9 @@ def resolve_engine(engine: str) -> str:
 
 
 def compile_kernel(fn):
-    """numba.njit(fn), cached on disk so that each process compiles it once at most."""
+    """numba.njit(fn), compiled in each process (~0.4 s). Not cached on disk: numba's cache
+    only notices edits to the kernel's own file, not to the controller and mixer it inlines,
+    so a cached kernel could silently run an old control law."""
     import numba
 
-    return numba.njit(cache=True, nogil=True)(fn)
+    return numba.njit(nogil=True)(fn)

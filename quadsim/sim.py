@@ -60,6 +60,11 @@ def open_world(center=(0.0, 0.0, 1.5), half_size: float = 20.0) -> World:
                            name="open")
 
 
+def _moving_steps(trajectory: Trajectory, dt: float, n: int) -> int:
+    """Rows of an n-row reference table through the end of `trajectory`, plus one past it."""
+    return min(n, int(trajectory.duration / dt) + 2)
+
+
 def control_step(c, integral, mc, qpos, qvel, table, k, ctrl):
     """One control step: the SE(3) wrench for reference row k, mixed into rotor thrusts that
     are written to `ctrl`. Returns (u1, Mx, My, Mz, f1, f2, f3, f4). Runs as is in CPython
@@ -124,13 +129,17 @@ class Simulator:
 
     def reference_table(self, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
         """Control-step times (N,) up to the timeout and the (N, 14) reference rows the
-        controller reads: position, velocity, acceleration, jerk, yaw, yaw rate."""
+        controller reads: position, velocity, acceleration, jerk, yaw, yaw rate. Only the
+        moving part is sampled; the rows after it repeat the first sample past the end."""
         dt = self.config.control_dt
         n = int(math.ceil((trajectory.duration + self.config.settle_time) / dt)) + 1
         t = np.arange(n) * dt
-        r = trajectory.sample(t)
-        rows = np.column_stack([r.position, r.velocity, r.acceleration, r.jerk, r.yaw, r.yaw_rate])
-        return t, rows
+        m = _moving_steps(trajectory, dt, n)
+        r = trajectory.sample(t[:m])
+        table = np.empty((n, 14))
+        table[:m] = np.column_stack([r.position, r.velocity, r.acceleration, r.jerk, r.yaw, r.yaw_rate])
+        table[m:] = table[m - 1]
+        return t, table
 
     def start_hovering(self, model: mujoco.MjModel, data: mujoco.MjData, table: np.ndarray) -> None:
         """Put `data` (of `model`: this scene's, or a copy with extra sensors) at rest at the
@@ -150,7 +159,9 @@ class Simulator:
         cfg, model, vehicle = self.config, self.model, self.vehicle
         data = mujoco.MjData(model)
         times, table = self.reference_table(trajectory)
-        rows = table.tolist()
+        m = _moving_steps(trajectory, self.config.control_dt, len(table))
+        rows = table[:m].tolist()
+        rows += [rows[-1]] * (len(table) - m)  # the hold: one row, shared
         p0 = table[0, 0:3]
         self.start_hovering(model, data, table)
 

@@ -93,11 +93,11 @@ def se3_wrench(c, integral, qpos, qvel, ref):
     r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
 
     norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-    if norm > f_max:  # saturated: keep the vertical demand, cut the horizontal
-        if fz >= f_max:
-            fx, fy, fz = 0.0, 0.0, f_max
-        else:
-            h = math.sqrt(max(f_max * f_max - fz * fz, 0.0) / (fx * fx + fy * fy))
+    if norm > f_max:  # saturated: keep the vertical demand (within the cap), cut the horizontal
+        if fz >= f_max or fz <= -f_max:
+            fx, fy, fz = 0.0, 0.0, min(max(fz, -f_max), f_max)
+        else:  # |fz| < f_max < norm, so the horizontal part is not zero
+            h = math.sqrt((f_max * f_max - fz * fz) / (fx * fx + fy * fy))
             fx, fy = fx * h, fy * h
         norm = f_max
     u1 = fx * r13 + fy * r23 + fz * r33
@@ -108,7 +108,10 @@ def se3_wrench(c, integral, qpos, qvel, ref):
     c, s = math.cos(psi), math.sin(psi)
     b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
     n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
-    b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
+    if n2 > 1e-9:
+        b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
+    else:  # thrust horizontal along the heading: any b2 across it will do
+        b2x, b2y, b2z = -s, c, 0.0
     b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
 
     # e_R = 1/2 vee(R_d^T R - R^T R_d), from the six entries of M = R_d^T R it needs.
