@@ -11,12 +11,14 @@
    target (two workers on two cores: at least 1.7x one).
 2. The sweep: every shipped map at 1 to 8 m/s in steps of 0.5, report and default planners,
    on all cores; prints the summary table per map and planner (what the README shows).
-Wall times depend on the machine and its load; the numbers are medians.
+Wall times depend on the machine and its load (printed: on a shared machine, other work
+takes cores from the 2-worker runs); the numbers are medians.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -34,6 +36,7 @@ PLANNERS = ("report", "default")
 
 def throughput(repeats: int) -> None:
     tasks = sweep.make_tasks(shipped_maps(), sweep.parse_speeds(THROUGHPUT_SPEEDS), PLANNERS, THROUGHPUT_REPEAT)
+    load_before = os.getloadavg()[0]
     whole: dict[int, list[float]] = {1: [], 2: []}  # flights/s over the whole run
     steady: dict[int, list[float]] = {1: [], 2: []}  # flights/s from the first row to the last
     for _ in range(repeats):
@@ -43,12 +46,14 @@ def throughput(repeats: int) -> None:
             whole[workers].append(len(done) / (done[-1] - t0))
             steady[workers].append((len(done) - 1) / (done[-1] - done[0]))
     print(f"throughput: {len(tasks)} flights ({len(shipped_maps())} maps x speeds {THROUGHPUT_SPEEDS} x "
-          f"{len(PLANNERS)} planners x {THROUGHPUT_REPEAT}), medians of {repeats} runs, flights/s")
+          f"{len(PLANNERS)} planners x {THROUGHPUT_REPEAT}), medians of {repeats} runs, flights/s; "
+          f"load average {load_before:.2f} before (other work takes cores from the 2-worker runs)")
     for name, rates in (("whole run, pool start-up included", whole), ("steady state, first row to last", steady)):
         one, two = (statistics.median(rates[w]) for w in (1, 2))
         verdict = "meets" if two / one >= THROUGHPUT_TARGET else "misses"
+        best = max(rates[2]) / max(rates[1])  # the runs least disturbed by other work
         print(f"  {name}: 1 worker {one:.2f}, 2 workers {two:.2f}: {two / one:.2f}x "
-              f"({verdict} the target of {THROUGHPUT_TARGET}x)")
+              f"({verdict} the target of {THROUGHPUT_TARGET}x; best runs {best:.2f}x)")
         for w in rates:
             print(f"    runs, {w} worker{'s' if w > 1 else ''}: {', '.join(f'{r:.2f}' for r in rates[w])}")
 
