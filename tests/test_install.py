@@ -1,0 +1,29 @@
+"""A plain (non-editable) install carries the vehicle and the shipped maps: it flies without a checkout."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_installed_wheel_flies_a_shipped_map_by_name(tmp_path):
+    wheels, site, elsewhere = tmp_path / "wheels", tmp_path / "site", tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps",
+                    "-w", str(wheels), str(ROOT)], check=True, capture_output=True)
+    wheel = next(wheels.glob("quadsim-*.whl"))
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(site),
+                    str(wheel)], check=True, capture_output=True)
+    env = dict(os.environ, PYTHONPATH=str(site))
+    out = subprocess.run([sys.executable, "-m", "quadsim", "fly", "map1", "--json"], cwd=elsewhere,
+                         env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["status"] == "reached_goal"
+    where = subprocess.run([sys.executable, "-c", "import quadsim; print(quadsim.__file__)"],
+                           cwd=elsewhere, env=env, capture_output=True, text=True).stdout
+    assert where.startswith(str(site))
