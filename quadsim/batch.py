@@ -39,10 +39,10 @@ import mujoco.rollout
 import numpy as np
 
 from quadsim.control.se3 import INTEGRAL_LIMIT, THRUST_HEADROOM, controller_constants
-from quadsim.flightlog import RAN_TO_END, Flight, FlightLog, Status, end_message
+from quadsim.flightlog import RAN_TO_END, Flight, Status, end_message
 from quadsim.jit import numba_available
 from quadsim.scene import build_spec
-from quadsim.sim import SimConfig, Simulator
+from quadsim.sim import SimConfig, Simulator, flight_log
 from quadsim.trajectory import Trajectory
 from quadsim.world import World
 
@@ -592,27 +592,9 @@ def _compiled_batch_step():
 def _flight(f: _Flight, n: int, status: Status, message: str, collided: str | None) -> Flight:
     """The Flight of `f` after `n` logged control steps, built as Simulator._build_log builds it."""
     sim, log, table = f.scene.simulator, f.log[:n], f.table
-    qpos = log[:, _QPOS:_QVEL].copy()
-    qvel = log[:, _QVEL:_ACT].copy()
-    thrusts = log[:, _ACT:_CMD].copy()
-    cmd = log[:, _CMD:_ROTOR].copy()
-    flight_log = FlightLog(
-        time=f.times[:n].copy(),
-        position=qpos[:, 0:3],
-        velocity=qvel[:, 0:3],
-        attitude=qpos[:, 3:7],
-        body_rates=qvel[:, 3:6],
-        desired_position=table[:n, 0:3].copy(),
-        desired_velocity=table[:n, 3:6].copy(),
-        desired_acceleration=table[:n, 6:9].copy(),
-        desired_yaw=table[:n, 12].copy(),
-        thrust=cmd[:, 0],
-        moments=cmd[:, 1:4],
-        rotor_commands=log[:, _ROTOR:_NCOL].copy(),
-        rotor_thrusts=thrusts,
-        rotor_speeds=sim.vehicle.rotor_speeds(thrusts),
-    )
-    end = flight_log.position[-1] if n else np.asarray(table[0, 0:3])
-    end_time = float(flight_log.time[-1]) if n else 0.0
+    log = flight_log(f.times, table, log[:, _QPOS:_QVEL].copy(), log[:, _QVEL:_ACT].copy(),
+                     log[:, _CMD:_NCOL].copy(), log[:, _ACT:_CMD].copy(), sim.vehicle)
+    end = log.position[-1] if n else np.asarray(table[0, 0:3])
+    end_time = float(log.time[-1]) if n else 0.0
     f.log = None  # the FlightLog holds the rows now
-    return Flight(status, message, end_time, end, collided, flight_log)
+    return Flight(status, message, end_time, end, collided, log)

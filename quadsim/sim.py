@@ -247,27 +247,32 @@ class Simulator:
 
     def _build_log(self, times, table, qpos, qvel, cmd, act) -> FlightLog:
         n = min(map(len, (qpos, qvel, cmd, act)))  # an interrupt may fall between appends
-        qpos = np.array(qpos[:n]).reshape(n, 7)
-        qvel = np.array(qvel[:n]).reshape(n, 6)
-        cmd = np.array(cmd[:n], dtype=float).reshape(n, 8)  # u1, Mx, My, Mz, four rotor commands
-        act = act[:n]
-        thrusts = np.array(act, dtype=float).reshape(n, self.model.nu)
-        return FlightLog(
-            time=times[:n].copy(),
-            position=qpos[:, 0:3],
-            velocity=qvel[:, 0:3],
-            attitude=qpos[:, 3:7],
-            body_rates=qvel[:, 3:6],
-            desired_position=table[:n, 0:3].copy(),
-            desired_velocity=table[:n, 3:6].copy(),
-            desired_acceleration=table[:n, 6:9].copy(),
-            desired_yaw=table[:n, 12].copy(),
-            thrust=cmd[:, 0],
-            moments=cmd[:, 1:4],
-            rotor_commands=cmd[:, 4:8],
-            rotor_thrusts=thrusts,
-            rotor_speeds=self.vehicle.rotor_speeds(thrusts),
-        )
+        return flight_log(times, table, np.array(qpos[:n]).reshape(n, 7), np.array(qvel[:n]).reshape(n, 6),
+                          np.array(cmd[:n], dtype=float).reshape(n, 8),
+                          np.array(act[:n], dtype=float).reshape(n, self.model.nu), self.vehicle)
+
+
+def flight_log(times, table, qpos, qvel, commands, thrusts, vehicle: Vehicle) -> FlightLog:
+    """The FlightLog of n logged steps: times (>= n,) s and reference table (>= n, 14) as
+    reference_table gives them; qpos (n, 7), qvel (n, 6); commands (n, 8): u1, Mx, My, Mz and
+    the four rotor commands; thrusts (n, 4) delivered by the motors. Takes ownership of the arrays."""
+    n = len(qpos)
+    return FlightLog(
+        time=times[:n].copy(),
+        position=qpos[:, 0:3],
+        velocity=qvel[:, 0:3],
+        attitude=qpos[:, 3:7],
+        body_rates=qvel[:, 3:6],
+        desired_position=table[:n, 0:3].copy(),
+        desired_velocity=table[:n, 3:6].copy(),
+        desired_acceleration=table[:n, 6:9].copy(),
+        desired_yaw=table[:n, 12].copy(),
+        thrust=commands[:, 0],
+        moments=commands[:, 1:4],
+        rotor_commands=commands[:, 4:8],
+        rotor_thrusts=thrusts,
+        rotor_speeds=vehicle.rotor_speeds(thrusts),
+    )
 
 
 def simulate(world: World, trajectory: Trajectory, config: SimConfig = SimConfig(),

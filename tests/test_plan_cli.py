@@ -52,7 +52,7 @@ def test_plan_export_writes_the_csv(run_cli, tiny_map, tmp_path):
 def test_bad_speed_is_one_line_exit_2(run_cli, tiny_map, speed):
     code, out, err = run_cli("plan", tiny_map, "--speed", speed)
     assert code == 2
-    assert err.count("\n") == 1 and err.startswith("error: speed must be a positive finite")
+    assert err.count("\n") == 1 and err.startswith("error: argument --speed: expected a")
     assert "Traceback" not in err
 
 

@@ -20,8 +20,15 @@ COMMANDS = ["check", "compile", "fly", "plan", "replay", "step", "sweep", "waypo
 EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 1, 2, 3
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage mistake reported on one line (plus where to read more)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="quadsim",
         description="MuJoCo testbed for quadrotor planning and control: load a maze map, plan "
                     "(A* + minimum snap), fly a Crazyflie 2.0 with a geometric SE(3) controller, "

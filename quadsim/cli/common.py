@@ -37,6 +37,22 @@ def point(text: str) -> tuple[float, float, float]:
     return tuple(finite_float(p) for p in parts)
 
 
+def add_plan_args(p: argparse.ArgumentParser) -> None:
+    """MAP, --speed, --planner, --start and --goal: what `plan` and `fly` both take."""
+    from quadsim.planning.pipeline import PLANNERS
+
+    p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
+    p.add_argument("--speed", type=positive_float, default=1.5, metavar="V",
+                   help="v_avg in m/s: a segment's naive time is its length / V, before the planner's "
+                        "Eqn. 7 scaling (default 1.5)")
+    p.add_argument("--planner", choices=sorted(PLANNERS), default="default",
+                   help="planner configuration (default: default; 'report' is the report's method)")
+    p.add_argument("--start", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="start point in m, overriding the map's (needed for RotorPy worlds)")
+    p.add_argument("--goal", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="goal point in m, overriding the map's")
+
+
 def add_controller_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("controller and simulation")
     g.add_argument("--gain-scale", type=positive_float, default=1.0, metavar="K",

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from quadsim.cli.common import add_controller_args, positive_float, print_json, sim_config_from_args
+from quadsim.cli.common import add_controller_args, add_plan_args, print_json, sim_config_from_args
 from quadsim.errors import QuadsimError
 from quadsim.mission import FlightResult, fly
-from quadsim.planning.pipeline import PLANNERS
 from quadsim.sim import FlightError, FlightInterrupted
 from quadsim.world import load_world
 
@@ -21,15 +20,7 @@ def add_parser(sub) -> None:
                                    "flight time, path length, speeds, clearance, rotor saturation, wall times "
                                    "and the report's Table I tracking errors. Exit 0 at the goal, 1 when the "
                                    "flight fails, 2 on bad input, 3 when there is no path.")
-    p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
-    p.add_argument("--speed", type=positive_float, default=1.5, metavar="V",
-                   help="average speed the planner times segments for, m/s (default 1.5)")
-    p.add_argument("--planner", choices=sorted(PLANNERS), default="default",
-                   help="planner configuration (default: default; 'report' is the report's method)")
-    p.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                   help="start point in m (overrides the map's; needed for RotorPy worlds)")
-    p.add_argument("--goal", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                   help="goal point in m (overrides the map's)")
+    add_plan_args(p)
     p.add_argument("--record", metavar="FILE.rrd", help="record the flight for the rerun viewer")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; the exit code tells the outcome")

@@ -6,8 +6,9 @@ import json
 import warnings
 
 from quadsim.atomic import write_atomically
+from quadsim.cli.common import add_plan_args
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
-from quadsim.planning.pipeline import PLANNERS, STAGES, plan
+from quadsim.planning.pipeline import STAGES, plan
 from quadsim.world import load_world
 
 
@@ -18,16 +19,7 @@ def add_parser(sub) -> None:
                     "timing, minimum snap, dense collision check (and repair). Prints the waypoints, "
                     "segment durations, total time, path length, maximum speed and acceleration, "
                     "and the wall time of each stage. Exit 2 on bad input, 3 if no path exists.")
-    p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
-    p.add_argument("--speed", type=float, default=1.5, metavar="V",
-                   help="v_avg in m/s: naive segment time is length / V, before the planner's "
-                        "Eqn. 7 scaling (default 1.5)")
-    p.add_argument("--planner", choices=sorted(PLANNERS), default="default",
-                   help="planner configuration (default: %(default)s)")
-    p.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                   help="start point in m, overriding the map's")
-    p.add_argument("--goal", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                   help="goal point in m, overriding the map's")
+    add_plan_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON object instead of text")
     p.add_argument("--export", metavar="TRAJ.csv",
                    help="write the trajectory as a Crazyflie polynomial CSV (uav_trajectories / "
