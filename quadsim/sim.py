@@ -117,6 +117,8 @@ class Simulator:
         self.world, self.config = world, config
         self.model = compile_scene(world, timestep=config.physics_timestep)
         self.vehicle: Vehicle = vehicle_from_model(self.model)
+        if list(self.vehicle.actuator_ids) != list(range(self.model.nu)):
+            raise ValueError("the vehicle's actuators must be the model's only actuators")
         self.mixer = Mixer(self.vehicle)
         ratio = config.control_dt / self.model.opt.timestep
         self.substeps = int(round(ratio))
@@ -157,11 +159,10 @@ class Simulator:
         """Fly `trajectory` from rest at its first point; with stop_at_goal=False the flight
         runs to the timeout unless it fails first (used by step responses)."""
         cfg, model, vehicle = self.config, self.model, self.vehicle
+        dt = cfg.control_dt
         data = mujoco.MjData(model)
         times, table = self.reference_table(trajectory)
-        m = _moving_steps(trajectory, self.config.control_dt, len(table))
-        rows = table[:m].tolist()
-        rows += [rows[-1]] * (len(table) - m)  # the hold: one row, shared
+        n = len(table)
         p0 = table[0, 0:3]
         self.start_hovering(model, data, table)
 
@@ -173,21 +174,21 @@ class Simulator:
         if compiled:  # numba reads arrays; CPython is fastest on tuples and lists
             kernel, c, mc, integral, ref = compiled_control_step(), np.array(c), np.array(mc), np.zeros(3), table
         else:
-            kernel, integral, ref = control_step, [0.0, 0.0, 0.0], rows
-        if list(vehicle.actuator_ids) != list(range(model.nu)):
-            raise ValueError("the vehicle's actuators must be the model's only actuators")
+            m = _moving_steps(trajectory, dt, n)
+            ref = table[:m].tolist()
+            ref += [ref[-1]] * (n - m)  # the hold: one row, shared
+            kernel, integral = control_step, [0.0, 0.0, 0.0]
         xlo, xhi, ylo, yhi, zlo, zhi = self.world.bounds.tolist()
-        dt = cfg.control_dt
         v2max, w2max = cfg.max_speed**2, cfg.max_body_rate**2
         goal = table[-1, 0:3].tolist()
-        k_goal = int(math.ceil(trajectory.duration / cfg.control_dt)) if stop_at_goal else len(rows)
+        k_goal = int(math.ceil(trajectory.duration / dt)) if stop_at_goal else n
         tol2, slow2 = cfg.goal_tolerance**2, cfg.goal_speed**2
 
         qpos_log, qvel_log, cmd_log, act_log = [], [], [], []
         status, message, collided = Status.TIMEOUT, "", None
         stopped, k = None, 0
         try:
-            for k in range(len(rows)):
+            for k in range(n):
                 qpos = qpos_arr.tolist()
                 qvel = qvel_arr.tolist()
                 x, y, z = qpos[0], qpos[1], qpos[2]
@@ -221,7 +222,7 @@ class Simulator:
                 cmd_log.append(out)
                 step(model, data, nstep)
             else:
-                message = end_message(status, len(rows) * dt, settle_time=cfg.settle_time)
+                message = end_message(status, n * dt, settle_time=cfg.settle_time)
         except BaseException as e:  # Ctrl-C or a bug: keep what was flown, let the caller save it
             stopped = e
             what = "interrupted by the user" if isinstance(e, KeyboardInterrupt) else f"{type(e).__name__}: {e}"
