@@ -1,14 +1,16 @@
 """Sweep throughput on 1 and 2 workers, and the full sweep over every shipped map.
 
-    python benchmarks/bench_sweep.py                      # both parts (about 2 minutes on 2 cores)
+    python benchmarks/bench_sweep.py                      # both parts (about 4 minutes on 2 cores)
     python benchmarks/bench_sweep.py --part throughput --repeats 5
     python benchmarks/bench_sweep.py --part sweep --out sweep.csv --plot sweep.png
 
 1. Throughput: the same 360 flights (every shipped map, 1 to 8 m/s in steps of 0.5, both
-   planners, twice) flown by a pool of 1 worker and of 2, interleaved, `--repeats` times
-   each; prints the median flights a second of each, over the whole run (pool start-up
-   included) and from the first row to the last (steady state), and their ratio against the
-   target (two workers on two cores: at least 1.7x one).
+   planners, twice) flown by a pool of 1 worker and of 2, each one flight at a time
+   (--batch 1) and batched (the default: chunks through fly_batch), interleaved,
+   `--repeats` times each; prints the median flights a second of each, over the whole run
+   (pool start-up included) and from the first row to the last (steady state), batched
+   against per flight, and 2 workers against 1 against the target (two workers on two
+   cores: at least 1.7x one).
 2. The sweep: every shipped map at 1 to 8 m/s in steps of 0.5, report and default planners,
    on all cores; prints the summary table per map and planner (what the README shows).
 Wall times depend on the machine and its load (printed: on a shared machine, other work
@@ -32,30 +34,43 @@ THROUGHPUT_SPEEDS = "1:8:0.5"
 THROUGHPUT_REPEAT = 2  # flights a setting: enough flights that pool start-up (~0.5 s) is a few %
 SWEEP_SPEEDS = "1:8:0.5"
 PLANNERS = ("report", "default")
+BATCHES = (1, None)  # --batch 1 (each flight on its own) and the default (batched where faster)
+BATCH_NAMES = {1: "per flight", None: "batched"}
 
 
 def throughput(repeats: int) -> None:
     tasks = sweep.make_tasks(shipped_maps(), sweep.parse_speeds(THROUGHPUT_SPEEDS), PLANNERS, THROUGHPUT_REPEAT)
     load_before = os.getloadavg()[0]
-    whole: dict[int, list[float]] = {1: [], 2: []}  # flights/s over the whole run
-    steady: dict[int, list[float]] = {1: [], 2: []}  # flights/s from the first row to the last
+    runs = [(w, b) for w in (1, 2) for b in BATCHES]
+    whole: dict[tuple, list[float]] = {run: [] for run in runs}  # flights/s over the whole run
+    steady: dict[tuple, list[float]] = {run: [] for run in runs}  # flights/s from the first row to the last
     for _ in range(repeats):
-        for workers in whole:
+        for workers, batch in runs:
             t0 = time.perf_counter()
-            done = [time.perf_counter() for _ in sweep.run_tasks(tasks, workers=workers)]
-            whole[workers].append(len(done) / (done[-1] - t0))
-            steady[workers].append((len(done) - 1) / (done[-1] - done[0]))
+            done = [time.perf_counter() for _ in sweep.run_tasks(tasks, workers=workers, batch=batch)]
+            whole[workers, batch].append(len(done) / (done[-1] - t0))
+            steady[workers, batch].append((len(done) - 1) / (done[-1] - done[0]))
+    sizes = {b: sweep.chunk_size(b, len(tasks), w) for w, b in runs}
     print(f"throughput: {len(tasks)} flights ({len(shipped_maps())} maps x speeds {THROUGHPUT_SPEEDS} x "
           f"{len(PLANNERS)} planners x {THROUGHPUT_REPEAT}), medians of {repeats} runs, flights/s; "
-          f"load average {load_before:.2f} before (other work takes cores from the 2-worker runs)")
+          f"load average {load_before:.2f} before (other work takes cores from the 2-worker runs); "
+          f"per flight: --batch 1; batched: the default (chunks of {sizes[None]})")
     for name, rates in (("whole run, pool start-up included", whole), ("steady state, first row to last", steady)):
-        one, two = (statistics.median(rates[w]) for w in (1, 2))
-        verdict = "meets" if two / one >= THROUGHPUT_TARGET else "misses"
-        best = max(rates[2]) / max(rates[1])  # the runs least disturbed by other work
-        print(f"  {name}: 1 worker {one:.2f}, 2 workers {two:.2f}: {two / one:.2f}x "
-              f"({verdict} the target of {THROUGHPUT_TARGET}x; best runs {best:.2f}x)")
-        for w in rates:
-            print(f"    runs, {w} worker{'s' if w > 1 else ''}: {', '.join(f'{r:.2f}' for r in rates[w])}")
+        med = {run: statistics.median(r) for run, r in rates.items()}
+        print(f"  {name}:")
+        for workers in (1, 2):
+            one, many = med[workers, 1], med[workers, None]
+            print(f"    {workers} worker{'s' if workers > 1 else ''}: per flight {one:.2f}, batched {many:.2f}: "
+                  f"{many / one:.2f}x")
+        for batch in BATCHES:
+            one, two = med[1, batch], med[2, batch]
+            verdict = "meets" if two / one >= THROUGHPUT_TARGET else "misses"
+            best = max(rates[2, batch]) / max(rates[1, batch])  # the runs least disturbed by other work
+            print(f"    {BATCH_NAMES[batch]}, 2 workers against 1: {two / one:.2f}x ({verdict} the target of "
+                  f"{THROUGHPUT_TARGET}x; best runs {best:.2f}x)")
+        for run, r in rates.items():
+            print(f"    runs, {run[0]} worker{'s' if run[0] > 1 else ''}, {BATCH_NAMES[run[1]]}: "
+                  f"{', '.join(f'{x:.2f}' for x in r)}")
 
 
 def full_sweep(out: Path, plot: Path | None) -> None:

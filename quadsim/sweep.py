@@ -1,10 +1,18 @@
 """Benchmark sweeps: many flights over maps x planners x speeds x repeats, one table row each.
 
-A sweep is a list of small frozen `SweepTask`s, each flown by one top-level function
-(`run_task`), so a local process pool and a Ray cluster run the same code and give the same
-rows. Rows stream into a table file as flights finish, so an interrupted sweep keeps what it
-flew and a resumed one skips it. A flight that raises or overruns its wall-time limit becomes
-a row too, and the sweep goes on. Only rows are kept, never flight logs.
+A sweep is a list of small frozen `SweepTask`s, flown by one top-level function (`run_work`:
+`run_task` for one, `run_chunk` for a chunk), so a local process pool and a Ray cluster run
+the same code and give the same rows. Rows stream into a table file as flights finish, so an
+interrupted sweep keeps what it flew and a resumed one skips it.
+
+Flights go to the workers in chunks (`run_chunk`): a chunk's tasks are planned one by one and
+flown together by one `fly_batch` call, whose flights equal `Simulator.run`'s bit for bit, so
+its rows equal the per-flight path's (`run_task`) but for the wall times. By default
+(`chunk_size`) sweeps batch only where it is faster: chunks of at least BATCH_BREAK_EVEN
+flights, and with the numba engine enough flights a worker to pay for its compilation.
+
+A flight that raises or overruns its wall-time limit becomes a row too, and the sweep goes
+on. Only rows are kept, never flight logs.
 
 Row statuses: the simulator's outcomes (`reached_goal`, `collision`, `out_of_bounds`,
 `diverged`, `timeout`: the vehicle never settled at the goal), plus `no_path` (the planner
@@ -35,14 +43,17 @@ import warnings
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Sequence
+from typing import Callable, Iterable, Iterator, Sequence, Sized
 
+from quadsim.batch import fly_batch
 from quadsim.errors import PlanningError, QuadsimError
 from quadsim.flightlog import Status
-from quadsim.mission import fly
-from quadsim.planning.pipeline import PLANNERS
-from quadsim.sim import SimConfig
-from quadsim.world import load_world, resolve_map_path, world_from_dict
+from quadsim.jit import numba_available
+from quadsim.metrics import flight_metrics
+from quadsim.mission import FlightResult, fly
+from quadsim.planning.pipeline import PLANNERS, Plan, plan
+from quadsim.sim import SimConfig, Simulator
+from quadsim.world import World, load_world, resolve_map_path, world_from_dict
 
 OK = str(Status.REACHED_GOAL)
 NO_PATH = "no_path"
@@ -56,6 +67,14 @@ RAY_CONNECT_TIMEOUT = 5.0  # s to wait for a Ray head at HOST:PORT to answer
 MESSAGE_LIMIT = 500  # characters of a failed row's message (Ray errors carry whole tracebacks)
 RANGE_TOLERANCE = 1e-9  # steps: a range's stop within this of the grid counts as on it
 SPEED_DIGITS = 12  # a range's speeds are rounded to this many decimals (1 + 3 * 0.1 -> 1.3)
+# Flights a chunk flies together, per fly_batch engine. Measured on planned flights of the
+# shipped maps, 64 flights on one core (benchmarks/bench_sweep.py has the sweep-level figures):
+# one at a time 3.0 s; numba chunks of 16: 1.7 s; numpy chunks of 16: 3.7 s, of 32: 2.8 s. The
+# numba kernel compiles once in each worker process (~2 s, it is not cached on disk), which a
+# worker earns back only after about JIT_FLIGHTS flights.
+BATCH_BREAK_EVEN = {"numba": 4, "numpy": 32}  # smallest chunk faster than single flights
+DEFAULT_BATCH = {"numba": 16, "numpy": 32}
+JIT_FLIGHTS = 100  # flights a worker, at least, before the default batches with numba
 
 # Columns of `FlightResult.as_dict()` that are [x, y, z] lists; a row splits them into _x, _y, _z.
 VECTOR_COLUMNS = ("mean_abs_position_error", "mean_abs_velocity_error")
@@ -217,12 +236,20 @@ def _one_line(text: str) -> str:
     return text if len(text) <= MESSAGE_LIMIT else text[:MESSAGE_LIMIT - 3] + "..."
 
 
-def fly_task(task: SweepTask) -> dict:
-    """Plan and fly one task (recording it if asked) and return its row."""
+def _task_world(task: SweepTask):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the driver showed the map's warnings when it loaded it
-        world = world_from_dict(json.loads(task.map_text), task.map_source, name=task.map_name)
-    result = fly(world, speed=task.speed, planner=task.planner, config=task.config)
+        return world_from_dict(json.loads(task.map_text), task.map_source, name=task.map_name)
+
+
+def fly_task(task: SweepTask) -> dict:
+    """Plan and fly one task (recording it if asked) and return its row."""
+    result = fly(_task_world(task), speed=task.speed, planner=task.planner, config=task.config)
+    return _result_row(task, result)
+
+
+def _result_row(task: SweepTask, result: FlightResult) -> dict:
+    """The row of a flown task, recording the flight first if the task asks."""
     record = None
     if task.record_dir is not None:
         from quadsim.recording import record_flight
@@ -275,6 +302,126 @@ def _describe(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}{where}"
 
 
+def run_chunk(tasks: Sequence[SweepTask], flight_timeout: float = DEFAULT_FLIGHT_TIMEOUT,
+              flight: Callable[[SweepTask], dict] = fly_task) -> list[dict]:
+    """The rows of `tasks`, in order, each equal to `run_task(task, flight_timeout, flight)`'s
+    but for the wall times: planned one by one, flown together by one `fly_batch` call.
+
+    Failures stay one row each: a task that finds no path is a no_path row, one that raises
+    while it is planned or measured an error row. If the batch itself raises, or the chunk
+    runs past its wall-time limit (flight_timeout x its size, planning included), the chunk's
+    tasks are flown again one by one by `run_task`, each with its own limit, so only the
+    culprit ends as error or wall_timeout. Flights with physics substeps (where `fly_batch`
+    agrees with `Simulator.run` only to the solver's tolerance), and every task when `flight`
+    is not `fly_task` (the tests' hooks), are flown by `run_task` too.
+
+    Wall times: planning_time is each task's own; the chunk's simulation time (building its
+    Simulators and the `fly_batch` call) is shared among its flights in proportion to their
+    control steps, so the column still sums to the time spent.
+    Must run in a process's main thread, as `run_task` must.
+    """
+    tasks = list(tasks)
+    rows: list[dict | None] = [None] * len(tasks)
+    if flight is fly_task and len(tasks) > 1:
+        previous = signal.signal(signal.SIGALRM, _raise_wall_timeout)
+        signal.setitimer(signal.ITIMER_REAL, flight_timeout * len(tasks))
+        try:
+            rows = _fly_chunk(tasks)
+        except (_WallTimeout, Exception):
+            rows = [None] * len(tasks)
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+    return [run_task(task, flight_timeout, flight) if row is None else row for task, row in zip(tasks, rows)]
+
+
+@dataclass
+class _Planned:
+    """A chunk's task that has a plan and a Simulator, waiting for the batch."""
+
+    index: int
+    world: World
+    plan: Plan
+    simulator: Simulator
+    planning_time: float
+    started: float  # perf_counter when the task began
+
+
+def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
+    """`run_chunk`'s batched path: a row per task, None for a task to fly alone. Raises when
+    the batch does."""
+    rows: list[dict | None] = [None] * len(tasks)
+    planned: list[_Planned] = []
+    scenes: list[tuple[tuple, World, Simulator]] = []  # (map and config, world, Simulator), shared
+    build_time = 0.0
+    for i, task in enumerate(tasks):
+        t0 = time.perf_counter()
+        try:  # as mission.fly: plan, then the flown world and its Simulator
+            world = _task_world(task)
+            tp = time.perf_counter()  # planning_time starts here, as in mission.fly
+            the_plan = plan(world, speed=task.speed, planner=task.planner)
+            t1 = time.perf_counter()
+            key = (task.map_name, task.map_source, task.map_text, task.config)
+            scene = next((s for s in scenes if s[0] == key), None)
+            if scene is None:
+                flown_world = world.with_endpoints(None, None)
+                scene = (key, flown_world, Simulator(flown_world, task.config))
+                scenes.append(scene)
+            build_time += time.perf_counter() - t1
+        except PlanningError as e:
+            rows[i] = failed_row(task, NO_PATH, str(e), time.perf_counter() - t0)
+            continue
+        except Exception as e:
+            rows[i] = failed_row(task, ERROR, _describe(e), time.perf_counter() - t0)
+            continue
+        if scene[2].substeps > 1:
+            continue  # flown alone: left None
+        planned.append(_Planned(i, scene[1], the_plan, scene[2], t1 - tp, t0))
+    if not planned:
+        return rows
+    t2 = time.perf_counter()
+    flights = fly_batch([p.simulator for p in planned], [p.plan.trajectory for p in planned])
+    simulation_time = build_time + time.perf_counter() - t2
+    steps = sum(len(f.log.time) for f in flights)
+    for p, flown in zip(planned, flights):
+        task = tasks[p.index]
+        try:
+            metrics = flight_metrics(flown.log, p.world, p.simulator.vehicle)
+            share = simulation_time * len(flown.log.time) / steps if steps else simulation_time / len(flights)
+            result = FlightResult(p.world, p.plan, flown, metrics, task.speed, p.planning_time, share)
+            rows[p.index] = _result_row(task, result)
+        except Exception as e:
+            rows[p.index] = failed_row(task, ERROR, _describe(e), time.perf_counter() - p.started)
+    return rows
+
+
+def run_work(work: SweepTask | tuple[SweepTask, ...], flight_timeout: float,
+             flight: Callable[[SweepTask], dict]) -> dict | list[dict]:
+    """What a worker runs: a task's row (`run_task`), or a chunk's rows (`run_chunk`)."""
+    if isinstance(work, tuple):
+        return run_chunk(work, flight_timeout, flight)
+    return run_task(work, flight_timeout, flight)
+
+
+def chunk_size(batch: int | None, flights: int | None, workers: int) -> int:
+    """Flights a worker task carries: at most `batch`, fewer when the sweep's `flights` (None:
+    unknown, taken as many) would not give every worker a chunk.
+
+    batch None picks what is fastest here: chunks of DEFAULT_BATCH for fly_batch's engine,
+    or single flights (1) when the chunks would be smaller than BATCH_BREAK_EVEN, or, with
+    numba, when a worker would fly fewer than JIT_FLIGHTS flights (too few to pay for the
+    kernel's compilation)."""
+    engine = "numba" if numba_available() else "numpy"
+    size = DEFAULT_BATCH[engine] if batch is None else batch
+    if flights is not None:
+        size = max(min(size, math.ceil(flights / workers)), 1)
+    if batch is None:
+        few = flights is not None and engine == "numba" and flights < JIT_FLIGHTS * workers
+        if few or size < BATCH_BREAK_EVEN[engine]:
+            size = 1
+    return size
+
+
 # --- flying many tasks -----------------------------------------------------------------------
 
 def default_workers() -> int:
@@ -304,13 +451,13 @@ class _PoolBackend:
     def _start(self) -> concurrent.futures.ProcessPoolExecutor:
         return concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
 
-    def submit(self, task: SweepTask, flight_timeout: float, flight):
+    def submit(self, work, flight_timeout: float, flight):
         try:
-            return self.pool.submit(run_task, task, flight_timeout, flight)
+            return self.pool.submit(run_work, work, flight_timeout, flight)
         except BrokenProcessPool:  # a worker died (a crash in native code): carry on in a fresh pool
             self.pool.shutdown(wait=False, cancel_futures=True)
             self.pool = self._start()
-            return self.pool.submit(run_task, task, flight_timeout, flight)
+            return self.pool.submit(run_work, work, flight_timeout, flight)
 
     def wait(self, handles) -> Iterable:
         done, _ = concurrent.futures.wait(handles, return_when=concurrent.futures.FIRST_COMPLETED)
@@ -324,7 +471,7 @@ class _PoolBackend:
 
 
 class _RayBackend:
-    """A Ray cluster: the same `run_task`, one CPU a flight. Uses an existing `ray.init()`
+    """A Ray cluster: the same `run_work`, one CPU a task or chunk. Uses an existing `ray.init()`
     connection as it is; otherwise connects to `address` and disconnects at the end."""
 
     def __init__(self, address: str, workers: int | None):
@@ -343,10 +490,10 @@ class _RayBackend:
                 raise SweepError(f"ray address '{address}': cannot connect ({first}); start a cluster with "
                                  "'ray start --head', or use 'local' for a Ray instance on this machine") from None
         self.workers = workers or max(int(ray.cluster_resources().get("CPU", 1)), 1)
-        self.remote = ray.remote(num_cpus=1, max_retries=0)(run_task)
+        self.remote = ray.remote(num_cpus=1, max_retries=0)(run_work)
 
-    def submit(self, task: SweepTask, flight_timeout: float, flight):
-        return self.remote.remote(task, flight_timeout, flight)
+    def submit(self, work, flight_timeout: float, flight):
+        return self.remote.remote(work, flight_timeout, flight)
 
     def wait(self, handles) -> Iterable:
         ready, _ = self.ray.wait(list(handles), num_returns=1)
@@ -364,30 +511,40 @@ class _RayBackend:
 
 def run_tasks(tasks: Iterable[SweepTask], workers: int | None = None, ray_address: str | None = None,
               flight_timeout: float = DEFAULT_FLIGHT_TIMEOUT,
-              flight: Callable[[SweepTask], dict] = fly_task) -> Iterator[dict]:
+              flight: Callable[[SweepTask], dict] = fly_task, batch: int | None = None) -> Iterator[dict]:
     """Fly `tasks` in parallel; the returned iterator yields each row as its flight finishes
-    (completion order). The pool or cluster starts here, so a bad address fails at the call.
+    (completion order; a chunk's rows together). The pool or cluster starts here, so a bad
+    address fails at the call.
 
     workers: flights at once (default: this machine's cores; with Ray, the cluster's CPUs).
     ray_address: None for the local process pool; "local" (a private Ray instance on this
     machine), "auto" (the running cluster) or "HOST:PORT" for Ray.
-    flight_timeout: s of wall time a flight may take before its row says wall_timeout.
+    flight_timeout: s of wall time a flight may take before its row says wall_timeout (a chunk
+    may take its size times that; see `run_chunk`).
+    batch: flights a worker flies together (see `chunk_size`; None: the default for this
+    machine, 1: each flight on its own with `run_task`).
     """
+    if batch is not None and (isinstance(batch, bool) or not isinstance(batch, int) or batch < 1):
+        raise SweepError(f"batch must be a whole number of flights >= 1, got {batch!r}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise SweepError(f"workers must be a whole number >= 1, got {workers!r}")
     if not (isinstance(flight_timeout, (int, float)) and math.isfinite(flight_timeout) and flight_timeout > 0):
         raise SweepError(f"the flight timeout must be a positive number of seconds, got {flight_timeout!r}")
+    flights = len(tasks) if isinstance(tasks, Sized) else None
     backend = _PoolBackend(workers or default_workers()) if ray_address is None else _RayBackend(ray_address, workers)
-    return _stream(backend, iter(tasks), float(flight_timeout), flight)
+    size = chunk_size(batch, flights, backend.workers)
+    return _stream(backend, iter(tasks), float(flight_timeout), flight, size)
 
 
-def _stream(backend, tasks: Iterator[SweepTask], flight_timeout: float, flight) -> Iterator[dict]:
-    """Keep twice `backend.workers` flights in the air, so no worker waits and memory stays flat.
+def _stream(backend, tasks: Iterator[SweepTask], flight_timeout: float, flight, size: int = 1) -> Iterator[dict]:
+    """Keep twice `backend.workers` tasks (size 1) or chunks of `size` tasks in the air, so no
+    worker waits and memory stays flat.
 
     When a pool worker dies (a crash in native code), every flight in the air with it fails
     alike, so each is flown again alone: the one that breaks the pool alone is the culprit."""
-    pending: dict = {}  # handle -> (task, flown alone)
+    pending: dict = {}  # handle -> (task or chunk, flown alone)
     suspects: list[SweepTask] = []
+    work = iter(tasks) if size == 1 else iter(lambda: tuple(itertools.islice(tasks, size)), ())
     try:
         while True:
             if suspects:
@@ -395,23 +552,25 @@ def _stream(backend, tasks: Iterator[SweepTask], flight_timeout: float, flight) 
                     task = suspects.pop()
                     pending[backend.submit(task, flight_timeout, flight)] = (task, True)
             else:
-                for task in itertools.islice(tasks, 2 * backend.workers - len(pending)):
-                    pending[backend.submit(task, flight_timeout, flight)] = (task, False)
+                for item in itertools.islice(work, 2 * backend.workers - len(pending)):
+                    pending[backend.submit(item, flight_timeout, flight)] = (item, False)
             if not pending:
                 return
             for handle in backend.wait(pending):
-                task, alone = pending.pop(handle)
+                item, alone = pending.pop(handle)
+                chunk = item if isinstance(item, tuple) else (item,)
                 try:
-                    row = backend.result(handle)
+                    rows = backend.result(handle)
                 except BrokenProcessPool:
                     if not alone:
-                        suspects.append(task)
+                        suspects.extend(reversed(chunk))  # popped from the end: flown in order
                         continue
-                    row = failed_row(task, ERROR, "the worker process died during this flight "
-                                                  "(BrokenProcessPool: a crash in native code?)", None)
+                    rows = failed_row(item, ERROR, "the worker process died during this flight "
+                                                   "(BrokenProcessPool: a crash in native code?)", None)
                 except Exception as e:  # the worker itself failed, so run_task could not say why
-                    row = failed_row(task, ERROR, f"the worker failed: {type(e).__name__}: {e}", None)
-                yield row
+                    rows = [failed_row(t, ERROR, f"the worker failed: {type(e).__name__}: {e}", None)
+                            for t in chunk]
+                yield from [rows] if isinstance(rows, dict) else rows
     finally:
         backend.close(pending)
 
@@ -605,12 +764,12 @@ def read_table(path: str | Path) -> Iterator[dict]:
 def run_sweep(tasks: Iterable[SweepTask], table: RowTable, *, workers: int | None = None,
               ray_address: str | None = None, flight_timeout: float = DEFAULT_FLIGHT_TIMEOUT,
               on_row: Callable[[dict], None] | None = None,
-              flight: Callable[[SweepTask], dict] = fly_task) -> int:
+              flight: Callable[[SweepTask], dict] = fly_task, batch: int | None = None) -> int:
     """Fly the tasks that `table` has no row for (see `run_tasks`), writing each row as its
     flight finishes and then calling `on_row(row)`. Returns the number of flights flown.
     The caller closes the table (use it as a context manager), so Ctrl-C keeps every row."""
     flown = 0
-    for row in run_tasks(table.pending(tasks), workers, ray_address, flight_timeout, flight):
+    for row in run_tasks(table.pending(tasks), workers, ray_address, flight_timeout, flight, batch):
         table.write(row)
         flown += 1
         if on_row is not None:

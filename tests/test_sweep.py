@@ -36,10 +36,10 @@ def json_safe(row: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
-    """The grid flown once, uninterrupted, on two local workers: its rows."""
+    """The grid flown once, uninterrupted, on two local workers, one flight at a time: its rows."""
     out = tmp_path_factory.mktemp("reference") / "rows.csv"
     with RowTable(out) as table:
-        run_sweep(make_tasks(**GRID), table, workers=2)
+        run_sweep(make_tasks(**GRID), table, workers=2, batch=1)
     return list(read_table(out))
 
 
@@ -125,6 +125,81 @@ def test_killed_sweep_resumes_to_the_same_table(reference, tmp_path, run_cli):
     code, _, _ = run_cli("sweep", *GRID_ARGS, "--out", out, "--resume", "--quiet")
     assert code == 0
     assert without_wall_times(read_table(out)) == without_wall_times(reference)
+
+
+# --- batched flights -------------------------------------------------------------------------
+
+def test_batched_sweep_gives_the_per_flight_rows(reference, tmp_path, run_cli):
+    """--batch 8 on 2 workers: two chunks of 4 flown by fly_batch; the rows are the per-flight
+    ones (and so `quadsim fly --json`'s) but for the wall times."""
+    out = tmp_path / "batched.csv"
+    code, _, _ = run_cli("sweep", *GRID_ARGS, "--workers", "2", "--batch", "8", "--out", out, "--quiet")
+    assert code == 0
+    assert without_wall_times(read_table(out)) == without_wall_times(reference)
+
+
+def _strip(rows) -> list[dict]:
+    return [json_safe({k: v for k, v in r.items() if k not in WALL_TIME_COLUMNS}) for r in rows]
+
+
+@pytest.fixture
+def mixed_chunk(tmp_path):
+    """A chunk with a flight on map1, a map with no path, a map text that breaks, another flight."""
+    walled = tmp_path / "walled.json"
+    walled.write_text(json.dumps(dict(TINY_MAP, blocks=[{"extents": [1.5, 1.7, 0, 3, 0, 2]}])))
+    flights = make_tasks(["map1"], (2.0, 3.0), ("report",))
+    task = flights[0]
+    broken = SweepTask(task.map_name, task.map_source, "{not json", task.planner, 2.5)
+    return [flights[0], make_tasks([walled], (2.0,))[0], broken, flights[1]]
+
+
+def test_a_chunk_gives_each_task_its_own_row(mixed_chunk):
+    rows = sweep.run_chunk(mixed_chunk)
+    assert [r["status"] for r in rows] == [OK, NO_PATH, ERROR, OK]
+    assert rows[2]["message"].startswith("JSONDecodeError:")
+    assert _strip(rows) == _strip(run_task(t) for t in mixed_chunk)
+    assert all(r["simulation_time"] > 0 for r in rows if r["status"] == OK)
+
+
+def test_a_batch_that_raises_flies_its_chunk_one_by_one(mixed_chunk, monkeypatch):
+    def broken_batch(simulators, trajectories):
+        raise RuntimeError("injected batch failure")
+
+    monkeypatch.setattr(sweep, "fly_batch", broken_batch)
+    assert _strip(sweep.run_chunk(mixed_chunk)) == _strip(run_task(t) for t in mixed_chunk)
+
+
+def test_a_chunk_past_its_wall_time_limit_flies_one_by_one(monkeypatch):
+    tasks = make_tasks(["map1"], (2.0, 3.0))
+    monkeypatch.setattr(sweep, "fly_batch", lambda simulators, trajectories: time.sleep(60))
+    t0 = time.perf_counter()
+    rows = sweep.run_chunk(tasks, flight_timeout=2.0)  # the chunk's limit: 2 x 2 s
+    assert time.perf_counter() - t0 < 15
+    assert [r["status"] for r in rows] == [OK, OK]
+
+
+def test_a_worker_that_dies_in_a_chunk_takes_only_its_flight(tmp_path):
+    out = tmp_path / "dies.csv"
+    with RowTable(out) as table:
+        run_sweep(make_tasks(["map1"], (2.0, 3.0), ("report",)), table, workers=1, flight=die_at_two, batch=2)
+    rows = {r["speed"]: r for r in read_table(out)}
+    assert rows[2.0]["status"] == ERROR and "BrokenProcessPool" in rows[2.0]["message"]
+    assert rows[3.0]["status"] == OK
+
+
+def test_chunk_size_batches_only_where_it_is_faster():
+    engine = "numba" if sweep.numba_available() else "numpy"
+    full = sweep.DEFAULT_BATCH[engine]
+    assert sweep.chunk_size(None, None, 2) == full  # a stream of unknown length
+    assert sweep.chunk_size(None, 1000 * full, 2) == full
+    assert sweep.chunk_size(None, 8, 2) == 1  # chunks of 4 (or too few flights to compile for)
+    assert sweep.chunk_size(8, 8, 2) == 4  # an explicit batch: every worker still gets a chunk
+    assert sweep.chunk_size(1, 1000, 2) == 1
+
+
+def test_a_batch_below_one_is_refused():
+    with pytest.raises(sweep.SweepError, match="batch must be a whole number of flights >= 1"):
+        sweep.run_tasks(make_tasks(["map1"], (2.0,)), batch=0)
 
 
 def _complete_rows(path) -> int:
@@ -311,6 +386,11 @@ def test_ray_and_the_local_pool_give_the_same_rows(local_ray, reference, tmp_pat
     assert code == 0
     assert local_ray.is_initialized()  # an existing connection is used, and left open
     assert without_wall_times(read_table(out)) == without_wall_times(reference)
+
+
+def test_ray_flies_chunks_to_the_same_rows(local_ray, reference):
+    rows = list(sweep.run_tasks(make_tasks(**GRID), ray_address="auto", batch=4))
+    assert without_wall_times(rows) == without_wall_times(reference)
 
 
 def test_ray_flights_past_their_wall_time_limit_are_rows(local_ray, tmp_path):

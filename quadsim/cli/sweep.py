@@ -11,6 +11,7 @@ from tqdm import tqdm
 from quadsim import sweep
 from quadsim.cli.common import add_controller_args, positive_float, sim_config_from_args
 from quadsim.errors import QuadsimError
+from quadsim.jit import numba_available
 from quadsim.planning.pipeline import PLANNERS
 
 EXIT_OK, EXIT_BROKEN_FLIGHTS, EXIT_INTERRUPTED = 0, 1, 130
@@ -66,6 +67,15 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=whole_number, default=None, metavar="N",
                    help=f"flights at once (default: the cores, {sweep.default_workers()} here; with --ray, "
                         "the cluster's CPUs)")
+    engine = "numba" if numba_available() else "numpy"
+    p.add_argument("--batch", type=whole_number, default=None, metavar="N",
+                   help="flights a worker flies together with the batched simulator (same rows, faster); "
+                        "1 flies each on its own. Default: what is faster here, chunks of "
+                        f"{sweep.DEFAULT_BATCH[engine]} with the {engine} engine when every worker gets "
+                        f"chunks of at least {sweep.BATCH_BREAK_EVEN[engine]}"
+                        + (f" and {sweep.JIT_FLIGHTS} flights" if engine == "numba" else "")
+                        + ", else single flights. A chunk's wall-time limit is --flight-timeout times its "
+                          "size; past it, its flights are flown again one by one")
     p.add_argument("--out", default="sweep.csv", metavar="FILE",
                    help="results file, a row a flight: .csv, .json (JSON Lines, as is .jsonl) or .parquet "
                         "(needs quadsim[parquet]); default sweep.csv")
@@ -118,7 +128,8 @@ def run(args) -> int:
                              args.record_dir)
     with sweep.RowTable(args.out, resume=args.resume) as table:
         todo = table.pending(tasks)
-        flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout)  # connects, or says why not
+        flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not
+                                  batch=args.batch)
         progress = _Progress(len(todo), len(tasks) - len(todo), args.quiet)
         try:
             for row in flights:
