@@ -6,7 +6,11 @@ numba run; `compile_kernel` compiles a kernel built on them, or says which extra
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
+import inspect
+import os
+from pathlib import Path
 
 ENGINES = ("auto", "python", "numba")
 
@@ -26,10 +30,24 @@ def resolve_engine(engine: str) -> str:
     return engine
 
 
-def compile_kernel(fn):
-    """numba.njit(fn), compiled in each process (~0.4 s). Not cached on disk: numba's cache
-    only notices edits to the kernel's own file, not to the controller and mixer it inlines,
-    so a cached kernel could silently run an old control law."""
+def cache_dir(functions) -> Path:
+    """Where compiled kernels of `functions` are cached: a folder named by a digest of their
+    source. numba's own cache notices edits to the kernel's file only, not to the functions it
+    inlines from other files; with the digest in the path, any edit compiles afresh."""
+    source = "".join(inspect.getsource(f) for f in functions)
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "quadsim" / "numba" / digest
+
+
+def compile_kernel(fn, inlined=()):
+    """numba.njit(fn) with the functions `inlined` (already register_jitable'd) compiled into
+    it, cached on disk under cache_dir: ~1 s to compile once, ~0.1 s to load afterwards."""
     import numba
 
-    return numba.njit(nogil=True)(fn)
+    previous = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(cache_dir((fn, *inlined)))  # read when caching is set up, below
+    try:
+        return numba.njit(cache=True, nogil=True)(fn)
+    finally:
+        numba.config.CACHE_DIR = previous

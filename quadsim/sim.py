@@ -31,8 +31,8 @@ class SimConfig:
     within goal_tolerance (m) of its final point at under goal_speed (m/s); it times out
     settle_time (s) after the reference ends. Faster than max_speed (m/s) or max_body_rate
     (rad/s), or any non-finite state, is a divergence. engine: "python" runs the control step
-    in CPython; "numba" compiles it (the `fast` extra; ~1 s to compile once per process, then
-    several times faster); "auto" picks numba when it is installed."""
+    in CPython; "numba" compiles it (the `fast` extra; ~1 s to compile the first time, cached on
+    disk after that; ~1.4x faster a step); "auto" picks numba when it is installed."""
 
     control_rate: float = 500.0
     physics_timestep: float | None = None
@@ -85,9 +85,10 @@ def compiled_control_step():
 
     from quadsim.control import mixer, se3
 
-    for fn in (se3.se3_wrench, mixer.mix, mixer._headroom, mixer._room):
+    inlined = (se3.se3_wrench, mixer.mix, mixer._headroom, mixer._room)
+    for fn in inlined:
         register_jitable(fn)
-    return compile_kernel(control_step)
+    return compile_kernel(control_step, inlined)
 
 
 class _FlightStopped:

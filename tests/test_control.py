@@ -221,3 +221,15 @@ def test_numba_engine_gives_the_identical_log():
     assert a.status == b.status and len(a.log) == len(b.log)
     for name in a.log.__dataclass_fields__:
         assert np.array_equal(getattr(a.log, name), getattr(b.log, name)), name
+
+
+def test_numba_cache_folder_follows_every_inlined_source():
+    """A cached kernel must never outlive an edit of the controller or mixer it inlines."""
+    from quadsim.control import mixer, se3
+    from quadsim.jit import cache_dir
+    from quadsim.sim import control_step
+
+    full = cache_dir((control_step, se3.se3_wrench, mixer.mix, mixer._headroom, mixer._room))
+    assert full != cache_dir((control_step, se3.se3_wrench, mixer.mix, mixer._headroom))
+    assert full != cache_dir((control_step, mixer.mix, mixer._headroom, mixer._room))
+    assert full == cache_dir((control_step, se3.se3_wrench, mixer.mix, mixer._headroom, mixer._room))

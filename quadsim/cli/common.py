@@ -63,7 +63,7 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
                    help=f"controller rate in Hz (default {SimConfig.control_rate:g})")
     g.add_argument("--engine", choices=ENGINES, default=SimConfig.engine,
                    help="run the control step in CPython ('python', the default), compiled with numba "
-                        "('numba', needs pip install 'quadsim[fast]'; ~0.5 s to compile, then faster), or "
+                        "('numba', needs pip install 'quadsim[fast]'; ~1 s to compile the first time, then cached and faster), or "
                         "numba when installed ('auto')")
     g.add_argument("--physics-timestep", type=positive_float, default=None, metavar="S",
                    help="MuJoCo timestep in seconds; must divide the control period (default: the model's, 0.002)")
