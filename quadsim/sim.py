@@ -275,9 +275,3 @@ def flight_log(times, table, qpos, qvel, commands, thrusts, vehicle: Vehicle) ->
         rotor_thrusts=thrusts,
         rotor_speeds=vehicle.rotor_speeds(thrusts),
     )
-
-
-def simulate(world: World, trajectory: Trajectory, config: SimConfig = SimConfig(),
-             stop_at_goal: bool = True) -> Flight:
-    """Compile `world`, then fly `trajectory` in it (see Simulator.run)."""
-    return Simulator(world, config).run(trajectory, stop_at_goal)

@@ -91,9 +91,6 @@ class World:
             return np.full(len(points), np.inf)
         return self.block_distances(points).min(axis=1)
 
-    def contains(self, point: np.ndarray) -> bool:
-        return bool(np.all(point >= self.lower) and np.all(point <= self.upper))
-
 
 def resolve_map_path(name: str | Path) -> Path:
     """A path as given, or the name of a shipped map (`map1`, `map1.json`)."""

@@ -17,7 +17,7 @@ from quadsim.errors import MapError, PlanningError, QuadsimError
 
 COMMANDS = ["check", "compile", "fly", "plan", "replay", "step", "sweep", "waypoints"]
 
-EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 1, 2, 3
+EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT, EXIT_NO_PATH, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -71,4 +71,4 @@ def _dispatch(args) -> int:
         return EXIT_OK
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED

@@ -5,12 +5,11 @@ from __future__ import annotations
 import sys
 
 from quadsim.cli.common import add_controller_args, add_plan_args, print_json, sim_config_from_args
+from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.mission import FlightResult, fly
 from quadsim.sim import FlightError, FlightInterrupted
 from quadsim.world import load_world
-
-EXIT_INTERRUPTED = 130
 
 
 def add_parser(sub) -> None:
@@ -75,4 +74,4 @@ def run(args) -> int:
         print_result(result)
         if args.record:
             print(f"recording         {args.record} (quadsim replay {args.record})")
-    return 0 if result.ok else 1
+    return EXIT_OK if result.ok else EXIT_FLIGHT_FAILED

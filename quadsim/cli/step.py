@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from quadsim.cli.common import add_controller_args, finite_float, print_json, sim_config_from_args
+from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.experiments import AXES, HOVER_POINT, step_response
 
@@ -46,4 +47,4 @@ def run(args) -> int:
     else:
         print(f"{args.axis} step of {args.size:g} m ({flight.status})")
         print_metrics(metrics, "  ")
-    return 0 if flight.ok else 1
+    return EXIT_OK if flight.ok else EXIT_FLIGHT_FAILED

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from quadsim.cli.common import add_controller_args, point, positive_float, print_json, sim_config_from_args
 from quadsim.cli.step import MIN_HEIGHT, print_metrics
+from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.experiments import waypoint_response
 
@@ -39,4 +40,4 @@ def run(args) -> int:
             print(f"step {list(a)} -> {list(b)}")
             print_metrics(m, "  ")
         print(f"flight: {flight.status}, {flight.message}")
-    return 0 if flight.ok and len(metrics) == len(args.points) - 1 else 1
+    return EXIT_OK if flight.ok and len(metrics) == len(args.points) - 1 else EXIT_FLIGHT_FAILED

@@ -43,7 +43,6 @@ class Gains:
                        k_rate=mul(self.k_rate), ki=mul(self.ki))
 
 
-REPORT_GAINS = Gains()
 INTEGRAL_LIMIT = 0.5  # m s, anti-windup bound on each axis of the position-error integral
 THRUST_HEADROOM = 0.9  # fraction of the rotors' total thrust F_des may ask for; the rest keeps attitude authority
 
