@@ -15,3 +15,7 @@ class PlanningError(QuadsimError):
 
 class RecordingError(QuadsimError, ValueError):
     """A recording file is missing or is not a rerun .rrd file (exit 2)."""
+
+
+class SweepError(QuadsimError, ValueError):
+    """A sweep's settings or its results file are unusable; the message says which and the fix."""

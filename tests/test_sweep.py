@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from quadsim import sweep
+from quadsim.sweep import runner, worker
 from quadsim.sweep import (COLUMNS, ERROR, NO_PATH, OK, WALL_TIME_COLUMNS, WALL_TIMEOUT, RowTable, SweepTask,
                            make_tasks, parse_speeds, read_table, run_sweep, run_task, summarize)
 
@@ -165,13 +166,13 @@ def test_a_batch_that_raises_flies_its_chunk_one_by_one(mixed_chunk, monkeypatch
     def broken_batch(simulators, trajectories):
         raise RuntimeError("injected batch failure")
 
-    monkeypatch.setattr(sweep, "fly_batch", broken_batch)
+    monkeypatch.setattr(worker, "fly_batch", broken_batch)
     assert _strip(sweep.run_chunk(mixed_chunk)) == _strip(run_task(t) for t in mixed_chunk)
 
 
 def test_a_chunk_past_its_wall_time_limit_flies_one_by_one(monkeypatch):
     tasks = make_tasks(["map1"], (2.0, 3.0))
-    monkeypatch.setattr(sweep, "fly_batch", lambda simulators, trajectories: time.sleep(60))
+    monkeypatch.setattr(worker, "fly_batch", lambda simulators, trajectories: time.sleep(60))
     t0 = time.perf_counter()
     rows = sweep.run_chunk(tasks, flight_timeout=2.0)  # the chunk's limit: 2 x 2 s
     assert time.perf_counter() - t0 < 15
@@ -307,7 +308,7 @@ class _CountingBackend:
 def test_flights_in_the_air_stay_bounded_however_long_the_sweep():
     backend = _CountingBackend()
     tasks = (SweepTask("m", "m.json", "{}", "default", float(v)) for v in range(1, 1001))
-    assert sum(1 for _ in sweep._stream(backend, tasks, 1.0, None)) == 1000
+    assert sum(1 for _ in runner._stream(backend, tasks, 1.0, None)) == 1000
     assert backend.most == 2 * backend.workers
 
 
