@@ -25,8 +25,9 @@ RAY_CONNECT_TIMEOUT = 5.0  # s to wait for a Ray head at HOST:PORT to answer
 # Flights a chunk flies together, per fly_batch engine. Measured on planned flights of the
 # shipped maps, 64 flights on one core (benchmarks/bench_sweep.py has the sweep-level figures):
 # one at a time 3.0 s; numba chunks of 16: 1.7 s; numpy chunks of 16: 3.7 s, of 32: 2.8 s. The
-# numba kernel compiles once in each worker process (~2 s, it is not cached on disk), which a
-# worker earns back only after about JIT_FLIGHTS flights.
+# numba kernels cost each worker process ~0.5 s (the control step loads from its disk cache,
+# ~2 s when it must compile first; the batch loop around it compiles, ~0.2 s), which a worker
+# earns back only after some tens of flights; JIT_FLIGHTS was chosen against the uncached ~2 s.
 BATCH_BREAK_EVEN = {"numba": 4, "numpy": 32}  # smallest chunk faster than single flights
 DEFAULT_BATCH = {"numba": 16, "numpy": 32}
 JIT_FLIGHTS = 100  # flights a worker, at least, before the default batches with numba
