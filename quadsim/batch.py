@@ -356,11 +356,13 @@ class _Batch:
             dt = cfg.control_dt
             position = x[1:4, col].tolist()
             collided = None
-            if k >= len(f.table):
-                status = Status.TIMEOUT
-                message = end_message(status, len(f.table) * dt, settle_time=cfg.settle_time)
-                if not f.stop_at_goal:
+            if k >= len(f.table):  # the reference and its settle time are over
+                d, v = x[1:4, col] - self.c.goal3[:, col], x[8:11, col]
+                if not f.stop_at_goal and d @ d < self.c.tol2[col] and v @ v < self.c.slow2[col]:
                     status, message = Status.REACHED_GOAL, RAN_TO_END
+                else:
+                    status = Status.TIMEOUT
+                    message = end_message(status, len(f.table) * dt, settle_time=cfg.settle_time)
             elif self.contacts[col] > 0:
                 status, collided = Status.COLLISION, self._collision_geom(f, col)
                 message = end_message(status, k * dt, position, collided=collided)
@@ -374,7 +376,7 @@ class _Batch:
             else:
                 status = Status.REACHED_GOAL
                 message = end_message(status, k * dt)
-            self.results[self.ids[col]] = _flight(f, k, status, message, collided)
+            self.results[self.ids[col]] = _flight(f, k, status, message, collided, k * dt, x[1:4, col].copy())
         self._keep(np.setdiff1d(np.arange(len(self.ids)), cols))
 
     def _collision_geom(self, f: _Flight, col: int) -> str:
@@ -395,7 +397,8 @@ class _Batch:
         for i in self.ids.tolist():
             f = self.flights[i]
             dt = f.scene.simulator.config.control_dt
-            self.results[i] = _flight(f, k, Status.TIMEOUT, f"interrupted by the user at t={k * dt:.3f} s", None)
+            self.results[i] = _flight(f, k, Status.TIMEOUT, f"interrupted by the user at t={k * dt:.3f} s", None,
+                                      k * dt, None)
         raise BatchInterrupted(self.results)
 
     def _keep(self, cols: np.ndarray) -> None:
@@ -589,12 +592,14 @@ def _compiled_batch_step():
     return kernel
 
 
-def _flight(f: _Flight, n: int, status: Status, message: str, collided: str | None) -> Flight:
-    """The Flight of `f` after `n` logged control steps, built as Simulator._build_log builds it."""
+def _flight(f: _Flight, n: int, status: Status, message: str, collided: str | None,
+            end_time: float, end_position: np.ndarray | None) -> Flight:
+    """The Flight of `f` after `n` logged control steps, built as Simulator.run builds it;
+    end_position: (3,) m, the state that ended it (None: the last logged one)."""
     sim, log, table = f.scene.simulator, f.log[:n], f.table
     log = flight_log(f.times, table, log[:, _QPOS:_QVEL].copy(), log[:, _QVEL:_ACT].copy(),
                      log[:, _CMD:_NCOL].copy(), log[:, _ACT:_CMD].copy(), sim.vehicle)
-    end = log.position[-1] if n else np.asarray(table[0, 0:3])
-    end_time = float(log.time[-1]) if n else 0.0
+    if end_position is None:
+        end_position = log.position[-1] if n else np.asarray(table[0, 0:3])
     f.log = None  # the FlightLog holds the rows now
-    return Flight(status, message, end_time, end, collided, log)
+    return Flight(status, message, end_time, end_position, collided, log)

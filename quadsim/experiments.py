@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -72,8 +72,10 @@ def step_metrics(t: np.ndarray, positions: np.ndarray, start, target) -> StepMet
 
 
 def waypoint_response(points, dwell: float = 5.0, config: SimConfig = SimConfig()):
-    """Hover at points[0], then hold each next point for `dwell` s. Returns the Flight and
-    one StepMetrics per step (len(points) - 1)."""
+    """Hover at points[0], then hold each next point for `dwell` s. Returns the Flight (it
+    reaches the goal only if settled at the last point when its dwell ends) and one
+    StepMetrics per step (len(points) - 1)."""
+    config = replace(config, settle_time=0.0)  # measured within the dwells, judged at their end
     points = [tuple(float(c) for c in p) for p in points]
     world = open_world(center=np.mean(points, axis=0),
                        half_size=10.0 + float(np.ptp(np.asarray(points), axis=0).max()))

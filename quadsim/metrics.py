@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from quadsim.flightlog import FlightLog
+from quadsim.flightlog import Flight
 from quadsim.vehicle import Vehicle
 from quadsim.world import World
 
@@ -41,13 +41,15 @@ def min_clearance(world: World, positions: np.ndarray) -> float:
                      for i in range(0, len(positions), CLEARANCE_CHUNK)))
 
 
-def flight_metrics(log: FlightLog, world: World, vehicle: Vehicle) -> FlightMetrics:
+def flight_metrics(flight: Flight, world: World, vehicle: Vehicle) -> FlightMetrics:
+    """Metrics of `flight` in `world`; flight_time is when it ended, the rest come from its log."""
+    log = flight.log
     if len(log) == 0:  # ended before its first control step
         zero = (0.0, 0.0, 0.0)
         return FlightMetrics(0.0, 0.0, 0.0, 0.0, float("inf"), 0.0, zero, zero)
     speed = np.linalg.norm(log.velocity, axis=1)
     return FlightMetrics(
-        flight_time=float(log.time[-1]),
+        flight_time=float(flight.end_time),
         path_length=float(np.linalg.norm(np.diff(log.position, axis=0), axis=1).sum()),
         mean_speed=float(speed.mean()),
         max_speed=float(speed.max()),

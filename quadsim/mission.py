@@ -61,5 +61,5 @@ def fly(world: World, speed: float = 1.5, planner: str = "default", start=None, 
         e.world, e.plan = flown_world, the_plan
         raise
     t2 = time.perf_counter()
-    return FlightResult(flown_world, the_plan, flight, flight_metrics(flight.log, flown_world, simulator.vehicle),
+    return FlightResult(flown_world, the_plan, flight, flight_metrics(flight, flown_world, simulator.vehicle),
                         speed, t1 - t0, t2 - t1)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import mujoco
@@ -14,6 +15,12 @@ VEHICLE_BODY = "quad"
 WORLD_CONTYPE, WORLD_CONAFFINITY = 0, 1  # complements the quad's contype=1, conaffinity=0
 FLOOR = "floor"
 DEFAULT_START_HEIGHT = 1.0  # m, where the vehicle sits when a map has no start
+
+
+@functools.cache
+def vehicle_timestep(vehicle_xml: Path = VEHICLE_XML) -> float:
+    """The physics timestep (s) the vehicle model sets, used when none is given."""
+    return float(mujoco.MjSpec.from_file(str(vehicle_xml)).option.timestep)
 
 
 def block_name(index: int) -> str:

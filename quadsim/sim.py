@@ -16,6 +16,7 @@ import numpy as np
 
 from quadsim.control.mixer import Mixer, mix
 from quadsim.control.se3 import Gains, controller_constants, se3_wrench
+from quadsim.errors import QuadsimError
 from quadsim.flightlog import RAN_TO_END, Flight, FlightLog, Status, end_message
 from quadsim.jit import compile_kernel, resolve_engine
 from quadsim.scene import compile_scene
@@ -56,7 +57,9 @@ def open_world(center=(0.0, 0.0, 1.5), half_size: float = 20.0) -> World:
     c = np.asarray(center, dtype=float)
     ext = [c[0] - half_size, c[0] + half_size, c[1] - half_size, c[1] + half_size,
            0.0, c[2] + half_size]
-    return world_from_dict({"bounds": {"extents": ext}, "margin": 0.0, "resolution": 1.0},
+    # One voxel an axis: the simulator needs no planning grid.
+    return world_from_dict({"bounds": {"extents": ext}, "margin": 0.0,
+                            "resolution": [ext[1] - ext[0], ext[3] - ext[2], ext[5] - ext[4]]},
                            name="open")
 
 
@@ -124,8 +127,8 @@ class Simulator:
         ratio = config.control_dt / self.model.opt.timestep
         self.substeps = int(round(ratio))
         if self.substeps < 1 or abs(ratio - self.substeps) > 1e-6:
-            raise ValueError(f"physics timestep {self.model.opt.timestep} s must divide the control "
-                             f"period {config.control_dt} s")
+            raise QuadsimError(f"physics timestep {self.model.opt.timestep} s must divide the control "
+                               f"period {config.control_dt} s")
         self._geom_names = [self.model.geom(i).name for i in range(self.model.ngeom)]
         self._quad_geoms = {i for i in range(self.model.ngeom)
                             if self.model.geom_bodyid[i] == self.vehicle.body_id}
@@ -164,7 +167,6 @@ class Simulator:
         data = mujoco.MjData(model)
         times, table = self.reference_table(trajectory)
         n = len(table)
-        p0 = table[0, 0:3]
         self.start_hovering(model, data, table)
 
         step, nstep = mujoco.mj_step, self.substeps
@@ -222,23 +224,30 @@ class Simulator:
                 act_log.append(act.tolist())
                 cmd_log.append(out)
                 step(model, data, nstep)
-            else:
-                message = end_message(status, n * dt, settle_time=cfg.settle_time)
+            else:  # the reference and its settle time are over
+                k = n
+                if not stop_at_goal and self._settled(qpos_arr, qvel_arr, goal):
+                    status, message = Status.REACHED_GOAL, RAN_TO_END
+                else:
+                    message = end_message(status, n * dt, settle_time=cfg.settle_time)
         except BaseException as e:  # Ctrl-C or a bug: keep what was flown, let the caller save it
             stopped = e
             what = "interrupted by the user" if isinstance(e, KeyboardInterrupt) else f"{type(e).__name__}: {e}"
             message = f"{what} at t={k * dt:.3f} s"
-        if status is Status.TIMEOUT and not stop_at_goal and stopped is None:
-            status, message = Status.REACHED_GOAL, RAN_TO_END
         log = self._build_log(times, table, qpos_log, qvel_log, cmd_log, act_log)
-        end = log.position[-1] if len(log) else np.asarray(p0)
-        end_time = float(log.time[-1]) if len(log) else 0.0
-        flight = Flight(status, message, end_time, end, collided, log)
+        # The state that ended the flight (not logged: no command was computed from it).
+        flight = Flight(status, message, k * dt, qpos_arr[0:3].copy(), collided, log)
         if isinstance(stopped, KeyboardInterrupt):
             raise FlightInterrupted(flight) from stopped
         if stopped is not None:
             raise FlightError(flight) from stopped
         return flight
+
+    def _settled(self, qpos, qvel, goal) -> bool:
+        """Within goal_tolerance of `goal` and slower than goal_speed."""
+        d = np.asarray(qpos[0:3]) - goal
+        v = np.asarray(qvel[0:3])
+        return bool(d @ d < self.config.goal_tolerance**2 and v @ v < self.config.goal_speed**2)
 
     def _collision_geom(self, data: mujoco.MjData) -> str:
         for c in data.contact[: data.ncon]:

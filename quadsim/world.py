@@ -154,9 +154,17 @@ def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
         colors.append(_color(b.get("color", DEFAULT_COLOR), f"{where}.color", source))
 
     resolution = _resolution(data.get("resolution", DEFAULT_RESOLUTION), source)
+    size = bounds[1::2] - bounds[0::2]
+    for axis, res, extent in zip("xyz", resolution, size):
+        if res > extent:
+            raise MapError(f"{source}: field 'resolution': {res:g} m on {axis} is coarser than the bounds "
+                           f"({extent:g} m); use at most {extent:g}")
     margin = _number(data.get("margin", DEFAULT_MARGIN), "margin", source)
     if margin < 0:
         raise MapError(f"{source}: field 'margin' must be >= 0 metres, got {margin}")
+    if margin >= size.min() / 2:
+        raise MapError(f"{source}: field 'margin' {margin:g} m leaves no free space in bounds "
+                       f"{size.min():g} m across; use less than {size.min() / 2:g}")
 
     extras = {k: v for k, v in data.items() if k not in KNOWN_KEYS}
     world = World(
@@ -166,8 +174,9 @@ def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
         start=None, goal=None, resolution=_frozen(resolution), margin=margin,
         name=name, extras=extras,
     )
-    voxels = math.prod(world.grid_shape())
-    if voxels > MAX_VOXELS:
+    with np.errstate(over="ignore"):  # in floats: a fine grid may overflow int, giving inf
+        voxels = float(np.prod(np.ceil(size / resolution)))
+    if not voxels <= MAX_VOXELS:
         raise MapError(
             f"{source}: field 'resolution': {voxels:.3g} voxels would not fit in memory "
             f"(limit {MAX_VOXELS:.0e}); use a coarser resolution")
@@ -217,6 +226,8 @@ def _extents(value, where: str, source: str) -> np.ndarray:
     for axis, (lo, hi) in zip("xyz", e.reshape(3, 2)):
         if lo >= hi:
             raise MapError(f"{source}: field '{where}': {axis}min {lo:g} must be less than {axis}max {hi:g}")
+        if not math.isfinite(float(hi) - float(lo)):
+            raise MapError(f"{source}: field '{where}': the {axis} extent {lo:g} .. {hi:g} is too large to measure")
     return e
 
 

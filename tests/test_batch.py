@@ -53,7 +53,10 @@ def assert_same_flight(batch, single):
     assert (batch.status, batch.message, batch.collided_with) == \
         (single.status, single.message, single.collided_with)
     assert batch.end_time == single.end_time
-    assert np.array_equal(batch.end_position, single.end_position)
+    # The state that ended the flight comes out of the step in which a contact first acted; the
+    # rollout solves that contact without MuJoCo's warm start, so it may differ in the last bits.
+    # Every logged state before it is identical.
+    assert np.allclose(batch.end_position, single.end_position, rtol=0, atol=1e-9)
     for field in dataclasses.fields(single.log):
         a, b = getattr(batch.log, field.name), getattr(single.log, field.name)
         assert a.shape == b.shape, field.name

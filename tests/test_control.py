@@ -14,6 +14,7 @@ from scipy.spatial.transform import Rotation
 from quadsim.control.mixer import Mixer
 from quadsim.control.se3 import THRUST_HEADROOM, Gains, SE3Controller
 from quadsim.experiments import step_response
+from quadsim.errors import QuadsimError
 from quadsim.flightlog import Status
 from quadsim.scene import compile_scene
 from quadsim.sim import SimConfig, Simulator, open_world
@@ -120,7 +121,7 @@ def test_control_and_physics_rates_are_settings():
     assert sim.substeps == 4
     flight = sim.run(Circle((0.0, 0.0, 1.5), radius=1.0, speed=1.0, laps=0.5))
     assert flight.ok and np.allclose(np.diff(flight.log.time), 0.004)
-    with pytest.raises(ValueError, match="must divide"):
+    with pytest.raises(QuadsimError, match="must divide"):
         Simulator(open_world(), SimConfig(control_rate=300.0, physics_timestep=0.002))
 
 
@@ -233,3 +234,21 @@ def test_numba_cache_folder_follows_every_inlined_source():
     assert full != cache_dir((control_step, se3.se3_wrench, mixer.mix, mixer._headroom))
     assert full != cache_dir((control_step, mixer.mix, mixer._headroom, mixer._room))
     assert full == cache_dir((control_step, se3.se3_wrench, mixer.mix, mixer._headroom, mixer._room))
+
+
+def test_a_step_that_never_settles_is_not_reported_as_reached():
+    """Experiments run to the end of the reference; they reach the goal only if settled there."""
+    flight, _ = step_response("z", 0.5, config=SimConfig(gains=Gains().scaled(0.05)))  # too soft to settle
+    assert flight.status is Status.TIMEOUT
+    assert np.linalg.norm(flight.end_position - [0.0, 0.0, 1.5]) > SimConfig().goal_tolerance
+    flight, _ = step_response("z", 0.5)
+    assert flight.status is Status.REACHED_GOAL
+
+
+def test_flight_ends_where_the_message_says():
+    world = open_world(half_size=3.0)
+    flight = Simulator(world).run(Accelerate((0, 0, 1.5), (1, 0, 0), 20.0, duration=5.0))
+    assert flight.status is Status.OUT_OF_BOUNDS
+    assert flight.end_position[0] > world.upper[0]  # the state that left the bounds
+    assert f"t={flight.end_time:.3f} s" in flight.message
+    assert flight.end_time == pytest.approx(flight.log.time[-1] + 1 / SimConfig().control_rate)

@@ -140,3 +140,19 @@ def test_interrupted_or_raising_flight_still_records_a_complete_file(tiny_map, t
     rows = sum(chunk.num_rows for chunk in RrdReader(str(out)).stream().to_chunks()
                if chunk.entity_path == "/vehicle" and not chunk.is_static)
     assert rows == 501  # the states at t = 0 .. 1.000 s, each with the command computed from it
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--control-rate", "7"], "--control-rate"),
+    (["--physics-timestep", "0.0015"], "--control-rate"),
+    (["--record", "/nonexistent-dir/out.rrd"], "does not exist"),
+])
+def test_settings_that_cannot_fly_are_refused_before_flying(tiny_map, run_cli, args, fragment):
+    code, out, err = run_cli("fly", tiny_map, *args)
+    assert code == 2 and out == "" and fragment in err and len(err.strip().splitlines()) == 1
+
+
+def test_flight_time_is_when_the_flight_ended(tiny_map, run_cli):
+    code, out, _ = run_cli("fly", tiny_map, "--json")
+    r = json.loads(out)
+    assert f"t={r['flight_time']:.3f} s" in r["message"]

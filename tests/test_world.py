@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -147,3 +148,16 @@ def test_occupancy_matches_pointwise_distance(boxes, margin, res):
 
 def test_tiny_map_fixture_loads():
     assert len(world_from_dict(TINY_MAP).blocks) == 3
+
+
+@pytest.mark.parametrize("text, pattern", [
+    ('{"bounds": {"extents": [0, 5, 0, 5, 0, 3]}, "resolution": 1e-320}', "would not fit in memory"),
+    ('{"bounds": {"extents": [-1e308, 1e308, 0, 5, 0, 3]}}', "too large to measure"),
+    ('{"bounds": {"extents": [0, 5, 0, 5, 0, 3]}, "resolution": [0.2, 0.2, 1e308]}', "coarser than the bounds"),
+    ('{"bounds": {"extents": [0, 5, 0, 5, 0, 3]}, "margin": 100}', "leaves no free space"),
+])
+def test_extreme_grids_and_margins_are_refused(text, pattern, tmp_path, run_cli):
+    path = tmp_path / "extreme.json"
+    path.write_text(text)
+    code, _, err = run_cli("check", path)
+    assert code == 2 and re.search(pattern, err) and len(err.strip().splitlines()) == 1, err

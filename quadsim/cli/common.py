@@ -9,6 +9,7 @@ import math
 from quadsim.control.se3 import Gains
 from quadsim.errors import QuadsimError
 from quadsim.jit import ENGINES, resolve_engine
+from quadsim.scene import vehicle_timestep
 from quadsim.sim import SimConfig
 
 
@@ -75,6 +76,11 @@ def sim_config_from_args(args) -> SimConfig:
         resolve_engine(args.engine)
     except ImportError as e:
         raise QuadsimError(f"--engine {args.engine}: {e}") from None
+    physics = args.physics_timestep or vehicle_timestep()
+    ratio = (1.0 / args.control_rate) / physics
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
+        raise QuadsimError(f"--control-rate {args.control_rate:g} Hz: its period {1 / args.control_rate:g} s must "
+                           f"be a whole number of physics steps of {physics:g} s (--physics-timestep)")
     return SimConfig(control_rate=args.control_rate, physics_timestep=args.physics_timestep, gains=gains,
                      engine=args.engine)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from quadsim.atomic import write_atomically
+from quadsim.cli.common import positive_float
 from quadsim.scene import scene_xml
 from quadsim.world import load_world
 
@@ -13,7 +14,7 @@ def add_parser(sub) -> None:
                                    "that loads in MuJoCo (python -m mujoco.viewer --mjcf scene.xml).")
     p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
     p.add_argument("-o", "--output", required=True, metavar="SCENE.xml", help="where to write the MJCF")
-    p.add_argument("--timestep", type=float, default=None, metavar="S",
+    p.add_argument("--timestep", type=positive_float, default=None, metavar="S",
                    help="physics timestep in seconds (default: the vehicle model's, 0.002)")
     p.set_defaults(run=run)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from quadsim.cli.common import add_controller_args, add_plan_args, print_json, sim_config_from_args
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
@@ -51,8 +52,12 @@ def _record(path, result_world, flight, the_plan) -> None:
 
 
 def run(args) -> int:
-    if args.record is not None and not args.record.endswith(".rrd"):
-        raise QuadsimError(f"--record {args.record}: the recording file must end in .rrd")
+    if args.record is not None:
+        record = Path(args.record)
+        if record.suffix != ".rrd":
+            raise QuadsimError(f"--record {record}: the recording file must end in .rrd")
+        if not record.parent.is_dir():
+            raise QuadsimError(f"--record {record}: directory {record.parent} does not exist")
     world = load_world(args.map)
     try:
         result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal,

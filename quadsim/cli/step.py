@@ -8,6 +8,8 @@ from quadsim.errors import QuadsimError
 from quadsim.experiments import AXES, HOVER_POINT, step_response
 
 MIN_HEIGHT = 0.2  # m above the floor for any setpoint
+MIN_DWELL = 0.1  # s: a step needs time to respond before it can be measured
+MAX_STEP = 20.0  # m: beyond this a step measures the rotors' limits, not the controller
 
 
 def add_parser(sub) -> None:
@@ -36,8 +38,11 @@ def print_metrics(m, indent: str = "") -> None:
 def run(args) -> int:
     if args.size == 0:
         raise QuadsimError("--size: a step needs a non-zero size in metres")
-    if args.duration <= 0:
-        raise QuadsimError("--duration: must be a positive number of seconds")
+    if args.duration < MIN_DWELL:
+        raise QuadsimError(f"--duration {args.duration:g}: hold the step at least {MIN_DWELL:g} s to measure it")
+    if abs(args.size) > MAX_STEP:
+        raise QuadsimError(f"--size {args.size:g}: steps beyond {MAX_STEP:g} m saturate the rotors; "
+                           "use a smaller step")
     if args.axis == "z" and HOVER_POINT[2] + args.size < MIN_HEIGHT:
         raise QuadsimError(f"--size: the target would be below {MIN_HEIGHT} m; "
                            f"use a size above {MIN_HEIGHT - HOVER_POINT[2]:g}")

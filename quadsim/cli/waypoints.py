@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from quadsim.cli.common import add_controller_args, point, positive_float, print_json, sim_config_from_args
-from quadsim.cli.step import MIN_HEIGHT, print_metrics
+from quadsim.cli.step import MAX_STEP, MIN_DWELL, MIN_HEIGHT, print_metrics
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.experiments import waypoint_response
@@ -31,6 +31,11 @@ def run(args) -> int:
     for a, b in zip(args.points, args.points[1:]):
         if a == b:
             raise QuadsimError(f"waypoints: consecutive points {list(a)} are equal; a step needs a change")
+        if max(abs(p - q) for p, q in zip(a, b)) > MAX_STEP:
+            raise QuadsimError(f"waypoints: {list(a)} -> {list(b)} moves more than {MAX_STEP:g} m on an axis; "
+                               "steps that large saturate the rotors")
+    if args.dwell < MIN_DWELL:
+        raise QuadsimError(f"--dwell {args.dwell:g}: hold each setpoint at least {MIN_DWELL:g} s to measure it")
     flight, metrics = waypoint_response(args.points, args.dwell, sim_config_from_args(args))
     if args.json:
         print_json([{"from": list(a), "to": list(b), **m.as_dict()}

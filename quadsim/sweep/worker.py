@@ -179,7 +179,7 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
     for p, flown in zip(planned, flights):
         task = tasks[p.index]
         try:
-            metrics = flight_metrics(flown.log, p.world, p.simulator.vehicle)
+            metrics = flight_metrics(flown, p.world, p.simulator.vehicle)
             share = simulation_time * len(flown.log.time) / steps if steps else simulation_time / len(flights)
             result = FlightResult(p.world, p.plan, flown, metrics, task.speed, p.planning_time, share)
             rows[p.index] = _result_row(task, result)
