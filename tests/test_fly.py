@@ -66,13 +66,14 @@ def test_quiet_prints_nothing(tiny_map, run_cli):
     assert code == 0 and out == "" and err == ""
 
 
-def test_no_path_exits_3(tmp_path, run_cli):
+@pytest.mark.parametrize("command", ["fly", "plan"])
+def test_no_path_exits_3(tmp_path, run_cli, command):
     sealed = dict(TINY_MAP, blocks=[{"extents": [2.0, 2.2, 0, 3, 0, 2]}])
     path = tmp_path / "sealed.json"
     path.write_text(json.dumps(sealed))
-    code, _, err = run_cli("fly", path)
+    code, _, err = run_cli(command, path)
     assert code == 3
-    assert len(err.strip().splitlines()) == 1 and "start" in err and "goal" in err
+    assert err.count("\n") == 1 and "no path from start [0.5, 0.5, 1] to goal [3.5, 2.5, 1]" in err
 
 
 @pytest.mark.parametrize("args, fragment", [

@@ -56,15 +56,6 @@ def test_bad_speed_is_one_line_exit_2(run_cli, tiny_map, speed):
     assert "Traceback" not in err
 
 
-def test_no_path_exits_3(run_cli, tmp_path):
-    sealed = dict(TINY_MAP, blocks=[{"extents": [2.0, 2.2, 0, 3, 0, 2]}])
-    path = tmp_path / "sealed.json"
-    path.write_text(json.dumps(sealed))
-    code, _, err = run_cli("plan", path)
-    assert code == 3
-    assert err.count("\n") == 1 and "no path from start [0.5, 0.5, 1] to goal [3.5, 2.5, 1]" in err
-
-
 def test_missing_start_asks_for_the_flag(run_cli, tmp_path):
     path = tmp_path / "bare.json"
     path.write_text(json.dumps({"bounds": {"extents": [0, 2, 0, 2, 0, 2]}}))
