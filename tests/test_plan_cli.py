@@ -1,11 +1,10 @@
-"""`quadsim plan`: output, JSON, export, and one-line errors with exit codes 2 and 3."""
+"""`quadsim plan`: output, JSON, export, and one-line errors (exit 2; exit 3 is tested with fly)."""
 
 import json
 
 import numpy as np
 import pytest
 
-from conftest import TINY_MAP
 from quadsim.planning.pipeline import STAGES
 
 
