@@ -161,3 +161,11 @@ def test_extreme_grids_and_margins_are_refused(text, pattern, tmp_path, run_cli)
     path.write_text(text)
     code, _, err = run_cli("check", path)
     assert code == 2 and re.search(pattern, err) and len(err.strip().splitlines()) == 1, err
+
+
+def test_check_warns_when_nothing_is_free(tmp_path, run_cli):
+    path = tmp_path / "full.json"
+    path.write_text(json.dumps({"bounds": {"extents": [0, 1, 0, 1, 0, 1]},
+                                "blocks": [{"extents": [0, 1, 0, 1, 0, 1]}]}))
+    code, out, err = run_cli("check", path)
+    assert code == 0 and "free space  0.0%" in out and "no voxel is free" in err

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 from quadsim.planning.occupancy import build_occupancy
 from quadsim.world import load_world
 
@@ -31,4 +33,7 @@ def run(args) -> int:
     print(f"resolution  {_fmt(world.resolution)} m ({nx} x {ny} x {nz} voxels)")
     print(f"margin      {world.margin:g} m")
     print(f"free space  {grid.free_fraction:.1%} after inflation")
+    if grid.free_fraction == 0:
+        warnings.warn(f"{args.map}: no voxel is free after inflating the blocks by the margin; "
+                      "no path can be planned (lower 'margin' or use a finer 'resolution')", stacklevel=1)
     return 0
