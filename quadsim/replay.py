@@ -4,9 +4,9 @@ headless to a PNG."""
 from __future__ import annotations
 
 import os
-import uuid
 from pathlib import Path
 
+from quadsim.atomic import replaced_atomically
 from quadsim.errors import RecordingError
 from quadsim.recording import TIMELINE
 
@@ -95,21 +95,16 @@ def screenshot(path: str | Path, out: str | Path, *, at: float | None = None,
 
     path = check_recording(path).resolve()
     out = Path(out)
-    if not out.parent.is_dir():
-        raise RecordingError(f"{out}: directory {out.parent} does not exist")
-    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:12]}.png")
-    with tempfile.TemporaryFile() as log:
+    with replaced_atomically(out, RecordingError) as tmp, tempfile.TemporaryFile() as log:
         viewer = _HeadlessViewer(path, size, log)
         try:
             viewer.render(tmp, at, timeout)
-            os.replace(tmp, out)
         except RecordingError:
             raise
         except Exception as e:  # the experimental ViewerClient raises RuntimeError and others
             raise viewer.failure(f"headless screenshot failed ({type(e).__name__}: {e})") from None
         finally:
             viewer.stop()
-            tmp.unlink(missing_ok=True)
     return out
 
 

@@ -9,11 +9,10 @@ import io
 import itertools
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
+from quadsim.atomic import replaced_atomically
 from quadsim.errors import SweepError
 from quadsim.sweep.extras import require_extra
 from quadsim.sweep.rows import COLUMNS, INT_COLUMNS, KEY_COLUMNS, TEXT_COLUMNS
@@ -83,14 +82,8 @@ class _LineFile:
 def _replace_atomically(path: Path, write: Callable) -> None:
     """Write through `write(binary_file)` beside `path`, then rename into place: readers see the
     old file or the new one, never half of one."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with replaced_atomically(path, SweepError) as tmp, open(tmp, "wb") as f:
+        write(f)
 
 
 def _sort_key(row: dict) -> tuple:
