@@ -50,10 +50,10 @@ def fly(world: World, speed: float = 1.5, planner: str = "default", start=None, 
         config: SimConfig = SimConfig()) -> FlightResult:
     """Plan `world` at average `speed` (m/s) with `planner`, fly it, and measure the flight.
     A failed flight is a result (see `result.flight.status`); no path raises PlanningError."""
+    flown_world = world.with_endpoints(start, goal)  # validated once, planned and flown
     t0 = time.perf_counter()
-    the_plan = plan(world, speed=speed, planner=planner, start=start, goal=goal)
+    the_plan = plan(flown_world, speed=speed, planner=planner)
     t1 = time.perf_counter()
-    flown_world = world.with_endpoints(start, goal)
     simulator = Simulator(flown_world, config)
     try:
         flight = simulator.run(the_plan.trajectory)

@@ -157,8 +157,7 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
             key = (task.map_name, task.map_source, task.map_text, task.config)
             scene = next((s for s in scenes if s[0] == key), None)
             if scene is None:
-                flown_world = world.with_endpoints(None, None)
-                scene = (key, flown_world, Simulator(flown_world, task.config))
+                scene = (key, world, Simulator(world, task.config))
                 scenes.append(scene)
             build_time += time.perf_counter() - t1
         except PlanningError as e:
