@@ -23,6 +23,7 @@ import math
 import os
 import platform
 import statistics
+import struct
 import time
 
 import mujoco
@@ -84,9 +85,9 @@ def profile(sim: Simulator, trajectory, repeats: int) -> dict[str, float]:
     """us per control step in each part of Simulator.run's loop, medians over repeats.
 
     The loop below is Simulator.run's, step for step, with a clock read between parts; the
-    cost of a clock read is measured and taken off each part. Engine "python" splits the
-    control step into the controller and the mixer (the plain-float functions its kernel
-    calls); engine "numba" times the compiled kernel as one part."""
+    cost of a clock read is measured and taken off each part. Engine "python" times the
+    reference row, the controller, the mixer and the ctrl writes apart (the calls the loop
+    makes inline); engine "numba" times the compiled kernel as one part."""
     from quadsim.control.mixer import mix
     from quadsim.control.se3 import controller_constants, se3_wrench
     from quadsim.sim import compiled_control_step
@@ -103,34 +104,33 @@ def profile(sim: Simulator, trajectory, repeats: int) -> dict[str, float]:
         acc = dict.fromkeys(PROFILE_PARTS, 0)
         t_ref = clock()
         times, table = sim.reference_table(trajectory)
-        t_list = clock()
-        rows = table.tolist()
         t_setup = clock()
         data = mujoco.MjData(model)
-        p0, yaw0 = table[0, 0:3], table[0, 12]
-        data.qpos[0:3] = p0
-        data.qpos[3:7] = [math.cos(yaw0 / 2), 0.0, 0.0, math.sin(yaw0 / 2)]
-        data.act[:] = data.ctrl[:] = vehicle.hover_thrust
-        mujoco.mj_forward(model, data)
+        sim.start_hovering(model, data, table)
         c = controller_constants(vehicle, cfg.gains, cfg.control_dt)
         mc = sim.mixer.constants
-        integral = [0.0, 0.0, 0.0]
+        qpos_arr, qvel_arr, ctrl = data.qpos, data.qvel, data.ctrl
+        qpos_mv, qvel_mv, act_mv = memoryview(qpos_arr), memoryview(qvel_arr), memoryview(data.act)
+        read_qpos, read_qvel = qpos_mv.tolist, qvel_mv.tolist
+        pack_command = struct.Struct("8d").pack
         if compiled:
             kernel, c, mc, integral = compiled_control_step(), np.array(c), np.array(mc), np.zeros(3)
-        qpos_arr, qvel_arr, ctrl, act = data.qpos, data.qvel, data.ctrl, data.act
+        else:
+            next_ref = struct.Struct("14d").iter_unpack(table).__next__
+            integral, ctrl = [0.0, 0.0, 0.0], memoryview(ctrl)
         xlo, xhi, ylo, yhi, zlo, zhi = sim.world.bounds.tolist()
         v2max, w2max = cfg.max_speed**2, cfg.max_body_rate**2
         goal = table[-1, 0:3].tolist()
         k_goal = int(math.ceil(trajectory.duration / cfg.control_dt))
         tol2, slow2 = cfg.goal_tolerance**2, cfg.goal_speed**2
-        qpos_log, qvel_log, cmd_log, act_log = [], [], [], []
+        log = bytearray()
         step, nstep = mujoco.mj_step, sim.substeps
         n = 0
         loop0 = clock()
-        for k in range(len(rows)):
+        for k in range(len(table)):
             a = clock()
-            qpos = qpos_arr.tolist()
-            qvel = qvel_arr.tolist()
+            qpos = read_qpos()
+            qvel = read_qvel()
             b = clock()
             acc["read state"] += b - a
             x, y, z = qpos[0], qpos[1], qpos[2]
@@ -148,12 +148,23 @@ def profile(sim: Simulator, trajectory, repeats: int) -> dict[str, float]:
                     break
             a = clock()
             acc["termination checks"] += a - b
+            log += qpos_mv
+            log += qvel_mv
+            log += act_mv
+            b = clock()
+            acc["log appends"] += b - a
             if compiled:
                 out = kernel(c, integral, mc, qpos_arr, qvel_arr, table, k, ctrl)
+                a = clock()
+                acc["controller"] += a - b
+                log += pack_command(*out)
                 b = clock()
-                acc["controller"] += b - a
+                acc["log appends"] += b - a
             else:
-                u1, mx, my, mz = se3_wrench(c, integral, qpos, qvel, rows[k])
+                ref = next_ref()
+                a = clock()
+                acc["reference row"] += a - b
+                u1, mx, my, mz = se3_wrench(c, integral, qpos, qvel, ref)
                 b = clock()
                 acc["controller"] += b - a
                 f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
@@ -163,33 +174,31 @@ def profile(sim: Simulator, trajectory, repeats: int) -> dict[str, float]:
                 ctrl[1] = f2
                 ctrl[2] = f3
                 ctrl[3] = f4
-                out = (u1, mx, my, mz, f1, f2, f3, f4)
                 b = clock()
                 acc["write ctrl"] += b - a
-            qpos_log.append(qpos)
-            qvel_log.append(qvel)
-            act_log.append(act.tolist())
-            cmd_log.append(out)
-            a = clock()
-            acc["log appends"] += a - b
+                log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
+                a = clock()
+                acc["log appends"] += a - b
+                b = a  # mj_step's clock starts here, as in the numba branch
             step(model, data, nstep)
-            b = clock()
-            acc["mj_step"] += b - a
+            a = clock()
+            acc["mj_step"] += a - b
             n += 1
         loop1 = clock()
-        sim._build_log(times, table, qpos_log, qvel_log, cmd_log, act_log)
+        sim._build_log(times, table, log)
         t_built = clock()
         for p in PROFILE_PARTS:
-            samples[p].append(max(acc[p] / n - tick, 0.0) / 1e3 if acc[p] else 0.0)
-        samples["reference table"].append((t_list - t_ref) / n / 1e3)
-        samples["table.tolist()"].append((t_setup - t_list) / n / 1e3)
+            samples[p].append(max(acc[p] / n - tick * INTERVALS.get(p, 1), 0.0) / 1e3 if acc[p] else 0.0)
+        samples["reference table"].append((t_setup - t_ref) / n / 1e3)
         samples["build log"].append((t_built - loop1) / n / 1e3)
         samples["loop total"].append((loop1 - loop0) / n / 1e3)
     return {p: median(v) for p, v in samples.items()}
 
 
-PROFILE_PARTS = ("read state", "termination checks", "controller", "mixer", "write ctrl", "log appends", "mj_step")
-ONCE_PARTS = ("reference table", "table.tolist()", "build log")
+PROFILE_PARTS = ("read state", "termination checks", "log appends", "reference row", "controller", "mixer",
+                 "write ctrl", "mj_step")
+ONCE_PARTS = ("reference table", "build log")
+INTERVALS = {"log appends": 2}  # clock intervals a step, where not one: each holds a clock read
 
 
 def print_profile(engine: str, prof: dict[str, float], bare: float) -> None:
@@ -198,7 +207,7 @@ def print_profile(engine: str, prof: dict[str, float], bare: float) -> None:
     total = sum(prof[p] for p in PROFILE_PARTS)
     once = sum(prof[p] for p in ONCE_PARTS)
     for p in PROFILE_PARTS:
-        if engine == "numba" and p in ("mixer", "write ctrl"):
+        if engine == "numba" and p in ("reference row", "mixer", "write ctrl"):
             continue
         name = label if (label and p == "controller") else p
         print(f"  {name:50s} {prof[p]:6.2f}  {100 * prof[p] / (total + once):5.1f}%")

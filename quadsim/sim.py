@@ -2,13 +2,15 @@
 
 The reference is sampled once, before the loop, at every control step; each step then reads
 the state as Python floats, runs the controller and the mixer, writes four motor commands and
-steps MuJoCo. Logging is a list append per step; arrays are built once at the end.
+steps MuJoCo. Each step appends its state and command bytes to one bytearray, and the log's
+arrays are views of it: no per-step objects to keep, no conversion at the end.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import struct
 from dataclasses import dataclass, field
 
 import mujoco
@@ -33,7 +35,7 @@ class SimConfig:
     settle_time (s) after the reference ends. Faster than max_speed (m/s) or max_body_rate
     (rad/s), or any non-finite state, is a divergence. engine: "python" runs the control step
     in CPython; "numba" compiles it (the `fast` extra; ~1 s to compile the first time, cached on
-    disk after that; ~1.4x faster a step); "auto" picks numba when it is installed."""
+    disk after that; ~1.3x faster a step); "auto" picks numba when it is installed."""
 
     control_rate: float = 500.0
     physics_timestep: float | None = None
@@ -70,8 +72,9 @@ def _moving_steps(trajectory: Trajectory, dt: float, n: int) -> int:
 
 def control_step(c, integral, mc, qpos, qvel, table, k, ctrl):
     """One control step: the SE(3) wrench for reference row k, mixed into rotor thrusts that
-    are written to `ctrl`. Returns (u1, Mx, My, Mz, f1, f2, f3, f4). Runs as is in CPython
-    (tuples and lists) or compiled by numba (arrays); see quadsim.jit."""
+    are written to `ctrl`. Returns (u1, Mx, My, Mz, f1, f2, f3, f4). The kernel numba compiles
+    (see quadsim.jit); the python engine makes the same two calls inline in Simulator.run,
+    which saves a call a step."""
     u1, mx, my, mz = se3_wrench(c, integral, qpos, qvel, table[k])
     f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
     ctrl[0] = f1
@@ -170,30 +173,33 @@ class Simulator:
         self.start_hovering(model, data, table)
 
         step, nstep = mujoco.mj_step, self.substeps
-        qpos_arr, qvel_arr, ctrl, act = data.qpos, data.qvel, data.ctrl, data.act
+        qpos_arr, qvel_arr, ctrl = data.qpos, data.qvel, data.ctrl
+        # Memoryviews of MjData: tolist() and item writes cost less than numpy's, and `log +=
+        # view` appends the bytes, one memcpy.
+        qpos_mv, qvel_mv, act_mv = memoryview(qpos_arr), memoryview(qvel_arr), memoryview(data.act)
+        read_qpos, read_qvel = qpos_mv.tolist, qvel_mv.tolist
+        pack_command = struct.Struct("8d").pack
         c = controller_constants(vehicle, cfg.gains, cfg.control_dt)
         mc = self.mixer.constants
         compiled = resolve_engine(cfg.engine) == "numba"
         if compiled:  # numba reads arrays; CPython is fastest on tuples and lists
-            kernel, c, mc, integral, ref = compiled_control_step(), np.array(c), np.array(mc), np.zeros(3), table
-        else:
-            m = _moving_steps(trajectory, dt, n)
-            ref = table[:m].tolist()
-            ref += [ref[-1]] * (n - m)  # the hold: one row, shared
-            kernel, integral = control_step, [0.0, 0.0, 0.0]
+            kernel, c, mc, integral = compiled_control_step(), np.array(c), np.array(mc), np.zeros(3)
+        else:  # reference row k as a tuple, unpacked at step k (each step takes exactly one)
+            next_ref = struct.Struct("14d").iter_unpack(table).__next__
+            integral, ctrl = [0.0, 0.0, 0.0], memoryview(ctrl)
         xlo, xhi, ylo, yhi, zlo, zhi = self.world.bounds.tolist()
         v2max, w2max = cfg.max_speed**2, cfg.max_body_rate**2
         goal = table[-1, 0:3].tolist()
         k_goal = int(math.ceil(trajectory.duration / dt)) if stop_at_goal else n
         tol2, slow2 = cfg.goal_tolerance**2, cfg.goal_speed**2
 
-        qpos_log, qvel_log, cmd_log, act_log = [], [], [], []
+        log = bytearray()  # rows of qpos, qvel, act and the command, as _build_log reads them
         status, message, collided = Status.TIMEOUT, "", None
         stopped, k = None, 0
         try:
             for k in range(n):
-                qpos = qpos_arr.tolist()
-                qvel = qvel_arr.tolist()
+                qpos = read_qpos()
+                qvel = read_qvel()
                 x, y, z = qpos[0], qpos[1], qpos[2]
                 vx, vy, vz, wx, wy, wz = qvel
                 if data.ncon:
@@ -215,14 +221,19 @@ class Simulator:
                         status = Status.REACHED_GOAL
                         message = end_message(status, k * dt)
                         break
+                log += qpos_mv
+                log += qvel_mv
+                log += act_mv
                 if compiled:
-                    out = kernel(c, integral, mc, qpos_arr, qvel_arr, ref, k, ctrl)
-                else:
-                    out = kernel(c, integral, mc, qpos, qvel, ref, k, ctrl)
-                qpos_log.append(qpos)
-                qvel_log.append(qvel)
-                act_log.append(act.tolist())
-                cmd_log.append(out)
+                    log += pack_command(*kernel(c, integral, mc, qpos_arr, qvel_arr, table, k, ctrl))
+                else:  # control_step's body
+                    u1, mx, my, mz = se3_wrench(c, integral, qpos, qvel, next_ref())
+                    f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+                    ctrl[0] = f1
+                    ctrl[1] = f2
+                    ctrl[2] = f3
+                    ctrl[3] = f4
+                    log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
                 step(model, data, nstep)
             else:  # the reference and its settle time are over
                 k = n
@@ -234,7 +245,7 @@ class Simulator:
             stopped = e
             what = "interrupted by the user" if isinstance(e, KeyboardInterrupt) else f"{type(e).__name__}: {e}"
             message = f"{what} at t={k * dt:.3f} s"
-        log = self._build_log(times, table, qpos_log, qvel_log, cmd_log, act_log)
+        log = self._build_log(times, table, log)
         # The state that ended the flight (not logged: no command was computed from it).
         flight = Flight(status, message, k * dt, qpos_arr[0:3].copy(), collided, log)
         if isinstance(stopped, KeyboardInterrupt):
@@ -256,11 +267,15 @@ class Simulator:
                     return self._geom_names[g]
         return "vehicle"
 
-    def _build_log(self, times, table, qpos, qvel, cmd, act) -> FlightLog:
-        n = min(map(len, (qpos, qvel, cmd, act)))  # an interrupt may fall between appends
-        return flight_log(times, table, np.array(qpos[:n]).reshape(n, 7), np.array(qvel[:n]).reshape(n, 6),
-                          np.array(cmd[:n], dtype=float).reshape(n, 8),
-                          np.array(act[:n], dtype=float).reshape(n, self.model.nu), self.vehicle)
+    def _build_log(self, times, table, log: bytearray) -> FlightLog:
+        """The FlightLog of the whole rows in `log` (an interrupt or an error may fall inside a
+        row): views of its buffer, no copy."""
+        nu = self.model.nu
+        cols = 7 + 6 + nu + 8  # qpos, qvel, act, command
+        n = len(log) // (8 * cols)
+        rows = np.frombuffer(log, count=n * cols).reshape(n, cols)
+        return flight_log(times, table, rows[:, 0:7], rows[:, 7:13], rows[:, 13 + nu:], rows[:, 13:13 + nu],
+                          self.vehicle)
 
 
 def flight_log(times, table, qpos, qvel, commands, thrusts, vehicle: Vehicle) -> FlightLog:

@@ -115,6 +115,30 @@ def test_same_inputs_identical_log(open_sim):
         assert np.array_equal(getattr(a.log, name), getattr(b.log, name)), name
 
 
+def test_an_error_inside_a_step_keeps_the_whole_steps_before_it(open_sim, monkeypatch):
+    """The log holds whole rows only: a step that raises after its state was logged (here in
+    the controller) is dropped, and the steps before it are the ones an unbroken flight logs."""
+    import quadsim.sim as sim
+
+    hover = Hover((0.0, 0.0, 1.5), 1.0)
+    real, calls = sim.se3_wrench, [0]
+
+    def wrench(*args):
+        calls[0] += 1
+        if calls[0] > 100:
+            raise RuntimeError("boom")
+        return real(*args)
+
+    monkeypatch.setattr(sim, "se3_wrench", wrench)
+    with pytest.raises(sim.FlightError, match="boom at t=0.200 s") as stopped:
+        open_sim.run(hover)
+    monkeypatch.undo()
+    a, b = stopped.value.flight.log, open_sim.run(hover).log
+    assert len(a) == 100
+    for name in a.__dataclass_fields__:
+        assert np.array_equal(getattr(a, name), getattr(b, name)[:100]), name
+
+
 def test_control_and_physics_rates_are_settings():
     config = SimConfig(control_rate=250.0, physics_timestep=0.001)
     sim = Simulator(open_world(), config)

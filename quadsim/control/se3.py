@@ -16,8 +16,8 @@ runs every control step, and numpy costs more per 3-vector than it saves.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
+from math import cos, sin, sqrt
 
 from quadsim.vehicle import Vehicle
 
@@ -80,23 +80,26 @@ def se3_wrench(c, integral, qpos, qvel, ref):
         fx, fy, fz = fx - kix * ix, fy - kiy * iy, fz - kiz * iz
     fx, fy, fz = m * fx, m * fy, m * fz
 
-    # Body axes in the world frame: the columns of R.
-    r11 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r21 = 2.0 * (qx * qy + qw * qz)
-    r31 = 2.0 * (qx * qz - qw * qy)
-    r12 = 2.0 * (qx * qy - qw * qz)
-    r22 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r32 = 2.0 * (qy * qz + qw * qx)
-    r13 = 2.0 * (qx * qz + qw * qy)
-    r23 = 2.0 * (qy * qz - qw * qx)
-    r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    # Body axes in the world frame: the columns of R, each quaternion product computed once.
+    qxx, qyy, qzz = qx * qx, qy * qy, qz * qz
+    qxy, qxz, qyz = qx * qy, qx * qz, qy * qz
+    qwx, qwy, qwz = qw * qx, qw * qy, qw * qz
+    r11 = 1.0 - 2.0 * (qyy + qzz)
+    r21 = 2.0 * (qxy + qwz)
+    r31 = 2.0 * (qxz - qwy)
+    r12 = 2.0 * (qxy - qwz)
+    r22 = 1.0 - 2.0 * (qxx + qzz)
+    r32 = 2.0 * (qyz + qwx)
+    r13 = 2.0 * (qxz + qwy)
+    r23 = 2.0 * (qyz - qwx)
+    r33 = 1.0 - 2.0 * (qxx + qyy)
 
-    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    norm = sqrt(fx * fx + fy * fy + fz * fz)
     if norm > f_max:  # saturated: keep the vertical demand (within the cap), cut the horizontal
         if fz >= f_max or fz <= -f_max:
             fx, fy, fz = 0.0, 0.0, min(max(fz, -f_max), f_max)
         else:  # |fz| < f_max < norm, so the horizontal part is not zero
-            h = math.sqrt((f_max * f_max - fz * fz) / (fx * fx + fy * fy))
+            h = sqrt((f_max * f_max - fz * fz) / (fx * fx + fy * fy))
             fx, fy = fx * h, fy * h
         norm = f_max
     u1 = fx * r13 + fy * r23 + fz * r33
@@ -104,9 +107,9 @@ def se3_wrench(c, integral, qpos, qvel, ref):
         b3x, b3y, b3z = fx / norm, fy / norm, fz / norm
     else:
         b3x, b3y, b3z, norm = 0.0, 0.0, 1.0, 1e-9
-    c, s = math.cos(psi), math.sin(psi)
+    c, s = cos(psi), sin(psi)
     b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
-    n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
+    n2 = sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
     if n2 > 1e-9:
         b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
     else:  # thrust horizontal along the heading: any b2 across it will do
