@@ -1,6 +1,6 @@
 """What recording a flight to .rrd adds to the flight's wall time.
 
-    python benchmarks/bench_recording.py [--seconds 30] [--repeats 21] [--phases]
+    python benchmarks/bench_recording.py [--seconds 30] [--repeats 21] [--phases] [--scaling]
 
 Flies a `--seconds` long circle (1 m radius, 1.5 m/s) in an open world, then, interleaved so that
 machine noise hits both alike, times `Simulator.run` and `record_flight` (warm: rerun already
@@ -8,7 +8,8 @@ imported and used once in this process) and prints medians, 10th/90th percentile
 It also times, in a fresh subprocess, `import rerun` and the first `record_flight` of a process
 (what a single `quadsim fly --record` pays). `--phases` splits a warm recording into its stages
 (stream and blueprint setup, static scene, time series, event, flush, close) using the module's
-internal helpers, to show where the time goes.
+internal helpers, to show where the time goes. `--scaling` records circles of 1 to 60 s and
+fits the cost of a recording as a fixed part plus a part per logged control step.
 """
 
 from __future__ import annotations
@@ -99,11 +100,31 @@ def phases(world, flight, out_dir: Path, repeats: int) -> None:
     print(f"  {'sum':28s} {med.sum():6.2f} ms")
 
 
+def scaling(world, sim: Simulator, out_dir: Path, repeats: int) -> None:
+    """Warm record_flight against flight length: a least-squares line through the medians."""
+    steps, ms = [], []
+    print("\nwarm record_flight against flight length:")
+    for seconds in (1.0, 10.0, 30.0, 60.0):
+        flight = sim.run(circle(seconds))
+        times = []
+        for i in range(repeats):
+            t0 = time.perf_counter()
+            path = record_flight(out_dir / f"s{i}.rrd", world, flight)
+            times.append((time.perf_counter() - t0) * 1e3)
+            path.unlink()
+        steps.append(len(flight.log))
+        ms.append(float(np.median(times)))
+        print(f"  {seconds:4.0f} s, {steps[-1]:6d} steps: {ms[-1]:6.2f} ms")
+    per_step, fixed = np.polyfit(steps, ms, 1)
+    print(f"  fit: {fixed:.1f} ms a recording + {per_step * 1e3:.2f} us a logged control step")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=30.0, help="reference duration, s (default 30)")
     ap.add_argument("--repeats", type=int, default=21, help="timed repeats (default 21)")
     ap.add_argument("--phases", action="store_true", help="also split a warm recording into stages")
+    ap.add_argument("--scaling", action="store_true", help="also fit the cost against flight length")
     ap.add_argument("--cold", nargs=2, metavar=("PICKLE", "DIR"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.cold:
@@ -149,6 +170,8 @@ def main() -> int:
               + (" (pyarrow imported pandas on first use)" if c["pandas_loaded"] else ""))
         if args.phases:
             phases(world, flight, out, args.repeats)
+        if args.scaling:
+            scaling(world, sim, out, args.repeats)
     return 0
 
 
