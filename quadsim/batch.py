@@ -670,7 +670,9 @@ def _flight(f: _Flight, n: int, status: Status, message: str, collided: str | No
             end_time: float, end_position: np.ndarray | None) -> Flight:
     """The Flight of `f` after `n` logged control steps, built as Simulator.run builds it;
     end_position: (3,) m, the state that ended it (None: the last logged one)."""
-    sim, log, table = f.scene.simulator, f.log[:n], f.table
+    # A copy of the flown rows: the buffer is sized for the timeout, and a flight kept by the
+    # caller should not hold the rows it never flew.
+    sim, log, table = f.scene.simulator, f.log[:n].copy(), f.table
     log = flight_log(f.times, table, log[:, _QPOS:_QVEL], log[:, _QVEL:_ACT], log[:, _CMD:_NCOL],
                      log[:, _ACT:_CMD], sim.vehicle)
     if end_position is None:
