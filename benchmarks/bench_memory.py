@@ -142,7 +142,7 @@ def main(argv=None) -> None:
     print(f"60 s flight ({f['steps']} control steps, {f['wall_s']:.2f} s wall):")
     print(f"  FlightLog.nbytes           {f['log_mb']:8.2f} MB ({f['bytes_per_step']:.0f} bytes a step)  "
           f"target < {LOG_TARGET_MB:g} MB: {'MET' if f['log_mb'] < LOG_TARGET_MB else 'MISSED'}")
-    print(f"  tracemalloc peak, the run  {f['traced_peak_mb']:8.2f} MB (per-step lists + arrays built at the end)")
+    print(f"  tracemalloc peak, the run  {f['traced_peak_mb']:8.2f} MB (the log's bytes and the reference table)")
     print(f"  peak RSS                   {f['peak_rss_mb']:8.2f} MB ({f['peak_over_before_mb']:.2f} MB over the "
           f"{f['rss_before_mb']:.1f} MB before the run)")
 

@@ -4,7 +4,8 @@
 
 Flies a `--seconds` long circle (1 m radius, 1.5 m/s) in an open world, then, interleaved so that
 machine noise hits both alike, times `Simulator.run` and `record_flight` (warm: rerun already
-imported and used once in this process) and prints medians, 10th/90th percentiles and the ratio.
+imported and used once in this process), recording every control step (the default) and every
+5th (`--record-rate 100`), and prints medians, 10th/90th percentiles and the ratios.
 It also times, in a fresh subprocess, `import rerun` and the first `record_flight` of a process
 (what a single `quadsim fly --record` pays). `--phases` splits a warm recording into its stages
 (stream and blueprint setup, static scene, time series, event, flush, close) using the module's
@@ -31,6 +32,9 @@ import numpy as np
 from quadsim.recording import record_flight
 from quadsim.sim import Simulator, open_world
 from quadsim.trajectory import Circle
+
+
+EVERY = (1, 5)  # recorded rows: every control step (the default), and every 5th (--record-rate 100)
 
 
 def circle(seconds: float) -> Circle:
@@ -143,21 +147,23 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench_recording_") as d:
         out = Path(d)
         record_flight(out / "warmup.rrd", world, flight)  # rerun's one-off start-up, measured below
-        size = (out / "warmup.rrd").stat().st_size
-        sim_ms, rec_ms = [], []
+        sim_ms, rec_ms, sizes = [], {n: [] for n in EVERY}, {}
         for i in range(args.repeats):
             t0 = time.perf_counter()
             sim.run(trajectory)
-            t1 = time.perf_counter()
-            path = record_flight(out / f"f{i}.rrd", world, flight)
-            t2 = time.perf_counter()
-            path.unlink()
-            sim_ms.append((t1 - t0) * 1e3)
-            rec_ms.append((t2 - t1) * 1e3)
-        print(f"Simulator.run       {stats(sim_ms)}")
-        print(f"record_flight warm  {stats(rec_ms)}   file {size / 1e6:.2f} MB")
-        ratio = np.median(rec_ms) / np.median(sim_ms)
-        print(f"ratio record/sim    {ratio:.1%} (target <= 10%)")
+            sim_ms.append((time.perf_counter() - t0) * 1e3)
+            for every in EVERY:
+                t1 = time.perf_counter()
+                path = record_flight(out / f"f{i}.rrd", world, flight, every=every)
+                rec_ms[every].append((time.perf_counter() - t1) * 1e3)
+                sizes[every] = path.stat().st_size
+                path.unlink()
+        print(f"Simulator.run                 {stats(sim_ms)}")
+        for every in EVERY:
+            ratio = np.median(rec_ms[every]) / np.median(sim_ms)
+            rate = sim.config.control_rate / every
+            print(f"record_flight, {rate:3.0f} Hz rows  {stats(rec_ms[every])}   file {sizes[every] / 1e6:.2f} MB, "
+                  f"{ratio:.1%} of the flight (target <= 10%)")
 
         pickled = out / "flight.pkl"
         with open(pickled, "wb") as f:

@@ -74,6 +74,10 @@ class FlightLog:
     def nbytes(self) -> int:
         return sum(getattr(self, f).nbytes for f in self.__dataclass_fields__)
 
+    def rows(self, index) -> "FlightLog":
+        """The log at some of its rows: `index` selects along the step axis (a slice or indices)."""
+        return FlightLog(**{f: getattr(self, f)[index] for f in self.__dataclass_fields__})
+
 
 @dataclass(frozen=True, eq=False)
 class Flight:

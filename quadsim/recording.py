@@ -4,7 +4,7 @@
 (`quadsim replay FILE.rrd`) opens as a 3D view of the scene beside time-series panels.
 
 Layout of a recording (entity paths; "static" = timeless, the rest over the `sim_time` timeline,
-a duration in seconds from the flight start, one row per logged control step):
+a duration in seconds from the flight start, one row per control step, or per n-th with `every`):
 
     world/bounds            static  Boxes3D wireframe of the map bounds
     world/obstacles         static  Boxes3D, one per block, in the block colors, labelled block_i
@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from quadsim.atomic import replaced_atomically
-from quadsim.errors import RecordingError
+from quadsim.errors import QuadsimError, RecordingError
 from quadsim.flightlog import Flight, FlightLog, Status
 from quadsim.world import World
 
@@ -88,13 +88,29 @@ def event_text(flight: Flight) -> str:
     return _EVENT_TEXT.get(flight.status, str(flight.status))
 
 
+def steps_between_rows(rate: float | None, control_rate: float) -> int:
+    """Control steps a recording row stands for when it holds `rate` rows a second (None: every
+    step), so that a recording can be lighter than the flight; QuadsimError unless `rate` is
+    positive and divides `control_rate` (Hz)."""
+    if rate is None:
+        return 1
+    every = control_rate / rate if math.isfinite(rate) and rate > 0 else 0.0
+    if every < 1 - 1e-9 or abs(every - round(every)) > 1e-6:
+        raise QuadsimError(f"a recording rate of {rate:g} Hz must divide the control rate {control_rate:g} Hz "
+                           f"(e.g. {control_rate / 5:g} Hz: every 5th control step)")
+    return round(every)
+
+
 def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = None, *,
-                  vehicle_mesh: bool = True, application_id: str = "quadsim") -> Path:
+                  every: int = 1, vehicle_mesh: bool = True, application_id: str = "quadsim") -> Path:
     """Write one flight to the rerun recording `path` (.rrd) and return its path.
 
     world: the map flown. flight: the simulator's result (its log may end early: a crash still
     gives a complete file). plan: anything with `path` (K, 3) m, `waypoints` (M, 3) m and
     `trajectory` (`.duration` s, `.sample(t)`), any of them None, or None for no plan.
+    every: record every n-th control step (and the last), 1: all of them. A recording costs
+    ~7 ms plus ~1.3 us a recorded step (benchmarks/bench_recording.py): every=5 (100 Hz of
+    500) records a 30 s flight in half the time, into a file a quarter the size.
     vehicle_mesh: draw the vehicle's geoms (else only its body axes).
     application_id: the rerun application the recording belongs to (viewers group by it).
 
@@ -106,6 +122,8 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
     from rerun.error_utils import catch_and_log_exceptions
 
     path = Path(path)
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise ValueError(f"every must be a whole number of control steps >= 1, got {every!r}")
     rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4(), send_properties=False)
     if not rec.is_enabled():
         raise RecordingError(f"{path}: rerun logging is disabled (RERUN=off in the environment); "
@@ -115,7 +133,7 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
             # strict: any misuse of the rerun API raises here instead of warning and writing less.
             with catch_and_log_exceptions("record_flight", strict=True):
                 rec.save(tmp)
-                _log_recording(rec, world, flight, plan, vehicle_mesh)
+                _log_recording(rec, world, flight, plan, vehicle_mesh, every)
                 # The blueprint goes last (as the default one): building it is Python work that
                 # overlaps with rerun encoding the columns in its own threads.
                 rec.send_blueprint(default_blueprint(world), make_active=True, make_default=True)
@@ -124,9 +142,12 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
     return path
 
 
-def _log_recording(rec, world: World, flight: Flight, plan: Any, vehicle_mesh: bool) -> None:
+def _log_recording(rec, world: World, flight: Flight, plan: Any, vehicle_mesh: bool, every: int = 1) -> None:
     """Everything but the blueprint; the big columns first, so that rerun's encoder starts."""
     log = flight.log
+    if every > 1 and len(log) > 1:
+        kept = np.arange(0, len(log), every)
+        log = log.rows(kept if kept[-1] == len(log) - 1 else np.append(kept, len(log) - 1))
     if len(log):
         _log_states(rec, [_time_column(log.time)], log)
     _log_event(rec, flight)
@@ -243,7 +264,7 @@ def _rotation_matrix(q_wxyz: np.ndarray) -> np.ndarray:
 
 
 def _log_states(rec, times: list, log: FlightLog) -> None:
-    """The time-varying entities: one send_columns call each, one row per control step."""
+    """The time-varying entities: one send_columns call each, one row per recorded control step."""
     import rerun as rr
 
     p, v = log.position, log.velocity

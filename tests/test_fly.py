@@ -147,6 +147,8 @@ def test_interrupted_or_raising_flight_still_records_a_complete_file(tiny_map, t
     (["--control-rate", "7"], "--control-rate"),
     (["--physics-timestep", "0.0015"], "--control-rate"),
     (["--record", "/nonexistent-dir/out.rrd"], "does not exist"),
+    (["--record", "out.rrd", "--record-rate", "60"], "must divide the control rate 500 Hz"),
+    (["--record-rate", "100"], "add --record"),
 ])
 def test_settings_that_cannot_fly_are_refused_before_flying(tiny_map, run_cli, args, fragment):
     code, out, err = run_cli("fly", tiny_map, *args)
@@ -157,3 +159,15 @@ def test_flight_time_is_when_the_flight_ended(tiny_map, run_cli):
     code, out, _ = run_cli("fly", tiny_map, "--json")
     r = json.loads(out)
     assert f"t={r['flight_time']:.3f} s" in r["message"]
+
+
+def test_record_rate_keeps_every_nth_control_step(tiny_map, tmp_path, run_cli):
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "light.rrd"
+    code, result, err = run_cli("fly", tiny_map, "--record", out, "--record-rate", "100", "--json")
+    assert code == 0, err
+    steps = round(json.loads(result)["flight_time"] * 500)  # the logged control steps
+    rows = sum(chunk.num_rows for chunk in RrdReader(str(out)).stream().to_chunks()
+               if chunk.entity_path == "/vehicle" and not chunk.is_static)
+    assert rows == len(range(0, steps, 5)) + ((steps - 1) % 5 != 0)  # every 5th, and the last

@@ -19,7 +19,7 @@ from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
 from quadsim import recording
-from quadsim.errors import RecordingError
+from quadsim.errors import QuadsimError, RecordingError
 from quadsim.flightlog import Flight, FlightLog, Status
 from quadsim.recording import TIMELINE, record_flight, xyzw_from_wxyz
 from quadsim.replay import rerun_executable
@@ -156,6 +156,36 @@ def test_recording_holds_every_entity_with_one_row_per_control_step(flown, tmp_p
     for view in ("scene", "position (m)", "velocity (m/s)", "position error (m)",
                  "velocity error (m/s)", "rotor speeds (rad/s)", "thrust u1 (N)", "events"):
         assert f"'{view}'" in blueprint, view
+
+
+def test_every_nth_step_keeps_those_rows_and_the_last(crashed, tmp_path):
+    world, flight, plan = crashed
+    log = flight.log
+    path = record_flight(tmp_path / "light.rrd", world, flight, plan, every=7)
+    assert verify(path).returncode == 0
+    kept = sorted({*range(0, len(log), 7), len(log) - 1})
+    entities = read(path)
+    for name in recording.ENTITIES_TIME_SERIES:
+        np.testing.assert_allclose(times(entities[name]), log.time[kept], atol=1e-9)
+    position = np.array(column(entities["timeseries/position"], "scalars"))
+    np.testing.assert_allclose(position, np.hstack([log.desired_position, log.position])[kept])
+    trail = column(entities["flight/trail"], "strips")  # the kept points joined up, in order
+    np.testing.assert_allclose(trail[1][0], log.position[kept[0:2]], atol=1e-6)
+    np.testing.assert_allclose(trail[-1][0], log.position[kept[-2:]], atol=1e-6)
+    with pytest.raises(ValueError, match="every"):
+        record_flight(tmp_path / "bad.rrd", world, flight, every=0)
+    assert not (tmp_path / "bad.rrd").exists()
+
+
+@pytest.mark.parametrize("rate, every", [(None, 1), (500.0, 1), (100.0, 5), (250.0, 2), (1.0, 500)])
+def test_recording_rates_that_divide_the_control_rate(rate, every):
+    assert recording.steps_between_rows(rate, 500.0) == every
+
+
+@pytest.mark.parametrize("rate", [60.0, 1000.0, 0.0, -100.0, float("inf"), float("nan")])
+def test_recording_rates_that_do_not_divide_it_are_refused(rate):
+    with pytest.raises(QuadsimError, match="must divide the control rate 500 Hz"):
+        recording.steps_between_rows(rate, 500.0)
 
 
 def test_a_crashed_flight_gives_a_complete_file_with_the_collision(crashed, tmp_path):

@@ -277,6 +277,8 @@ def test_recorded_flights_name_their_file(tmp_path):
     assert row["status"] == OK
     assert row["record"] == str(tmp_path / "rrd" / "map1_default_v3_r0.rrd")
     assert os.path.getsize(row["record"]) > 0
+    light = run_task(make_tasks(["map1"], (3.0,), record_dir=tmp_path / "light", record_every=5)[0])
+    assert 0 < os.path.getsize(light["record"]) < os.path.getsize(row["record"]) / 2
 
 
 # --- the driver -------------------------------------------------------------------------------

@@ -70,6 +70,27 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
                    help="MuJoCo timestep in seconds; must divide the control period (default: the model's, 0.002)")
 
 
+def add_record_rate_arg(p: argparse.ArgumentParser, needs: str) -> None:
+    p.add_argument("--record-rate", type=positive_float, metavar="HZ",
+                   help=f"rows a second in the recording (with {needs}; default: every control step). It must "
+                        "divide the control rate; at 100 of 500 Hz a 30 s flight records in half the time "
+                        "into a file a quarter the size")
+
+
+def record_every_from_args(args, recording: bool, needs: str) -> int:
+    """Control steps a recording row stands for, from --record-rate (1: every step)."""
+    from quadsim.recording import steps_between_rows
+
+    if args.record_rate is None:
+        return 1
+    if not recording:
+        raise QuadsimError(f"--record-rate {args.record_rate:g}: there is nothing to record; add {needs}")
+    try:
+        return steps_between_rows(args.record_rate, args.control_rate)
+    except QuadsimError as e:
+        raise QuadsimError(f"--record-rate {args.record_rate:g}: {e}") from None
+
+
 def sim_config_from_args(args) -> SimConfig:
     gains = Gains(ki=(args.integral,) * 3).scaled(args.gain_scale)
     try:

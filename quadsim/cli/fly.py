@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from quadsim.cli.common import add_controller_args, add_plan_args, print_json, sim_config_from_args
+from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, print_json,
+                                record_every_from_args, sim_config_from_args)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.mission import FlightResult, fly
@@ -22,6 +23,7 @@ def add_parser(sub) -> None:
                                    "flight fails, 2 on bad input, 3 when there is no path.")
     add_plan_args(p)
     p.add_argument("--record", metavar="FILE.rrd", help="record the flight for the rerun viewer")
+    add_record_rate_arg(p, needs="--record")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; the exit code tells the outcome")
     add_controller_args(p)
@@ -45,10 +47,10 @@ def print_result(r: FlightResult) -> None:
     print(f"  velocity (m/s)  x {vx:.4f}  y {vy:.4f}  z {vz:.4f}")
 
 
-def _record(path, result_world, flight, the_plan) -> None:
+def _record(path, result_world, flight, the_plan, every: int) -> None:
     from quadsim.recording import record_flight
 
-    record_flight(path, result_world, flight, the_plan)
+    record_flight(path, result_world, flight, the_plan, every=every)
 
 
 def run(args) -> int:
@@ -58,13 +60,14 @@ def run(args) -> int:
             raise QuadsimError(f"--record {record}: the recording file must end in .rrd")
         if not record.parent.is_dir():
             raise QuadsimError(f"--record {record}: directory {record.parent} does not exist")
+    every = record_every_from_args(args, args.record is not None, needs="--record")
     world = load_world(args.map)
     try:
         result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal,
                      config=sim_config_from_args(args))
     except (FlightInterrupted, FlightError) as e:
         if args.record:
-            _record(args.record, e.world, e.flight, e.plan)
+            _record(args.record, e.world, e.flight, e.plan, every)
             print(f"{e.flight.message}: recorded the flight so far to {args.record}", file=sys.stderr)
         if isinstance(e, FlightError):
             raise  # a bug in quadsim, not a user mistake: the traceback helps
@@ -72,7 +75,7 @@ def run(args) -> int:
             print(e.flight.message, file=sys.stderr)
         return EXIT_INTERRUPTED
     if args.record:
-        _record(args.record, result.world, result.flight, result.plan)
+        _record(args.record, result.world, result.flight, result.plan, every)
     if args.json:
         print_json({**result.as_dict(), "record": args.record})
     elif not args.quiet:

@@ -9,7 +9,8 @@ import sys
 from tqdm import tqdm
 
 from quadsim import sweep
-from quadsim.cli.common import add_controller_args, positive_float, sim_config_from_args
+from quadsim.cli.common import (add_controller_args, add_record_rate_arg, positive_float, record_every_from_args,
+                                sim_config_from_args)
 from quadsim.errors import QuadsimError
 from quadsim.jit import numba_available
 from quadsim.planning.pipeline import PLANNERS
@@ -87,6 +88,7 @@ def add_parser(sub) -> None:
     p.add_argument("--record-dir", metavar="DIR",
                    help="record every flight to DIR/MAP_PLANNER_vSPEED_rREPEAT.rrd (on a Ray cluster, on "
                         "the node that flew it)")
+    add_record_rate_arg(p, needs="--record-dir")
     p.add_argument("--plot", metavar="FILE.png",
                    help="plot success and flight time against speed (needs quadsim[plot])")
     p.add_argument("--ray", metavar="ADDRESS",
@@ -124,8 +126,9 @@ def run(args) -> int:
         sweep.require_extra("plot", "--plot")
     if args.ray is not None:
         sweep.require_extra("ray", "--ray")
+    every = record_every_from_args(args, args.record_dir is not None, needs="--record-dir")
     tasks = sweep.make_tasks(args.maps, args.speeds, args.planner, args.repeat, sim_config_from_args(args),
-                             args.record_dir)
+                             args.record_dir, every)
     with sweep.RowTable(args.out, resume=args.resume) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not

@@ -61,7 +61,8 @@ class SweepTask:
 
     map_name: the row's map (the file's stem). map_source: where the map came from (messages).
     map_text: the map file's JSON. speed: requested average speed, m/s. repeat: 0-based index.
-    config: controller and simulation settings. record_dir: where to write a .rrd, or None.
+    config: controller and simulation settings. record_dir: where to write a .rrd, or None;
+    record_every: its rows, one every n-th control step (see quadsim.recording.record_flight).
     """
 
     map_name: str
@@ -72,6 +73,7 @@ class SweepTask:
     repeat: int = 0
     config: SimConfig = SimConfig()
     record_dir: str | None = None
+    record_every: int = 1
 
     @property
     def key(self) -> tuple:
@@ -85,7 +87,7 @@ class SweepTask:
 
 def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Sequence[str] = ("default",),
                repeat: int = 1, config: SimConfig = SimConfig(),
-               record_dir: str | Path | None = None) -> list[SweepTask]:
+               record_dir: str | Path | None = None, record_every: int = 1) -> list[SweepTask]:
     """Every map x planner x speed x repeat, in that nesting order. Maps are files or shipped
     map names, loaded and validated here (MapError names the file); each must have its own start
     and goal, and no two may share a name (the row's `map`)."""
@@ -112,6 +114,6 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
                              f"({loaded[world.name][0]}); rename one, rows are keyed by map name")
         loaded[world.name] = (str(path), path.read_text())
     folder = None if record_dir is None else str(record_dir)
-    return [SweepTask(name, source, text, planner, float(v), r, config, folder)
+    return [SweepTask(name, source, text, planner, float(v), r, config, folder, record_every)
             for name, (source, text) in loaded.items() for planner in planners
             for v in speeds for r in range(repeat)]
