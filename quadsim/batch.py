@@ -347,10 +347,12 @@ class _Batch:
         self.k0 = k0
 
     def _flush(self, k: int) -> None:
-        """Copy the buffered log rows k0..k-1 of the active flights to their logs."""
+        """Copy the buffered log rows k0..k-1 of the active flights to their logs (of those
+        still flying: a Ctrl-C inside _end finds some ended)."""
         n = k - self.k0
         for col, i in enumerate(self.ids.tolist()):
-            self.flights[i].log[self.k0:k] = self.buf[col, :n]
+            if self.results[i] is None:
+                self.flights[i].log[self.k0:k] = self.buf[col, :n]
 
     # -- termination: Simulator.run's checks, in its order ------------------------------
     def _check(self, k: int, x: np.ndarray) -> bool:
@@ -413,6 +415,7 @@ class _Batch:
                 status = Status.REACHED_GOAL
                 message = end_message(status, k * dt)
             self.results[self.ids[col]] = _flight(f, k, status, message, collided, k * dt, x[1:4, col].copy())
+            f.log = None  # its rows are the Flight's now; the buffer can go
         self._keep(k, np.setdiff1d(np.arange(len(self.ids)), cols))
 
     def _collision_geom(self, f: _Flight, col: int) -> str:
@@ -431,6 +434,8 @@ class _Batch:
     def _interrupt(self, k: int) -> None:
         self._flush(k)
         for i in self.ids.tolist():
+            if self.results[i] is not None:  # ended in this step, before the Ctrl-C
+                continue
             f = self.flights[i]
             dt = f.scene.simulator.config.control_dt
             self.results[i] = _flight(f, k, Status.TIMEOUT, f"interrupted by the user at t={k * dt:.3f} s", None,
@@ -440,6 +445,7 @@ class _Batch:
     def _keep(self, k: int, cols: np.ndarray) -> None:
         """Cut every array with a flight axis down to the active flights `cols`, before step k,
         their log rows flushed: the buffers start again at k (cheaper than cutting them)."""
+        self.k0 = k  # first: from here on, a Ctrl-C flushes nothing from the buffers being replaced
         self.ids, self.scene_of = self.ids[cols], self.scene_of[cols]
         self.k = np.ascontiguousarray(self.k[:, cols])
         self.k_goal, self.n_rows = self.k_goal[cols], self.n_rows[cols]
@@ -677,5 +683,4 @@ def _flight(f: _Flight, n: int, status: Status, message: str, collided: str | No
                      log[:, _ACT:_CMD], sim.vehicle)
     if end_position is None:
         end_position = log.position[-1] if n else np.asarray(table[0, 0:3])
-    f.log = None  # the FlightLog holds the rows now
     return Flight(status, message, end_time, end_position, collided, log)

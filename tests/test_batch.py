@@ -147,11 +147,61 @@ def test_the_array_law_hands_over_to_the_scalar_law(open_sim, monkeypatch):
     """More flights than SCALAR_FLIGHTS, of different lengths, half with the integral on: the
     scalar law takes over mid-flight, with the integrals the array law left."""
     monkeypatch.setattr(batch, "SCALAR_FLIGHTS", SCALAR_FLIGHTS)
+    real, steps = batch._Batch._control_scalar, []
+
+    def scalar(self, j, cmd):
+        steps.append(len(self.ids))
+        real(self, j, cmd)
+
+    monkeypatch.setattr(batch._Batch, "_control_scalar", scalar)
     integral = Simulator(open_world(), SimConfig(gains=Gains(ki=(2.0, 2.0, 4.0))))
     n = SCALAR_FLIGHTS + 4
     c = (0.0, 0.0, 1.5)
     fly_both([integral if i % 2 else open_sim for i in range(n)],
              [Circle(c, 1.0, 1.5, 0.1 + 0.05 * i) for i in range(n)])
+    assert steps and max(steps) == SCALAR_FLIGHTS  # it took over with SCALAR_FLIGHTS left, not before
+
+
+@pytest.mark.parametrize("where", ["_end", "_keep"])
+def test_ctrl_c_while_flights_end_keeps_every_flight_whole(open_sim, monkeypatch, where):
+    """A Ctrl-C inside the bookkeeping of a step in which flights end (after the first ended
+    flight is built, or while the arrays are cut to the flights left): the ended flights are
+    theirs, the others stop "interrupted" with the rows they flew, bit for bit."""
+    c = (0.0, 0.0, 1.5)
+    trajectories = [Circle(c, 1.0, 1.5, 0.05 + 0.05 * (i % 3)) for i in range(6)]  # pairs end together
+    real_flight, real_regroup = batch._flight, batch._Batch._regroup
+    calls = {"_flight": 0, "_regroup": 0}
+
+    def flight(*args):
+        calls["_flight"] += 1
+        out = real_flight(*args)
+        if where == "_end" and calls["_flight"] == 2:  # the second of a pair that ends together
+            raise KeyboardInterrupt  # built, not handed over: it counts as interrupted
+        return out
+
+    def regroup(self):
+        calls["_regroup"] += 1
+        if where == "_keep" and calls["_regroup"] == 2:  # the first is the batch's own set-up
+            raise KeyboardInterrupt
+        real_regroup(self)
+
+    monkeypatch.setattr(batch, "_flight", flight)
+    monkeypatch.setattr(batch._Batch, "_regroup", regroup)
+    with pytest.raises(batch.BatchInterrupted) as stopped:
+        fly_batch([open_sim] * 6, trajectories)
+    flights = stopped.value.flights
+    singles = [open_sim.run(t) for t in trajectories]
+    assert all(f is not None for f in flights)
+    interrupted = [f for f in flights if f.message.startswith("interrupted by the user")]
+    assert 0 < len(interrupted) < len(flights)
+    for f, single in zip(flights, singles):
+        if f in interrupted:
+            assert f.status is Status.TIMEOUT and len(f.log) <= len(single.log)
+            for field in dataclasses.fields(single.log):
+                a, b = getattr(f.log, field.name), getattr(single.log, field.name)[:len(f.log)]
+                assert np.array_equal(a, b), field.name
+        else:
+            assert_same_flight(f, single)
 
 
 def _law_batch(n):
