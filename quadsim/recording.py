@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -95,7 +96,7 @@ def steps_between_rows(rate: float | None, control_rate: float) -> int:
     if rate is None:
         return 1
     every = control_rate / rate if math.isfinite(rate) and rate > 0 else 0.0
-    if every < 1 - 1e-9 or abs(every - round(every)) > 1e-6:
+    if not (1 <= round(every) < 2**62 and math.isclose(every, round(every), rel_tol=1e-6)):
         raise QuadsimError(f"a recording rate of {rate:g} Hz must divide the control rate {control_rate:g} Hz "
                            f"(e.g. {control_rate / 5:g} Hz: every 5th control step)")
     return round(every)
@@ -109,7 +110,7 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
     gives a complete file). plan: anything with `path` (K, 3) m, `waypoints` (M, 3) m and
     `trajectory` (`.duration` s, `.sample(t)`), any of them None, or None for no plan.
     every: record every n-th control step (and the last), 1: all of them. A recording costs
-    ~7 ms plus ~1.3 us a recorded step (benchmarks/bench_recording.py): every=5 (100 Hz of
+    7-14 ms plus 1-2 us a recorded step (benchmarks/bench_recording.py): every=5 (100 Hz of
     500) records a 30 s flight in half the time, into a file a quarter the size.
     vehicle_mesh: draw the vehicle's geoms (else only its body axes).
     application_id: the rerun application the recording belongs to (viewers group by it).
@@ -122,7 +123,7 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
     from rerun.error_utils import catch_and_log_exceptions
 
     path = Path(path)
-    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+    if isinstance(every, bool) or operator.index(every) < 1:
         raise ValueError(f"every must be a whole number of control steps >= 1, got {every!r}")
     rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4(), send_properties=False)
     if not rec.is_enabled():
@@ -142,11 +143,11 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
     return path
 
 
-def _log_recording(rec, world: World, flight: Flight, plan: Any, vehicle_mesh: bool, every: int = 1) -> None:
+def _log_recording(rec, world: World, flight: Flight, plan: Any, vehicle_mesh: bool, every: int) -> None:
     """Everything but the blueprint; the big columns first, so that rerun's encoder starts."""
     log = flight.log
     if every > 1 and len(log) > 1:
-        kept = np.arange(0, len(log), every)
+        kept = np.arange(0, len(log), min(every, len(log)))
         log = log.rows(kept if kept[-1] == len(log) - 1 else np.append(kept, len(log) - 1))
     if len(log):
         _log_states(rec, [_time_column(log.time)], log)

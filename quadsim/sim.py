@@ -3,7 +3,7 @@
 The reference is sampled once, before the loop, at every control step; each step then reads
 the state as Python floats, runs the controller and the mixer, writes four motor commands and
 steps MuJoCo. Each step appends its state and command bytes to one bytearray, and the log's
-arrays are views of it: no per-step objects to keep, no conversion at the end.
+arrays are views of one copy of it: no per-step objects to keep, one memcpy at the end.
 """
 
 from __future__ import annotations
@@ -269,11 +269,11 @@ class Simulator:
 
     def _build_log(self, times, table, log: bytearray) -> FlightLog:
         """The FlightLog of the whole rows in `log` (an interrupt or an error may fall inside a
-        row): views of its buffer, no copy."""
+        row): views of one copy of them, which leaves behind the slack a grown bytearray has."""
         nu = self.model.nu
         cols = 7 + 6 + nu + 8  # qpos, qvel, act, command
         n = len(log) // (8 * cols)
-        rows = np.frombuffer(log, count=n * cols).reshape(n, cols)
+        rows = np.frombuffer(log, count=n * cols).reshape(n, cols).copy()
         return flight_log(times, table, rows[:, 0:7], rows[:, 7:13], rows[:, 13 + nu:], rows[:, 13:13 + nu],
                           self.vehicle)
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import ctypes.util
 import glob
 import os
+import re
 import subprocess
 import threading
 from collections import defaultdict
@@ -175,6 +176,8 @@ def test_every_nth_step_keeps_those_rows_and_the_last(crashed, tmp_path):
     with pytest.raises(ValueError, match="every"):
         record_flight(tmp_path / "bad.rrd", world, flight, every=0)
     assert not (tmp_path / "bad.rrd").exists()
+    sparse = read(record_flight(tmp_path / "sparse.rrd", world, flight, every=np.int64(10**9)))
+    np.testing.assert_allclose(times(sparse["vehicle"]), log.time[[0, -1]], atol=1e-9)  # first and last
 
 
 @pytest.mark.parametrize("rate, every", [(None, 1), (500.0, 1), (100.0, 5), (250.0, 2), (1.0, 500)])
@@ -182,7 +185,14 @@ def test_recording_rates_that_divide_the_control_rate(rate, every):
     assert recording.steps_between_rows(rate, 500.0) == every
 
 
-@pytest.mark.parametrize("rate", [60.0, 1000.0, 0.0, -100.0, float("inf"), float("nan")])
+def test_the_rate_a_refusal_suggests_is_accepted():
+    with pytest.raises(QuadsimError) as refused:
+        recording.steps_between_rows(60.0, 333.3333)
+    suggested = float(re.search(r"e\.g\. ([0-9.]+) Hz", str(refused.value)).group(1))
+    assert recording.steps_between_rows(suggested, 333.3333) == 5
+
+
+@pytest.mark.parametrize("rate", [60.0, 1000.0, 0.0, -100.0, 1e-300, float("inf"), float("nan")])
 def test_recording_rates_that_do_not_divide_it_are_refused(rate):
     with pytest.raises(QuadsimError, match="must divide the control rate 500 Hz"):
         recording.steps_between_rows(rate, 500.0)

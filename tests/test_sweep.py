@@ -343,6 +343,8 @@ def test_plot_is_a_png(reference, tmp_path):
     (["--speeds", "2", "--out", "rows.xlsx"], "rows.xlsx: a results file ends in .csv, .json, .jsonl, .parquet"),
     (["--speeds", "2", "--out", "nowhere/rows.csv"], "directory nowhere does not exist"),
     (["--speeds", "2", "--plot", "sweep.pdf"], "--plot sweep.pdf: the plot is a PNG"),
+    (["--speeds", "2", "--record-rate", "100"], "--record-rate 100: there is nothing to record; add --record-dir"),
+    (["--speeds", "2", "--record-dir", "rrd", "--record-rate", "7"], "must divide the control rate 500 Hz"),
 ])
 def test_usage_errors_are_one_line_and_exit_2(args, message, run_cli, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

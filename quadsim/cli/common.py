@@ -81,9 +81,7 @@ def record_every_from_args(args, recording: bool, needs: str) -> int:
     """Control steps a recording row stands for, from --record-rate (1: every step)."""
     from quadsim.recording import steps_between_rows
 
-    if args.record_rate is None:
-        return 1
-    if not recording:
+    if args.record_rate is not None and not recording:
         raise QuadsimError(f"--record-rate {args.record_rate:g}: there is nothing to record; add {needs}")
     try:
         return steps_between_rows(args.record_rate, args.control_rate)

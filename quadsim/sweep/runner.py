@@ -23,13 +23,16 @@ from quadsim.sweep.worker import DEFAULT_FLIGHT_TIMEOUT, fly_task, run_work
 
 RAY_CONNECT_TIMEOUT = 5.0  # s to wait for a Ray head at HOST:PORT to answer
 # Flights a chunk flies together, per fly_batch engine. Measured on planned flights of the
-# shipped maps, 64 flights on one core (benchmarks/bench_sweep.py has the sweep-level figures):
-# one at a time 3.0 s; numba chunks of 16: 1.7 s; numpy chunks of 16: 3.7 s, of 32: 2.8 s. The
-# numba kernels cost each worker process ~0.5 s (the control step loads from its disk cache,
-# ~2 s when it must compile first; the batch loop around it compiles, ~0.2 s), which a worker
-# earns back only after some tens of flights; JIT_FLIGHTS was chosen against the uncached ~2 s.
-BATCH_BREAK_EVEN = {"numba": 4, "numpy": 32}  # smallest chunk faster than single flights
-DEFAULT_BATCH = {"numba": 16, "numpy": 32}
+# shipped maps, 64 flights on one core (benchmarks/bench_sweep.py has the sweep-level figures),
+# after the single-flight loop got 1.4x faster: one at a time 1.9 s; numba chunks of 12: 2.1 s,
+# of 16: 1.8 s, of 32: 1.4 s; numpy chunks of 16: 2.6 s, of 32: 1.9 s, of 64: 1.5 s. The whole
+# sweep of bench_sweep on one worker: 15.1-15.6 s one at a time, 12.0-12.5 s in numba chunks of
+# 16, 11.3-11.5 s of 32. The numba kernels cost each worker process ~0.5 s (the control step
+# loads from its disk cache, ~2 s when it must compile first; the batch loop around it
+# compiles, ~0.2 s), which a worker earns back only after some tens of flights; JIT_FLIGHTS was
+# chosen against the uncached ~2 s.
+BATCH_BREAK_EVEN = {"numba": 16, "numpy": 32}  # smallest chunk not slower than single flights
+DEFAULT_BATCH = {"numba": 32, "numpy": 64}
 JIT_FLIGHTS = 100  # flights a worker, at least, before the default batches with numba
 
 
