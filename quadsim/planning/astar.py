@@ -9,7 +9,7 @@ in the lowest bucket (BUCKET_VOXELS voxels wide) is expanded at once, as array o
 over all its 26 neighbours. A node may be expanded more than once (its g can still drop after
 it was expanded), which costs a few percent of extra expansions and keeps the search exact:
 it stops only when no open node has f below the goal's g, which with an admissible heuristic
-proves the goal's g optimal (to 1e-9 relative). The same forest takes 0.15-0.3 s.
+proves the goal's g optimal (to 1e-9 relative). The same forest takes 0.14-0.27 s.
 """
 
 from __future__ import annotations
@@ -24,10 +24,13 @@ from quadsim.errors import PlanningError
 from quadsim.planning.occupancy import OccupancyGrid
 
 HEURISTICS = ("octile", "euclidean")
-# Bucket width in units of the smallest voxel edge: of 0.5, 1, 2 and 3, widths 1 and 2 were
-# fastest on the shipped maps and the 2.4 M voxel forest (wider re-expands more, narrower
-# runs more, smaller batches).
-BUCKET_VOXELS = 1.0
+# Bucket width in units of the smallest voxel edge, per heuristic. Wider buckets re-expand more
+# nodes, narrower ones run more, smaller batches. On the 2.4 M voxel forest (benchmarks/
+# bench_planning.py): octile 0.14 s at 1, 0.15-0.16 s at 0.25-0.5 and 2; Euclidean 0.26-0.27 s
+# and 427k expansions at 0.25, 0.28-0.29 s at 0.35-0.5, 0.33 s and 579k at 1, 0.50 s at 2: its
+# f values spread wider across a bucket. On the shipped maps 0.25 costs the Euclidean A* 2-8 ms
+# more (at most 16 ms).
+BUCKET_VOXELS = {"octile": 1.0, "euclidean": 0.25}
 # Relative slack when comparing f values: ties between equal-cost paths differ by rounding only.
 _TIE = 1e-9
 
@@ -127,7 +130,7 @@ def astar(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray,
     is_open = np.zeros(g.size, dtype=bool)
     is_open[s] = True
     stamp = np.empty(g.size, dtype=np.int64)
-    width = BUCKET_VOXELS * float(res.min())
+    width = BUCKET_VOXELS[heuristic] * float(res.min())
     buckets: dict[int, list[np.ndarray]] = {int(np.floor(hval[s] / width)): [np.array([s])]}
     expansions = 0
 
