@@ -65,11 +65,6 @@ def open_world(center=(0.0, 0.0, 1.5), half_size: float = 20.0) -> World:
                            name="open")
 
 
-def _moving_steps(trajectory: Trajectory, dt: float, n: int) -> int:
-    """Rows of an n-row reference table through the end of `trajectory`, plus one past it."""
-    return min(n, int(trajectory.duration / dt) + 2)
-
-
 def control_step(c, integral, mc, qpos, qvel, table, k, ctrl):
     """One control step: the SE(3) wrench for reference row k, mixed into rotor thrusts that
     are written to `ctrl`. Returns (u1, Mx, My, Mz, f1, f2, f3, f4). The kernel numba compiles
@@ -143,7 +138,7 @@ class Simulator:
         dt = self.config.control_dt
         n = int(math.ceil((trajectory.duration + self.config.settle_time) / dt)) + 1
         t = np.arange(n) * dt
-        m = _moving_steps(trajectory, dt, n)
+        m = min(n, int(trajectory.duration / dt) + 2)  # the rows through the end, plus one past it
         r = trajectory.sample(t[:m])
         table = np.empty((n, 14))
         table[:m] = np.column_stack([r.position, r.velocity, r.acceleration, r.jerk, r.yaw, r.yaw_rate])
