@@ -40,6 +40,11 @@ class Vehicle:
         return self.mass * self.gravity
 
     @property
+    def arm_length(self) -> float:
+        """Mean distance of the rotor centres from the body z axis, m."""
+        return float(np.mean(np.hypot(self.rotor_positions[:, 0], self.rotor_positions[:, 1])))
+
+    @property
     def hover_thrust(self) -> float:
         """Per-rotor thrust (N) that holds the vehicle still."""
         return self.weight / len(self.thrust_max)
