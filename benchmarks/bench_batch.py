@@ -20,7 +20,7 @@ import dataclasses
 import numpy as np
 from bench_loop import engines, machine, median, timed
 
-from quadsim.batch import fly_batch
+from quadsim.sim.batch import fly_batch
 from quadsim.planning.pipeline import plan
 from quadsim.sim import SimConfig, Simulator
 from quadsim.world import load_world, shipped_maps

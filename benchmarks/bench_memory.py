@@ -99,7 +99,7 @@ def phase_sweep(n: int) -> dict:
 def phase_batches(repeats: int) -> dict:
     from bench_batch import workload
 
-    from quadsim.batch import fly_batch
+    from quadsim.sim.batch import fly_batch
     from quadsim.sim import Simulator
 
     jobs = workload(64)

@@ -2,7 +2,7 @@
 
 __version__ = "0.1.0"
 
-from quadsim.batch import fly_batch  # noqa: E402
+from quadsim.sim.batch import fly_batch  # noqa: E402
 from quadsim.control.se3 import Gains  # noqa: E402
 from quadsim.errors import MapError, PlanningError, QuadsimError  # noqa: E402
 from quadsim.flightlog import Flight, FlightLog, Status  # noqa: E402

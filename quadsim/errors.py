@@ -19,3 +19,13 @@ class RecordingError(QuadsimError, ValueError):
 
 class SweepError(QuadsimError, ValueError):
     """A sweep's settings or its results file are unusable; the message says which and the fix."""
+
+
+class SimConfigError(QuadsimError, ValueError):
+    """A SimConfig field is unusable (zero or non-finite rate, a flight too long to allocate...);
+    the message names the field and what to pass (exit 2)."""
+
+
+class ControllerError(QuadsimError, ValueError):
+    """A controller plug-in cannot be loaded or built, or its first command is unusable; the
+    message names the plug-in and the fix (exit 2)."""

@@ -16,6 +16,8 @@ class Status(str, Enum):
     OUT_OF_BOUNDS = "out_of_bounds"
     DIVERGED = "diverged"
     TIMEOUT = "timeout"
+    INTERRUPTED = "interrupted"  # Ctrl-C: the log up to that moment
+    ERROR = "error"  # the controller (or quadsim) raised: the message says what, the log is kept
 
     def __str__(self) -> str:
         return self.value

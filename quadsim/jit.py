@@ -19,8 +19,10 @@ def numba_available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
-def resolve_engine(engine: str) -> str:
-    """'auto' -> 'numba' when it is installed, else 'python'."""
+def resolve_engine(engine: str, steps: int | None = None) -> str:
+    """The engine that runs a flight: 'auto' -> 'numba' when it is installed, else 'python'.
+    steps: the flight's control steps when known (the simulator passes them), for a choice
+    that weighs compile time against flight length. The one place engines are resolved."""
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if engine == "auto":

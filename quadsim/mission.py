@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from quadsim.flightlog import Flight
 from quadsim.metrics import FlightMetrics, flight_metrics
 from quadsim.planning.pipeline import Plan, plan
-from quadsim.sim import FlightError, FlightInterrupted, SimConfig, Simulator
+from quadsim.sim import FlightStopped, SimConfig, Simulator
 from quadsim.world import World
 
 
@@ -47,19 +47,21 @@ class FlightResult:
 
 
 def fly(world: World, speed: float = 1.5, planner: str = "default", start=None, goal=None,
-        config: SimConfig = SimConfig()) -> FlightResult:
-    """Plan `world` at average `speed` (m/s) with `planner`, fly it, and measure the flight.
-    A failed flight is a result (see `result.flight.status`); no path raises PlanningError."""
+        config: SimConfig = SimConfig(), controller=None) -> FlightResult:
+    """Plan `world` at average `speed` (m/s) with `planner`, fly it with `controller` (None or
+    "se3": the built-in; a name, 'FILE.py:Class' or 'module:Class' spec, a class or an
+    instance: see Simulator), and measure the flight. A failed flight is a result (see
+    `result.flight.status`); no path raises PlanningError, a bad controller ControllerError,
+    Ctrl-C FlightInterrupted (with the partial flight, the world and the plan)."""
     flown_world = world.with_endpoints(start, goal)  # validated once, planned and flown
     t0 = time.perf_counter()
     the_plan = plan(flown_world, speed=speed, planner=planner)
     t1 = time.perf_counter()
-    simulator = Simulator(flown_world, config)
+    simulator = Simulator(flown_world, config, controller)
     try:
         flight = simulator.run(the_plan.trajectory)
-    except (FlightInterrupted, FlightError) as e:  # hand the caller what it needs to save the partial flight
-        e.world, e.plan = flown_world, the_plan
-        raise
+    except FlightStopped as e:  # hand the caller what it needs to save the partial flight
+        raise e.with_plan(the_plan) from e.__cause__
     t2 = time.perf_counter()
     return FlightResult(flown_world, the_plan, flight, flight_metrics(flight, flown_world, simulator.vehicle),
                         speed, t1 - t0, t2 - t1)

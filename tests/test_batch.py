@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsim import batch
-from quadsim.batch import fly_batch
+from quadsim.sim import batch
+from quadsim.sim.batch import fly_batch
 from quadsim.control.se3 import Gains
 from quadsim.flightlog import Status
 from quadsim.jit import numba_available
@@ -19,18 +19,8 @@ from quadsim.sim import SimConfig, Simulator, open_world
 from quadsim.trajectory import Circle, Hover, Setpoints, flat_outputs
 from quadsim.world import world_from_dict
 
-ENGINES = ["numpy"] + (["numba"] if numba_available() else [])
+ENGINES = ["python"] + (["numba"] if numba_available() else [])
 engines = pytest.mark.parametrize("engine", ENGINES)
-SCALAR_FLIGHTS = batch.SCALAR_FLIGHTS
-
-
-@pytest.fixture(autouse=True, scope="module")
-def array_law():
-    """Engine numpy flies with its array law until one flight is left: by default the scalar
-    law takes over at SCALAR_FLIGHTS, more flights than most tests here fly."""
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(batch, "SCALAR_FLIGHTS", 1)
-        yield
 
 WALL_MAP = {
     "bounds": {"extents": [0, 4, 0, 3, 0, 2.5]},
@@ -74,7 +64,7 @@ def assert_same_flight(batch, single):
         assert np.array_equal(a, b), f"{field.name}: max difference {np.max(np.abs(a - b))}"
 
 
-def fly_both(simulators, trajectories, stop_at_goal=True, engine="numpy"):
+def fly_both(simulators, trajectories, stop_at_goal=True, engine="auto"):
     stops = stop_at_goal if isinstance(stop_at_goal, list) else [stop_at_goal] * len(trajectories)
     batch = fly_batch(simulators, trajectories, stop_at_goal=stop_at_goal, engine=engine)
     singles = [s.run(t, stop) for s, t, stop in zip(simulators, trajectories, stops)]
@@ -143,25 +133,6 @@ def test_divergence_integral_gains_and_substeps_match(engine):
     assert coarse.substeps == 2
 
 
-def test_the_array_law_hands_over_to_the_scalar_law(open_sim, monkeypatch):
-    """More flights than SCALAR_FLIGHTS, of different lengths, half with the integral on: the
-    scalar law takes over mid-flight, with the integrals the array law left."""
-    monkeypatch.setattr(batch, "SCALAR_FLIGHTS", SCALAR_FLIGHTS)
-    real, steps = batch._Batch._control_scalar, []
-
-    def scalar(self, j, cmd):
-        steps.append(len(self.ids))
-        real(self, j, cmd)
-
-    monkeypatch.setattr(batch._Batch, "_control_scalar", scalar)
-    integral = Simulator(open_world(), SimConfig(gains=Gains(ki=(2.0, 2.0, 4.0))))
-    n = SCALAR_FLIGHTS + 4
-    c = (0.0, 0.0, 1.5)
-    fly_both([integral if i % 2 else open_sim for i in range(n)],
-             [Circle(c, 1.0, 1.5, 0.1 + 0.05 * i) for i in range(n)])
-    assert steps and max(steps) == SCALAR_FLIGHTS  # it took over with SCALAR_FLIGHTS left, not before
-
-
 @pytest.mark.parametrize("where", ["_end", "_keep"])
 def test_ctrl_c_while_flights_end_keeps_every_flight_whole(open_sim, monkeypatch, where):
     """A Ctrl-C inside the bookkeeping of a step in which flights end (after the first ended
@@ -196,64 +167,12 @@ def test_ctrl_c_while_flights_end_keeps_every_flight_whole(open_sim, monkeypatch
     assert 0 < len(interrupted) < len(flights)
     for f, single in zip(flights, singles):
         if f in interrupted:
-            assert f.status is Status.TIMEOUT and len(f.log) <= len(single.log)
+            assert f.status is Status.INTERRUPTED and len(f.log) <= len(single.log)
             for field in dataclasses.fields(single.log):
                 a, b = getattr(f.log, field.name), getattr(single.log, field.name)[:len(f.log)]
                 assert np.array_equal(a, b), field.name
         else:
             assert_same_flight(f, single)
-
-
-def _law_batch(n):
-    """A _Batch of n flights (odd ones with the integral on), for the law alone."""
-    world = open_world()
-    integral = SimConfig(gains=Gains(ki=(2.0, 2.0, 4.0)))
-    scenes = [batch._scene(Simulator(world)), batch._scene(Simulator(world, integral))]
-    hover = Hover((0.0, 0.0, 1.5), 1.0)
-    return batch._Batch([batch._prepare(scenes[i % 2], hover, True) for i in range(n)], 0)
-
-
-def test_the_array_law_equals_the_scalar_law_in_every_branch():
-    """_control and _mix against se3_wrench and mix on states and references that take each
-    branch: free fall (no thrust), thrust along the heading (b2 undefined), thrust capped
-    (vertical only, and horizontal cut), rotors saturated, and random ones."""
-    rng = np.random.default_rng(7)
-    n = 24
-    b = _law_batch(n)
-    g = b.c.g[0]
-    refs = np.zeros((n, 14))
-    refs[:, 0:3] = rng.uniform(-1, 1, (n, 3))
-    refs[:, 3:12] = rng.normal(0, 2, (n, 9))
-    refs[:, 12:14] = rng.uniform(-3, 3, (n, 2))
-    state = b.state.copy()
-    state[:, 1:4] = refs[:, 0:3] + rng.normal(0, 0.3, (n, 3))
-    q = rng.normal(0, 1, (n, 4)) * [1.0, 0.2, 0.2, 0.2] + [3.0, 0, 0, 0]
-    state[:, 4:8] = q / np.linalg.norm(q, axis=1, keepdims=True)
-    state[:, 8:14] = rng.normal(0, 1, (n, 6))
-    free_fall, along, top, cut, tumbling = 0, 1, 2, 3, 4
-    for col in (free_fall, along):  # F = m (a + g e3) exactly: no position or velocity error
-        state[col, 1:4], state[col, 8:11] = refs[col, 0:3], refs[col, 3:6]
-        refs[col, 6:9] = [0.0, 0.0, -g] if col == free_fall else [3.0 * np.cos(0.3), 3.0 * np.sin(0.3), -g]
-        refs[col, 12] = 0.3
-    refs[top, 6:9] = [0.0, 0.0, 60.0]
-    refs[cut, 6:9] = [40.0, -25.0, 0.0]
-    state[tumbling, 4:8] = [0.0, 1.0, 0.0, 0.0]  # upside down: the attitude error saturates the rotors
-    b.state = state
-    b.integral[:] = rng.uniform(-0.6, 0.6, (3, n))
-    for col, i in enumerate(b.ids.tolist()):
-        b.flights[i].table = refs[col:col + 1]
-    b._gather(0)
-
-    arrays, scalar, integral = np.empty((8, n)), np.empty((8, n)), b.integral.copy()
-    b._control(np.ascontiguousarray(b.state.T), np.ascontiguousarray(b.ref[:, 0].T), arrays[0:4])
-    b._mix(arrays[0:4], arrays[4:8])
-    integral, b.integral = b.integral, integral
-    b._control_scalar(0, scalar)
-    assert np.array_equal(arrays, scalar)
-    assert np.array_equal(integral, b.integral)
-    assert arrays[0, free_fall] == 0.0
-    lo, hi = b.c.lo[0], b.c.hi[0]
-    assert np.any((arrays[4:8, tumbling] == lo) | (arrays[4:8, tumbling] == hi))
 
 
 def test_worlds_are_flown_with_the_given_config():

@@ -12,7 +12,8 @@ from scipy import signal
 from scipy.spatial.transform import Rotation
 
 from quadsim.control.mixer import Mixer
-from quadsim.control.se3 import THRUST_HEADROOM, Gains, SE3Controller
+from quadsim.layout import REF_YAW
+from quadsim.control.se3 import SE3, THRUST_HEADROOM, Gains
 from quadsim.experiments import step_response
 from quadsim.errors import QuadsimError
 from quadsim.flightlog import Status
@@ -115,11 +116,12 @@ def test_same_inputs_identical_log(open_sim):
         assert np.array_equal(getattr(a.log, name), getattr(b.log, name)), name
 
 
-def test_an_error_inside_a_step_keeps_the_whole_steps_before_it(open_sim, monkeypatch):
+def test_an_error_inside_a_step_keeps_the_whole_steps_before_it(monkeypatch):
     """The log holds whole rows only: a step that raises after its state was logged (here in
     the controller) is dropped, and the steps before it are the ones an unbroken flight logs."""
-    import quadsim.sim as sim
+    import quadsim.sim.loop as sim
 
+    open_sim = Simulator(open_world(), SimConfig(engine="python"))
     hover = Hover((0.0, 0.0, 1.5), 1.0)
     real, calls = sim.se3_wrench, [0]
 
@@ -130,9 +132,10 @@ def test_an_error_inside_a_step_keeps_the_whole_steps_before_it(open_sim, monkey
         return real(*args)
 
     monkeypatch.setattr(sim, "se3_wrench", wrench)
-    with pytest.raises(sim.FlightError, match="boom at t=0.200 s") as stopped:
+    with pytest.raises(sim.FlightError, match=r"RuntimeError: boom \(at test_control.py:\d+\) at t=0.200 s") as stopped:
         open_sim.run(hover)
     monkeypatch.undo()
+    assert stopped.value.flight.status is Status.ERROR and stopped.value.world is open_sim.world
     a, b = stopped.value.flight.log, open_sim.run(hover).log
     assert len(a) == 100
     for name in a.__dataclass_fields__:
@@ -174,7 +177,7 @@ def _reference_controller(vehicle, gains, qpos, qvel, ref):
                  + [0, 0, vehicle.gravity])
     u1 = f_des @ R[:, 2]
     b3 = f_des / np.linalg.norm(f_des)
-    b2 = np.cross(b3, [math.cos(r[12]), math.sin(r[12]), 0])
+    b2 = np.cross(b3, [math.cos(r[REF_YAW]), math.sin(r[REF_YAW]), 0])
     b2 /= np.linalg.norm(b2)
     Rd = np.column_stack([np.cross(b2, b3), b2, b3])
     S = Rd.T @ R - R.T @ Rd
@@ -192,9 +195,9 @@ def test_controller_matches_plain_numpy_equations(vehicle, quat, state, ref, yaw
     q = q if q[0] >= 0 else -q
     qpos = [*state[:3], *q]
     qvel = state[3:]
-    reference = [*ref, 0.0, 0.0, 0.0, yaw, 0.0]  # zero jerk: no rate feedforward
+    reference = [*ref, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw, 0.0]  # zero jerk: no rate feedforward
     gains = Gains()
-    u = SE3Controller(vehicle, gains).compute(qpos, qvel, reference)
+    u = SE3(vehicle, gains).compute(qpos, qvel, reference)
     expected, f_des_norm = _reference_controller(vehicle, gains, qpos, qvel, reference)
     if f_des_norm > THRUST_HEADROOM * vehicle.thrust_max.sum():
         return  # thrust-limited: the controller deliberately departs from the plain law
@@ -249,15 +252,16 @@ def test_numba_engine_gives_the_identical_log():
 
 
 def test_numba_cache_folder_follows_every_inlined_source():
-    """A cached kernel must never outlive an edit of the controller or mixer it inlines."""
-    from quadsim.control import mixer, se3
+    """A cached kernel must never outlive an edit of the controller, mixer or termination
+    checks it inlines."""
     from quadsim.jit import cache_dir
-    from quadsim.sim import control_step
+    from quadsim.sim import kernels
 
-    full = cache_dir((control_step, se3.se3_wrench, mixer.mix, mixer._headroom, mixer._room))
-    assert full != cache_dir((control_step, se3.se3_wrench, mixer.mix, mixer._headroom))
-    assert full != cache_dir((control_step, mixer.mix, mixer._headroom, mixer._room))
-    assert full == cache_dir((control_step, se3.se3_wrench, mixer.mix, mixer._headroom, mixer._room))
+    inlined = kernels._inlined()
+    full = cache_dir(inlined)
+    for i in range(len(inlined)):
+        assert cache_dir(inlined[:i] + inlined[i + 1:]) != full
+    assert full == cache_dir(kernels._inlined())
 
 
 def test_a_step_that_never_settles_is_not_reported_as_reached():

@@ -104,7 +104,7 @@ def test_start_goal_overrides_for_a_rotorpy_world(tmp_path, run_cli):
 
 def _step_then_raise(monkeypatch, exc, after=500):
     """mj_step raises `exc` after `after` calls, as Ctrl-C or a bug would mid-flight."""
-    import quadsim.sim as sim
+    import quadsim.sim.loop as sim
 
     real, calls = sim.mujoco.mj_step, [0]
 

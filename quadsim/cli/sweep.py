@@ -12,7 +12,7 @@ from quadsim import sweep
 from quadsim.cli.common import (add_controller_args, add_record_rate_arg, positive_float, record_every_from_args,
                                 sim_config_from_args)
 from quadsim.errors import QuadsimError
-from quadsim.jit import numba_available
+from quadsim.jit import resolve_engine
 from quadsim.planning.pipeline import PLANNERS
 
 EXIT_OK, EXIT_BROKEN_FLIGHTS, EXIT_INTERRUPTED = 0, 1, 130
@@ -68,7 +68,7 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=whole_number, default=None, metavar="N",
                    help=f"flights at once (default: the cores, {sweep.default_workers()} here; with --ray, "
                         "the cluster's CPUs)")
-    engine = "numba" if numba_available() else "numpy"
+    engine = resolve_engine("auto")
     p.add_argument("--batch", type=whole_number, default=None, metavar="N",
                    help="flights a worker flies together with the batched simulator (same rows, faster); "
                         "1 flies each on its own. Default: what is faster here, chunks of "

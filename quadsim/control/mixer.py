@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from quadsim.layout import MIXER_CONSTANTS, pack
 from quadsim.vehicle import Vehicle
 
 
@@ -50,12 +51,13 @@ def mix(mc, u1, mx, my, mz):
 
 
 def mixer_constants(vehicle: Vehicle) -> tuple[float, ...]:
-    """The flat tuple `mix` reads: the inverse allocation matrix row by row, the per-rotor
+    """The flat tuple `mix` reads (quadsim.layout.MIXER_CONSTANTS): the inverse allocation matrix row by row, the per-rotor
     thrust range, and the collective thrust range it allows."""
     inv = np.linalg.inv(vehicle.allocation_matrix())  # rotor thrusts = inv @ [u1, Mx, My, Mz]
     lo, hi = float(vehicle.thrust_min.max()), float(vehicle.thrust_max.min())
     per_newton = inv[:, 0]
-    return (*map(float, inv.ravel()), lo, hi, float(np.max(lo / per_newton)), float(np.min(hi / per_newton)))
+    rows = {f"{r}{c}": v for r, row in zip("abcd", inv) for c, v in enumerate(row)}
+    return pack(MIXER_CONSTANTS, **rows, lo=lo, hi=hi, u1_min=np.max(lo / per_newton), u1_max=np.min(hi / per_newton))
 
 
 class Mixer:

@@ -16,9 +16,11 @@ runs every control step, and numpy costs more per 3-vector than it saves.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from math import cos, sin, sqrt
 
+from quadsim.control.protocol import ThrustMoments
+from quadsim.layout import SE3_CONSTANTS, pack
 from quadsim.vehicle import Vehicle
 
 Vec3 = tuple[float, float, float]
@@ -48,24 +50,29 @@ THRUST_HEADROOM = 0.9  # fraction of the rotors' total thrust F_des may ask for;
 
 
 def controller_constants(vehicle: Vehicle, gains: Gains, dt: float) -> tuple[float, ...]:
-    """The flat tuple `se3_wrench` reads: mass, gravity, inertia, gains, thrust cap, dt, and
-    whether the integral is on (1.0/0.0)."""
+    """The flat tuple `se3_wrench` reads (quadsim.layout.SE3_CONSTANTS): mass, gravity,
+    inertia, gains, thrust cap, dt, and whether the integral is on (1.0/0.0)."""
     g = gains
-    return (float(vehicle.mass), float(vehicle.gravity), *map(float, vehicle.inertia),
-            *g.kp, *g.kd, *g.ki, *g.k_rot, *g.k_rate,
-            THRUST_HEADROOM * float(vehicle.thrust_max.sum()), float(dt), 1.0 if any(g.ki) else 0.0)
+    axes = "xyz"
+    return pack(SE3_CONSTANTS, m=vehicle.mass, grav=vehicle.gravity,
+                **{f"j{a}": v for a, v in zip(axes, vehicle.inertia)},
+                **{f"{name}{a}": v for name, k in (("kp", g.kp), ("kd", g.kd), ("ki", g.ki), ("kr", g.k_rot),
+                                                  ("kw", g.k_rate)) for a, v in zip(axes, k)},
+                f_max=THRUST_HEADROOM * float(vehicle.thrust_max.sum()), dt=dt,
+                integral_on=1.0 if any(g.ki) else 0.0)
 
 
 def se3_wrench(c, integral, qpos, qvel, ref):
     """The control law on plain floats (CPython and numba both run it; see quadsim.jit).
 
     c: controller_constants(...). integral: [ix, iy, iz] m s, updated in place when the
-    integral is on. qpos, qvel, ref: as SE3Controller.compute. Returns (u1, Mx, My, Mz)."""
+    integral is on. qpos: [x, y, z, qw, qx, qy, qz] (MuJoCo's free joint); qvel: [vx, vy, vz
+    (world), wx, wy, wz (body)]; ref: a reference row (quadsim.layout). Returns (u1, Mx, My, Mz)."""
     (m, grav, jx, jy, jz, kpx, kpy, kpz, kdx, kdy, kdz, kix, kiy, kiz,
      krx, kry, krz, kwx, kwy, kwz, f_max, dt, integral_on) = c
     x, y, z, qw, qx, qy, qz = qpos
     vx, vy, vz, wx, wy, wz = qvel
-    (px, py, pz, rvx, rvy, rvz, ax, ay, az, jkx, jky, jkz, psi, psi_rate) = ref
+    (px, py, pz, rvx, rvy, rvz, ax, ay, az, jkx, jky, jkz, _, _, _, psi, psi_rate) = ref  # snap unused
 
     epx, epy, epz = x - px, y - py, z - pz
     evx, evy, evz = vx - rvx, vy - rvy, vz - rvz
@@ -140,19 +147,14 @@ def se3_wrench(c, integral, qpos, qvel, ref):
     return u1, mx, my, mz
 
 
-@dataclass
-class SE3Controller:
-    """compute(qpos, qvel, ref) -> (u1 N, Mx, My, Mz N m, body frame).
+class SE3:
+    """The same law as a plug-in controller (quadsim.control.protocol): built as SE3(vehicle),
+    it flies the simulator's general path. The simulator's built-in `se3` runs se3_wrench on
+    its fast paths instead; the two give the same flight (tests/test_controllers.py).
+    compute(qpos, qvel, ref) is the law on MuJoCo's layout, for tests."""
 
-    qpos: [x, y, z, qw, qx, qy, qz] (MuJoCo free joint), qvel: [vx, vy, vz (world), wx, wy, wz
-    (body)], ref: [p(3), v(3), a(3), jerk(3), yaw, yaw_rate] in world-frame SI units."""
-
-    vehicle: Vehicle
-    gains: Gains = field(default_factory=Gains)
-    dt: float = 0.002  # s between calls, for the integral term
-
-    def __post_init__(self):
-        self.constants = controller_constants(self.vehicle, self.gains, self.dt)
+    def __init__(self, vehicle: Vehicle, gains: Gains = Gains(), dt: float = 0.002):
+        self.constants = controller_constants(vehicle, gains, dt)
         self.reset()
 
     def reset(self) -> None:
@@ -161,3 +163,12 @@ class SE3Controller:
 
     def compute(self, qpos, qvel, ref) -> tuple[float, float, float, float]:
         return se3_wrench(self.constants, self.integral, qpos, qvel, ref)
+
+    def update(self, t, state, reference) -> ThrustMoments:
+        r = reference
+        row = (*r.position.tolist(), *r.velocity.tolist(), *r.acceleration.tolist(), *r.jerk.tolist(),
+               0.0, 0.0, 0.0, r.yaw, r.yaw_rate)
+        u1, mx, my, mz = se3_wrench(self.constants, self.integral,
+                                    state.position.tolist() + state.quaternion.tolist(),
+                                    state.velocity.tolist() + state.angular_velocity.tolist(), row)
+        return ThrustMoments(u1, (mx, my, mz))

@@ -14,7 +14,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterable, Iterator, Sized
 
 from quadsim.errors import SweepError
-from quadsim.jit import numba_available
+from quadsim.jit import resolve_engine
 from quadsim.sweep.extras import require_extra
 from quadsim.sweep.rows import ERROR, failed_row
 from quadsim.sweep.table import RowTable
@@ -31,8 +31,8 @@ RAY_CONNECT_TIMEOUT = 5.0  # s to wait for a Ray head at HOST:PORT to answer
 # loads from its disk cache, ~2 s when it must compile first; the batch loop around it
 # compiles, ~0.2 s), which a worker earns back only after some tens of flights; JIT_FLIGHTS was
 # chosen against the uncached ~2 s.
-BATCH_BREAK_EVEN = {"numba": 16, "numpy": 32}  # smallest chunk not slower than single flights
-DEFAULT_BATCH = {"numba": 32, "numpy": 64}
+BATCH_BREAK_EVEN = {"numba": 16, "python": 1}  # smallest chunk not slower than single flights
+DEFAULT_BATCH = {"numba": 32, "python": 1}  # python: fly_batch flies one by one
 JIT_FLIGHTS = 100  # flights a worker, at least, before the default batches with numba
 
 
@@ -44,7 +44,7 @@ def chunk_size(batch: int | None, flights: int | None, workers: int) -> int:
     or single flights (1) when the chunks would be smaller than BATCH_BREAK_EVEN, or, with
     numba, when a worker would fly fewer than JIT_FLIGHTS flights (too few to pay for the
     kernel's compilation)."""
-    engine = "numba" if numba_available() else "numpy"
+    engine = resolve_engine("auto")
     size = DEFAULT_BATCH[engine] if batch is None else batch
     if flights is not None:
         size = max(min(size, math.ceil(flights / workers)), 1)

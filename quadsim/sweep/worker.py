@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from quadsim.batch import fly_batch
+from quadsim.sim.batch import fly_batch
 from quadsim.errors import PlanningError
 from quadsim.metrics import flight_metrics
 from quadsim.mission import FlightResult, fly

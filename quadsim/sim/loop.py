@@ -1,0 +1,358 @@
+"""The closed loop: a controller at its control rate against MuJoCo physics.
+
+The reference is sampled once, before the loop, at every control step (quadsim.layout's
+reference row). Each step checks termination (quadsim.sim.termination), runs the controller,
+turns its command into four rotor thrusts, writes them and steps MuJoCo. Three paths share
+that order and those functions:
+
+- the built-in se3, engine "python": the state as Python floats, the law and mixer inline;
+- the built-in se3, engine "numba": one compiled call a step (quadsim.sim.kernels);
+- a plug-in controller (quadsim.control.protocol): `update(t, state, reference)` on views of
+  MuJoCo's arrays and of the reference row, its command turned into rotor thrusts by
+  quadsim.control.actuation.
+
+The python paths append each step's state and command bytes to one bytearray (one memcpy at
+the end); the numba path writes rows of a preallocated array.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import traceback
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from quadsim.control.actuation import Actuation
+from quadsim.control.mixer import Mixer, mix
+from quadsim.control.se3 import controller_constants, se3_wrench
+from quadsim.errors import ControllerError, QuadsimError
+from quadsim.flightlog import Flight, FlightLog, Status
+from quadsim.jit import resolve_engine
+from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERATION, REF_COLUMNS, REF_JERK,
+                            REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY, LogRow)
+from quadsim.scene import compile_scene
+from quadsim.sim.config import SimConfig
+from quadsim.sim.kernels import kernel_constants, single_kernel
+from quadsim.sim.termination import FLYING, Contacts, limits, outcome, termination
+from quadsim.trajectory import Trajectory
+from quadsim.vehicle import Vehicle, vehicle_from_model
+from quadsim.world import World
+
+
+def open_world(center=(0.0, 0.0, 1.5), half_size: float = 20.0) -> World:
+    """An obstacle-free world around `center` for step responses, hover and circles."""
+    from quadsim.world import world_from_dict
+
+    c = np.asarray(center, dtype=float)
+    ext = [c[0] - half_size, c[0] + half_size, c[1] - half_size, c[1] + half_size,
+           0.0, c[2] + half_size]
+    # One voxel an axis: the simulator needs no planning grid.
+    return world_from_dict({"bounds": {"extents": ext}, "margin": 0.0,
+                            "resolution": [ext[1] - ext[0], ext[3] - ext[2], ext[5] - ext[4]]},
+                           name="open")
+
+
+class FlightStopped(BaseException):
+    """A flight that stopped early, built with what a caller needs to save it: `flight` (the
+    log up to that moment), the flown `world`, and the `plan` when a mission flew one."""
+
+    def __init__(self, flight: Flight, world: World | None = None, plan=None):
+        super().__init__(flight.message)
+        self.flight, self.world, self.plan = flight, world, plan
+
+    def with_plan(self, plan) -> "FlightStopped":
+        """The same stop, built with the mission's plan (raise it from this one)."""
+        return type(self)(self.flight, self.world, plan)
+
+
+class FlightInterrupted(FlightStopped, KeyboardInterrupt):
+    """Ctrl-C during a flight; flight.status is INTERRUPTED."""
+
+
+class FlightError(FlightStopped, RuntimeError):
+    """An exception inside the built-in loop (a bug, not a failed flight); flight.status is
+    ERROR. A plug-in controller that raises ends its flight with status ERROR instead."""
+
+
+class StateView:
+    """What a plug-in controller reads (quadsim.control.protocol.State): views of MuJoCo's
+    arrays, so they hold the current step's values during update() and change after it."""
+
+    __slots__ = ("position", "velocity", "quaternion", "angular_velocity", "rotor_thrusts")
+
+    def __init__(self, data: mujoco.MjData):
+        self.position, self.quaternion = data.qpos[POSITION], data.qpos[QUATERNION]
+        self.velocity, self.angular_velocity = data.qvel[VELOCITY], data.qvel[ANGULAR_VELOCITY]
+        self.rotor_thrusts = data.act  # the vehicle's actuators are the model's only ones (Simulator checks)
+
+
+class ReferenceView:
+    """The reference row of the current step (quadsim.control.protocol.Reference), as views
+    of one buffer the loop refills each step."""
+
+    __slots__ = ("row", "position", "velocity", "acceleration", "jerk", "snap", "_mv")
+
+    def __init__(self):
+        self.row = np.zeros(REF_COLUMNS)
+        self._mv = memoryview(self.row)
+        r = self.row
+        self.position, self.velocity, self.acceleration = r[REF_POSITION], r[REF_VELOCITY], r[REF_ACCELERATION]
+        self.jerk, self.snap = r[REF_JERK], r[REF_SNAP]
+
+    @property
+    def yaw(self) -> float:
+        return self._mv[REF_YAW]
+
+    @property
+    def yaw_rate(self) -> float:
+        return self._mv[REF_YAW_RATE]
+
+
+class Simulator:
+    """A compiled scene with its vehicle and controller; `run(trajectory)` flies it. Each run
+    starts from a fresh MjData (and the controller's reset()), so the same inputs give an
+    identical log.
+
+    controller: None or "se3" for the built-in SE(3) controller (config.gains, on the engine's
+    fast path); else a plug-in (quadsim.control.plugins.build_controller: a name, a
+    'FILE.py:Class' or 'module:Class' spec, a class built as Class(vehicle), or an instance)."""
+
+    def __init__(self, world: World, config: SimConfig = SimConfig(), controller=None):
+        from quadsim.control.plugins import build_controller
+
+        if not isinstance(config, SimConfig):
+            raise TypeError(f"config must be a SimConfig, got {type(config).__name__}")
+        self.world, self.config = world, config
+        self.model = compile_scene(world, timestep=config.physics_timestep)
+        self.vehicle: Vehicle = vehicle_from_model(self.model)
+        if list(self.vehicle.actuator_ids) != list(range(self.model.nu)):
+            raise ValueError("the vehicle's actuators must be the model's only actuators")
+        self.mixer = Mixer(self.vehicle)
+        ratio = config.control_dt / self.model.opt.timestep
+        self.substeps = int(round(ratio))
+        if self.substeps < 1 or abs(ratio - self.substeps) > 1e-6:
+            raise QuadsimError(f"physics timestep {self.model.opt.timestep} s must divide the control "
+                               f"period {config.control_dt} s")
+        self.contacts = Contacts(self.model, self.vehicle.body_id)
+        self.row = LogRow(self.model.nu)
+        self.controller = build_controller(controller, self.vehicle)  # None: the built-in se3
+        self.actuation = Actuation(self.vehicle, config.gains)
+
+    def reference_table(self, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+        """Control-step times (N,) up to the timeout and the (N, REF_COLUMNS) reference rows
+        (quadsim.layout). Only the moving part is sampled; the rows after it repeat the first
+        sample past the end. N is checked against the bound on a flight's steps first."""
+        dt = self.config.control_dt
+        n = self.config.flight_steps(trajectory.duration)
+        t = np.arange(n) * dt
+        m = min(n, int(trajectory.duration / dt) + 2)  # the rows through the end, plus one past it
+        r = trajectory.sample(t[:m])
+        table = np.empty((n, REF_COLUMNS))
+        row = table[:m]
+        row[:, REF_POSITION], row[:, REF_VELOCITY], row[:, REF_ACCELERATION] = r.position, r.velocity, r.acceleration
+        row[:, REF_JERK], row[:, REF_SNAP] = r.jerk, r.snap
+        row[:, REF_YAW], row[:, REF_YAW_RATE] = r.yaw, r.yaw_rate
+        table[m:] = table[m - 1]
+        return t, table
+
+    def start_hovering(self, model: mujoco.MjModel, data: mujoco.MjData, table: np.ndarray) -> None:
+        """Put `data` (of `model`: this scene's, or a copy with extra sensors) at rest at the
+        reference's first point and yaw, rotors at hover thrust."""
+        vehicle = self.vehicle
+        mujoco.mj_resetData(model, data)
+        yaw0 = table[0, REF_YAW]
+        data.qpos[0:3] = table[0, REF_POSITION]
+        data.qpos[3:7] = [math.cos(yaw0 / 2), 0.0, 0.0, math.sin(yaw0 / 2)]
+        data.act[vehicle.actuator_ids] = vehicle.hover_thrust
+        data.ctrl[vehicle.actuator_ids] = vehicle.hover_thrust
+        mujoco.mj_forward(model, data)
+
+    def limits(self, table: np.ndarray, trajectory: Trajectory, stop_at_goal: bool) -> tuple[float, ...]:
+        """The termination limits of a flight of `table` (quadsim.sim.termination.limits)."""
+        n = len(table)
+        k_goal = int(np.ceil(trajectory.duration / self.config.control_dt)) if stop_at_goal else n
+        return limits(self.config, self.world.bounds.tolist(), table[-1, REF_POSITION].tolist(), k_goal, n)
+
+    def run(self, trajectory: Trajectory, stop_at_goal: bool = True) -> Flight:
+        """Fly `trajectory` from rest at its first point; with stop_at_goal=False the flight
+        runs to the timeout unless it fails first (used by step responses)."""
+        cfg, model = self.config, self.model
+        times, table = self.reference_table(trajectory)
+        data = mujoco.MjData(model)
+        self.start_hovering(model, data, table)
+        lim = self.limits(table, trajectory, stop_at_goal)
+        if self.controller is not None:
+            fly = self._fly_plugin
+        elif resolve_engine(cfg.engine, steps=len(table)) == "numba":
+            fly = self._fly_numba
+        else:
+            fly = self._fly_python
+        progress = [0, None, 0]  # steps begun, the log (bytearray or array), its rows (array)
+        code, failure = FLYING, None
+        try:
+            code = fly(data, table, lim, progress)
+        except ControllerError as e:
+            if progress[0] == 0 and not isinstance(e, _ControllerRaised):
+                raise  # the first command is unusable: a plug-in error, before anything flew
+            failure = e
+        except BaseException as e:  # Ctrl-C or a bug: keep what was flown, let the caller save it
+            failure = e
+        k, dt = progress[0], cfg.control_dt
+        log = self._build_log(times, table, progress[1], progress[2])
+        end = data.qpos[0:3].copy()  # the state that ended the flight (not logged: no command came from it)
+        if failure is None:
+            collided = self.contacts.collided_with(data) if data.ncon else None
+            status, message = outcome(code, k, cfg, data.qpos.tolist(), data.qvel.tolist(), collided, stop_at_goal)
+            return Flight(status, message, k * dt, end, collided, log)
+        if isinstance(failure, KeyboardInterrupt):
+            flight = Flight(Status.INTERRUPTED, f"interrupted by the user at t={k * dt:.3f} s", k * dt, end, None, log)
+            raise FlightInterrupted(flight, self.world) from failure
+        if isinstance(failure, _ControllerRaised):  # a failed flight, as a crash is
+            cause = failure.__cause__
+            return Flight(Status.ERROR, f"{describe(cause, 'the controller raised ')} at t={k * dt:.3f} s",
+                          k * dt, end, None, log)
+        flight = Flight(Status.ERROR, f"{describe(failure, '')} at t={k * dt:.3f} s", k * dt, end, None, log)
+        raise FlightError(flight, self.world) from failure
+
+    def _fly_python(self, data, table, lim, progress) -> int:
+        """The built-in se3 in CPython; returns the termination code. Reference row k as a
+        tuple, unpacked at step k (each step takes exactly one); state as lists."""
+        model, step, nstep = self.model, mujoco.mj_step, self.substeps
+        qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
+        read_qpos, read_qvel = qpos_mv.tolist, qvel_mv.tolist
+        pack_command = struct.Struct("8d").pack
+        next_ref = struct.Struct(f"{REF_COLUMNS}d").iter_unpack(table).__next__
+        c = controller_constants(self.vehicle, self.config.gains, self.config.control_dt)
+        mc, integral, ctrl = self.mixer.constants, [0.0, 0.0, 0.0], memoryview(data.ctrl)
+        check = termination
+        log = progress[1] = bytearray()  # rows of qpos, qvel, act and the command (LogRow)
+        for k in range(len(table) + 1):
+            progress[0] = k
+            qpos = read_qpos()
+            qvel = read_qvel()
+            code = check(lim, k, data.ncon, qpos, qvel)
+            if code:
+                return code
+            log += qpos_mv
+            log += qvel_mv
+            log += act_mv
+            u1, mx, my, mz = se3_wrench(c, integral, qpos, qvel, next_ref())
+            f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+            ctrl[0] = f1
+            ctrl[1] = f2
+            ctrl[2] = f3
+            ctrl[3] = f4
+            log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
+            step(model, data, nstep)
+        raise AssertionError("termination ends every flight at the end of its reference")
+
+    def _fly_numba(self, data, table, lim, progress) -> int:
+        """The built-in se3 compiled: one kernel call a step (quadsim.sim.kernels)."""
+        model, step, nstep = self.model, mujoco.mj_step, self.substeps
+        kernel = single_kernel()
+        consts = kernel_constants(controller_constants(self.vehicle, self.config.gains, self.config.control_dt),
+                                  self.mixer.constants, lim)
+        qpos, qvel, act, ctrl = data.qpos, data.qvel, data.act, data.ctrl
+        log = progress[1] = np.empty((len(table), self.row.columns))
+        for k in range(len(table) + 1):
+            progress[0] = k
+            code = kernel(consts, k, data.ncon, qpos, qvel, act, table, ctrl, log)
+            if code:
+                return code
+            progress[2] = k + 1
+            step(model, data, nstep)
+        raise AssertionError("termination ends every flight at the end of its reference")
+
+    def _fly_plugin(self, data, table, lim, progress) -> int:
+        """A plug-in controller: update() on views, its command through Actuation."""
+        model, step, nstep, dt = self.model, mujoco.mj_step, self.substeps, self.config.control_dt
+        qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
+        read_qpos, read_qvel = qpos_mv.tolist, qvel_mv.tolist
+        pack_command = struct.Struct("8d").pack
+        state, reference = StateView(data), ReferenceView()
+        ref_mv, rows, width = reference._mv, memoryview(table.reshape(-1)), REF_COLUMNS
+        controller, actuate, ctrl = self.controller, self.actuation, memoryview(data.ctrl)
+        update = controller.update
+        check = termination
+        controller.reset()
+        log = progress[1] = bytearray()
+        for k in range(len(table) + 1):
+            progress[0] = k
+            qpos = read_qpos()
+            qvel = read_qvel()
+            code = check(lim, k, data.ncon, qpos, qvel)
+            if code:
+                return code
+            log += qpos_mv
+            log += qvel_mv
+            log += act_mv
+            ref_mv[:] = rows[k * width:(k + 1) * width]
+            try:
+                out = actuate(update(k * dt, state, reference), state)
+            except Exception as e:
+                if k == 0:
+                    raise ControllerError(f"controller {type(controller).__name__}: {describe(e, '')} "
+                                          "on its first update") from e
+                raise _ControllerRaised() from e
+            ctrl[0] = out[4]
+            ctrl[1] = out[5]
+            ctrl[2] = out[6]
+            ctrl[3] = out[7]
+            log += pack_command(*out)
+            step(model, data, nstep)
+        raise AssertionError("termination ends every flight at the end of its reference")
+
+    def _build_log(self, times, table, log, n: int) -> FlightLog:
+        """The FlightLog of the whole rows in `log`: a bytearray of rows (an interrupt or an
+        error may fall inside a row), or an array whose first n rows were written."""
+        cols = self.row.columns
+        if isinstance(log, np.ndarray):
+            rows = log[:n].copy()
+        else:
+            log = log if log is not None else bytearray()
+            n = len(log) // (8 * cols)
+            rows = np.frombuffer(log, count=n * cols).reshape(n, cols).copy()
+        return flight_log(times, table, rows, self.row, self.vehicle, self.actuation)
+
+
+class _ControllerRaised(ControllerError):
+    """A plug-in controller's update (or its command) raised in flight; the cause is chained."""
+
+
+def describe(e: BaseException, prefix: str) -> str:
+    """'ValueError: boom (at my_controller.py:12)': the exception and the line that raised it."""
+    frames = traceback.extract_tb(e.__traceback__)
+    where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
+    return f"{prefix}{type(e).__name__}: {e}{where}"
+
+
+def flight_log(times, table, rows, row: LogRow, vehicle: Vehicle, actuation: Actuation) -> FlightLog:
+    """The FlightLog of n logged steps: times (>= n,) s and reference table (>= n, REF_COLUMNS)
+    as reference_table gives them, rows (n, row.columns) laid out as `row` says. Rows of a
+    rotor-level command (u1 and moments NaN) get the wrench their rotor commands make. Takes
+    ownership of rows."""
+    n = len(rows)
+    command, rotors = rows[:, row.command], rows[:, row.rotor_commands]
+    unset = np.isnan(command[:, 0])
+    if unset.any():
+        command[unset] = actuation.wrench_of(rotors[unset])
+    thrusts = rows[:, row.act]
+    return FlightLog(
+        time=times[:n].copy(),
+        position=rows[:, 0:3],
+        velocity=rows[:, 7:10],
+        attitude=rows[:, 3:7],
+        body_rates=rows[:, 10:13],
+        desired_position=table[:n, REF_POSITION].copy(),
+        desired_velocity=table[:n, REF_VELOCITY].copy(),
+        desired_acceleration=table[:n, REF_ACCELERATION].copy(),
+        desired_yaw=table[:n, REF_YAW].copy(),
+        thrust=command[:, 0],
+        moments=command[:, 1:4],
+        rotor_commands=rotors,
+        rotor_thrusts=thrusts,
+        rotor_speeds=vehicle.rotor_speeds(thrusts),
+    )

@@ -1,0 +1,89 @@
+"""How a flight ends, decided in one place for single and batched flights.
+
+`termination` is plain float arithmetic that CPython runs and numba compiles into the flight
+kernels (quadsim.sim.kernels), so every engine applies the same checks in the same order;
+`outcome` turns its code into the Flight's status and message, and `collision_geom` names
+what the vehicle hit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+
+from quadsim.flightlog import RAN_TO_END, Status, end_message
+from quadsim.layout import LIMITS, pack
+
+FLYING, COLLISION, OUT_OF_BOUNDS, NOT_FINITE, TOO_FAST, AT_GOAL, TIMED_OUT = range(7)
+
+
+def limits(config, bounds, goal, k_goal: int, k_end: int) -> tuple[float, ...]:
+    """The tuple `termination` reads (quadsim.layout.LIMITS): the world's bounds (6,) m, the
+    speed limits, the goal (3,) m and its tolerances, the first step the goal counts (k_goal)
+    and the step at which the reference and its settle time are over (k_end)."""
+    xlo, xhi, ylo, yhi, zlo, zhi = map(float, bounds)
+    gx, gy, gz = map(float, goal)
+    return pack(LIMITS, xlo=xlo, xhi=xhi, ylo=ylo, yhi=yhi, zlo=zlo, zhi=zhi,
+                v2max=config.max_speed**2, w2max=config.max_body_rate**2, gx=gx, gy=gy, gz=gz,
+                tol2=config.goal_tolerance**2, slow2=config.goal_speed**2, k_goal=k_goal, k_end=k_end)
+
+
+def termination(lim, k, ncon, qpos, qvel):
+    """The code of how the flight ends before control step k (FLYING: it goes on), from the
+    state qpos (7,) and qvel (6,) and MuJoCo's contact count. In order: any contact, outside
+    the bounds (NOT_FINITE when the state is not finite), too fast, at the goal (from k_goal
+    on), and at k_end the end of the reference: AT_GOAL if settled there, else TIMED_OUT."""
+    (xlo, xhi, ylo, yhi, zlo, zhi, v2max, w2max, gx, gy, gz, tol2, slow2, k_goal, k_end) = lim
+    if ncon:
+        return COLLISION
+    x, y, z = qpos[0], qpos[1], qpos[2]
+    if not (xlo <= x <= xhi and ylo <= y <= yhi and zlo <= z <= zhi):
+        for v in qpos:
+            if not math.isfinite(v):
+                return NOT_FINITE
+        return OUT_OF_BOUNDS
+    vx, vy, vz, wx, wy, wz = qvel[0], qvel[1], qvel[2], qvel[3], qvel[4], qvel[5]
+    v2, w2 = vx * vx + vy * vy + vz * vz, wx * wx + wy * wy + wz * wz
+    if not (v2 < v2max and w2 < w2max):
+        return TOO_FAST
+    if k >= k_goal:
+        dx, dy, dz = x - gx, y - gy, z - gz
+        if dx * dx + dy * dy + dz * dz < tol2 and v2 < slow2:
+            return AT_GOAL
+    if k >= k_end:
+        return TIMED_OUT
+    return FLYING
+
+
+def outcome(code: int, k: int, config, qpos, qvel, collided: str | None, stop_at_goal: bool) -> tuple[Status, str]:
+    """(status, message) of a flight that `termination` ended with `code` before step k."""
+    t = k * config.control_dt
+    if code == COLLISION:
+        return Status.COLLISION, end_message(Status.COLLISION, t, qpos, collided=collided)
+    if code == OUT_OF_BOUNDS:
+        return Status.OUT_OF_BOUNDS, end_message(Status.OUT_OF_BOUNDS, t, qpos)
+    if code == NOT_FINITE:
+        return Status.DIVERGED, end_message(Status.DIVERGED, t, qpos)
+    if code == TOO_FAST:
+        v, w = math.hypot(*qvel[0:3]), math.hypot(*qvel[3:6])
+        return Status.DIVERGED, end_message(Status.DIVERGED, t, speed=v, body_rate=w)
+    if code == AT_GOAL:
+        return Status.REACHED_GOAL, end_message(Status.REACHED_GOAL, t) if stop_at_goal else RAN_TO_END
+    return Status.TIMEOUT, end_message(Status.TIMEOUT, t, settle_time=config.settle_time)
+
+
+class Contacts:
+    """The vehicle's geoms of a model, to name what a contact touched."""
+
+    def __init__(self, model: mujoco.MjModel, body_id: int):
+        self.names = [model.geom(i).name for i in range(model.ngeom)]
+        self.vehicle = frozenset(i for i in range(model.ngeom) if model.geom_bodyid[i] == body_id)
+
+    def collided_with(self, data: mujoco.MjData) -> str:
+        """The first geom not the vehicle's among data's contacts ("vehicle" if none is)."""
+        for c in data.contact[: data.ncon]:
+            for g in (c.geom1, c.geom2):
+                if g not in self.vehicle:
+                    return self.names[g]
+        return "vehicle"
