@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 from quadsim.flightlog import Flight
 from quadsim.metrics import FlightMetrics, flight_metrics
+from quadsim.control.plugins import controller_label
 from quadsim.planning.pipeline import Plan, plan
 from quadsim.sim import FlightStopped, SimConfig, Simulator
 from quadsim.world import World
@@ -23,6 +24,7 @@ class FlightResult:
     speed: float
     planning_time: float
     simulation_time: float
+    controller: str = "se3"  # the controller's spec or class name
 
     @property
     def ok(self) -> bool:
@@ -33,6 +35,7 @@ class FlightResult:
         return {
             "map": self.world.name,
             "planner": self.plan.planner,
+            "controller": self.controller,
             "speed": self.speed,
             "status": str(self.flight.status),
             "message": self.flight.message,
@@ -64,4 +67,4 @@ def fly(world: World, speed: float = 1.5, planner: str = "default", start=None, 
         raise e.with_plan(the_plan) from e.__cause__
     t2 = time.perf_counter()
     return FlightResult(flown_world, the_plan, flight, flight_metrics(flight, flown_world, simulator.vehicle),
-                        speed, t1 - t0, t2 - t1)
+                        speed, t1 - t0, t2 - t1, controller_label(controller))

@@ -102,7 +102,7 @@ def test_the_same_sweep_twice_gives_the_same_rows(reference, suffix, tmp_path, r
     assert code == 0
     expected = map(json_safe, reference) if suffix == ".jsonl" else reference  # JSON has no inf
     assert without_wall_times(read_table(out)) == without_wall_times(expected)
-    assert "| map1 | default | 4/4 |" in stdout
+    assert "| map1 | default | se3 | 4/4 |" in stdout
 
 
 def test_killed_sweep_resumes_to_the_same_table(reference, tmp_path, run_cli):
@@ -315,10 +315,10 @@ def test_flights_in_the_air_stay_bounded_however_long_the_sweep():
     assert backend.most == 2 * backend.workers
 
 
-def test_summary_per_map_and_planner():
-    def row(speed, status, flight_time=None, planner="default"):
-        return dict(dict.fromkeys(COLUMNS), map="m", planner=planner, speed=speed, repeat=0,
-                    status=status, flight_time=flight_time)
+def test_summary_per_map_planner_and_controller():
+    def row(speed, status, flight_time=None, planner="default", controller="se3"):
+        return dict(dict.fromkeys(COLUMNS), map="m", planner=planner, controller=controller, speed=speed,
+                    repeat=0, status=status, flight_time=flight_time)
 
     rows = [row(1.0, OK, 9.0), row(2.0, OK, 6.0), row(3.0, "collision", 1.0), row(4.0, OK, 6.0),
             row(5.0, WALL_TIMEOUT), row(1.0, NO_PATH, planner="report")]
@@ -326,7 +326,9 @@ def test_summary_per_map_and_planner():
     assert (default.flights, default.ok, default.max_ok_speed, default.first_failure_speed) == (5, 3, 4.0, 3.0)
     assert (default.fastest_time, default.fastest_speed) == (6.0, 2.0)  # a tie goes to the lower speed
     assert (report.ok, report.max_ok_speed, report.fastest_time) == (0, None, None)
-    assert "| m | report | 0/1 | - | 1 | - | - |" in sweep.summary_markdown([default, report])
+    assert "| m | report | se3 | 0/1 | - | 1 | - | - |" in sweep.summary_markdown([default, report])
+    mine, se3 = summarize([row(1.0, OK, 9.0, controller="mine.py:PD"), row(1.0, "collision")])
+    assert (mine.controller, mine.ok, se3.controller, se3.ok) == ("mine.py:PD", 1, "se3", 0)
 
 
 def test_plot_is_a_png(reference, tmp_path):
@@ -421,7 +423,7 @@ def test_a_killed_parquet_sweep_keeps_its_journal_and_resume_folds_it_in(tmp_pat
     with pytest.raises(sweep.SweepError, match="already holds 1 rows; resume"):
         RowTable(out)
     with RowTable(out, resume=True) as table:
-        assert table.done == {("m", "default", 1.0, 0)}
+        assert table.done == {("m", "default", "se3", 1.0, 0)}
         table.write(_synthetic_row(2.0))
     assert [r["speed"] for r in read_table(out)] == [1.0, 2.0] and not journal.exists()
 

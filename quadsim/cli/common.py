@@ -54,8 +54,15 @@ def add_plan_args(p: argparse.ArgumentParser) -> None:
                    help="goal point in m, overriding the map's")
 
 
-def add_controller_args(p: argparse.ArgumentParser) -> None:
+def add_controller_args(p: argparse.ArgumentParser, several: bool = False) -> None:
+    from quadsim.control.plugins import BUILTINS, DEFAULT
+
     g = p.add_argument_group("controller and simulation")
+    g.add_argument("--controller", default=DEFAULT, metavar="SPEC" + (",SPEC" if several else ""),
+                   help=f"the controller: a built-in ({', '.join(BUILTINS)}), FILE.py:Class or module:Class, "
+                        "a class built as Class(vehicle) with reset() and update(t, state, reference) (see "
+                        f"README 'Your own controller'); default {DEFAULT}"
+                        + ("; several, comma-separated, fly every setting with each" if several else ""))
     g.add_argument("--gain-scale", type=positive_float, default=1.0, metavar="K",
                    help="multiply every controller gain by K (the report flew its first lab at 0.7); default 1")
     g.add_argument("--integral", type=finite_float, default=0.0, metavar="KI",
@@ -63,9 +70,9 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--control-rate", type=positive_float, default=SimConfig.control_rate, metavar="HZ",
                    help=f"controller rate in Hz (default {SimConfig.control_rate:g})")
     g.add_argument("--engine", choices=ENGINES, default=SimConfig.engine,
-                   help="run the control step in CPython ('python', the default), compiled with numba "
-                        "('numba', needs pip install 'quadsim[fast]'; ~1 s to compile the first time, then cached and faster), or "
-                        "numba when installed ('auto')")
+                   help="run the built-in controller's step in CPython ('python'), compiled with numba "
+                        "('numba', needs pip install 'quadsim[fast]'; ~1 s to compile the first time, then cached and "
+                        "faster), or numba when installed ('auto', the default). A plug-in controller runs in CPython")
     g.add_argument("--physics-timestep", type=positive_float, default=None, metavar="S",
                    help="MuJoCo timestep in seconds; must divide the control period (default: the model's, 0.002)")
 
@@ -87,6 +94,36 @@ def record_every_from_args(args, recording: bool, needs: str) -> int:
         return steps_between_rows(args.record_rate, args.control_rate)
     except QuadsimError as e:
         raise QuadsimError(f"--record-rate {args.record_rate:g}: {e}") from None
+
+
+def controllers_from_args(args) -> tuple[str, ...]:
+    """The --controller specs (comma-separated), each loaded, built and asked for one command
+    on a hover state here, so that a bad plug-in is one error line before anything flies."""
+    from quadsim.control.plugins import check_controller, is_builtin_se3
+    from quadsim.errors import ControllerError
+    from quadsim.scene import compile_scene
+    from quadsim.sim import open_world
+    from quadsim.vehicle import vehicle_from_model
+
+    specs = tuple(dict.fromkeys(s.strip() for s in args.controller.split(",")))
+    if all(map(is_builtin_se3, specs)):
+        return specs
+    vehicle = vehicle_from_model(compile_scene(open_world(half_size=2.0)))
+    for spec in specs:
+        try:
+            check_controller(spec, vehicle)
+        except ControllerError as e:
+            raise QuadsimError(f"--controller: {e}") from None
+    return specs
+
+
+def controller_from_args(args) -> str:
+    """The one --controller spec of a command that flies one controller, checked."""
+    specs = controllers_from_args(args)
+    if len(specs) != 1:
+        raise QuadsimError(f"--controller {args.controller}: this command flies one controller; "
+                           "give one spec (several are for sweep)")
+    return specs[0]
 
 
 def sim_config_from_args(args) -> SimConfig:

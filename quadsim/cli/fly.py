@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, print_json,
-                                record_every_from_args, sim_config_from_args)
+from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, controller_from_args,
+                                print_json, record_every_from_args, sim_config_from_args)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.mission import FlightResult, fly
@@ -17,7 +17,7 @@ from quadsim.world import load_world
 def add_parser(sub) -> None:
     p = sub.add_parser("fly", help="plan a map and fly it in MuJoCo (the main job)",
                        description="Check MAP, plan a minimum-snap trajectory from start to goal, fly it with "
-                                   "the SE(3) controller against MuJoCo physics, and print the result: status, "
+                                   "the SE(3) controller (or --controller) against MuJoCo physics, and print the result: status, "
                                    "flight time, path length, speeds, clearance, rotor saturation, wall times "
                                    "and the report's Table I tracking errors. Exit 0 at the goal, 1 when the "
                                    "flight fails, 2 on bad input, 3 when there is no path.")
@@ -61,10 +61,11 @@ def run(args) -> int:
         if not record.parent.is_dir():
             raise QuadsimError(f"--record {record}: directory {record.parent} does not exist")
     every = record_every_from_args(args, args.record is not None, needs="--record")
+    config, controller = sim_config_from_args(args), controller_from_args(args)
     world = load_world(args.map)
     try:
         result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal,
-                     config=sim_config_from_args(args))
+                     config=config, controller=controller)
     except (FlightInterrupted, FlightError) as e:
         if args.record:
             _record(args.record, e.world, e.flight, e.plan, every)

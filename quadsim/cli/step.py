@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from quadsim.cli.common import add_controller_args, finite_float, print_json, sim_config_from_args
+from quadsim.cli.common import add_controller_args, controller_from_args, finite_float, print_json, sim_config_from_args
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.experiments import AXES, HOVER_POINT, step_response
@@ -46,7 +46,8 @@ def run(args) -> int:
     if args.axis == "z" and HOVER_POINT[2] + args.size < MIN_HEIGHT:
         raise QuadsimError(f"--size: the target would be below {MIN_HEIGHT} m; "
                            f"use a size above {MIN_HEIGHT - HOVER_POINT[2]:g}")
-    flight, metrics = step_response(args.axis, args.size, args.duration, sim_config_from_args(args))
+    flight, metrics = step_response(args.axis, args.size, args.duration, sim_config_from_args(args),
+                                    controller_from_args(args))
     if args.json:
         print_json({**metrics.as_dict(), "axis": args.axis, "size": args.size, "status": str(flight.status)})
     else:

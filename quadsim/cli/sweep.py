@@ -9,8 +9,8 @@ import sys
 from tqdm import tqdm
 
 from quadsim import sweep
-from quadsim.cli.common import (add_controller_args, add_record_rate_arg, positive_float, record_every_from_args,
-                                sim_config_from_args)
+from quadsim.cli.common import (add_controller_args, add_record_rate_arg, controllers_from_args, positive_float,
+                                record_every_from_args, sim_config_from_args)
 from quadsim.errors import QuadsimError
 from quadsim.jit import resolve_engine
 from quadsim.planning.pipeline import PLANNERS
@@ -53,7 +53,7 @@ def add_parser(sub) -> None:
                     "interrupted sweep keeps what it flew and --resume skips it. Statuses: the simulator's "
                     f"({sweep.OK}, collision, out_of_bounds, diverged, timeout: never settled at the goal), "
                     f"{sweep.NO_PATH}, {sweep.ERROR} (the flight raised) and {sweep.WALL_TIMEOUT} (past "
-                    "--flight-timeout). At the end: a summary per map and planner. Exit 0 when the sweep "
+                    "--flight-timeout). At the end: a summary per map, planner and controller. Exit 0 when the sweep "
                     f"finished, 1 when some flight ended as {sweep.ERROR} or {sweep.WALL_TIMEOUT}, 2 on bad "
                     "input, 130 when interrupted.")
     p.add_argument("maps", nargs="+", metavar="MAP", help="map files or shipped map names (e.g. map1 maps/*.json)")
@@ -95,7 +95,7 @@ def add_parser(sub) -> None:
                    help="fly on Ray instead of local processes: 'auto' (the running cluster), HOST:PORT, or "
                         "'local' (a private Ray instance here); needs quadsim[ray]")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary; the exit code tells")
-    add_controller_args(p)
+    add_controller_args(p, several=True)
     p.set_defaults(run=run)
 
 
@@ -128,7 +128,7 @@ def run(args) -> int:
         sweep.require_extra("ray", "--ray")
     every = record_every_from_args(args, args.record_dir is not None, needs="--record-dir")
     tasks = sweep.make_tasks(args.maps, args.speeds, args.planner, args.repeat, sim_config_from_args(args),
-                             args.record_dir, every)
+                             args.record_dir, every, controllers_from_args(args))
     with sweep.RowTable(args.out, resume=args.resume) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not

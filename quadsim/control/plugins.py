@@ -26,6 +26,16 @@ def is_builtin_se3(controller) -> bool:
     return controller is None or (isinstance(controller, str) and controller.strip() == DEFAULT)
 
 
+def controller_label(controller) -> str:
+    """How results name a controller: its spec, or its class's name ("se3" for the built-in)."""
+    if is_builtin_se3(controller):
+        return DEFAULT
+    if isinstance(controller, str):
+        return controller.strip()
+    cls = controller if isinstance(controller, type) else type(controller)
+    return cls.__name__
+
+
 def controller_class(spec: str):
     """The class a spec names: a built-in name, 'FILE.py:Class' or 'module:Class'."""
     text = spec.strip()

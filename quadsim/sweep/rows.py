@@ -21,7 +21,7 @@ MESSAGE_LIMIT = 500  # characters of a failed row's message (Ray errors carry wh
 
 # Columns of `FlightResult.as_dict()` that are [x, y, z] lists; a row splits them into _x, _y, _z.
 VECTOR_COLUMNS = ("mean_abs_position_error", "mean_abs_velocity_error")
-KEY_COLUMNS = ("map", "planner", "speed", "repeat")
+KEY_COLUMNS = ("map", "planner", "controller", "speed", "repeat")
 WALL_TIME_COLUMNS = ("planning_time", "simulation_time", "wall_time")  # all that differs run to run
 COLUMNS = (
     *KEY_COLUMNS, "status", "message", "collided_with",
@@ -29,7 +29,7 @@ COLUMNS = (
     *(f"{name}_{axis}" for name in VECTOR_COLUMNS for axis in "xyz"),
     "planned_path_length", "planned_time", *WALL_TIME_COLUMNS, "record",
 )
-TEXT_COLUMNS = ("map", "planner", "status", "message", "collided_with", "record")
+TEXT_COLUMNS = ("map", "planner", "controller", "status", "message", "collided_with", "record")
 INT_COLUMNS = ("repeat",)
 
 
@@ -48,7 +48,7 @@ def row_from_result(result: dict, repeat: int) -> dict:
 def failed_row(task: SweepTask, status: str, message: str, wall_time: float | None) -> dict:
     """The row of a flight that produced no result: metrics empty, the reason in `message`."""
     row = dict.fromkeys(COLUMNS)
-    row.update(map=task.map_name, planner=task.planner, speed=task.speed, repeat=task.repeat,
+    row.update(map=task.map_name, planner=task.planner, controller=task.controller, speed=task.speed, repeat=task.repeat,
                status=status, message=_one_line(message), wall_time=wall_time)
     return row
 

@@ -4,10 +4,12 @@ repeats, and the speed specs ('1,2,4' or '1:8:0.5') that `parse_speeds` reads.""
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
+from quadsim.control.plugins import DEFAULT as DEFAULT_CONTROLLER
 from quadsim.errors import SweepError
 from quadsim.planning.pipeline import PLANNERS
 from quadsim.sim import SimConfig
@@ -61,7 +63,8 @@ class SweepTask:
 
     map_name: the row's map (the file's stem). map_source: where the map came from (messages).
     map_text: the map file's JSON. speed: requested average speed, m/s. repeat: 0-based index.
-    config: controller and simulation settings. record_dir: where to write a .rrd, or None;
+    config: controller and simulation settings. controller: the controller's spec (a string,
+    so that a worker on any node resolves it: quadsim.control.plugins). record_dir: where to write a .rrd, or None;
     record_every: its rows, one every n-th control step (see quadsim.recording.record_flight).
     """
 
@@ -74,21 +77,25 @@ class SweepTask:
     config: SimConfig = SimConfig()
     record_dir: str | None = None
     record_every: int = 1
+    controller: str = DEFAULT_CONTROLLER
 
     @property
     def key(self) -> tuple:
-        """The row's identity in a table: (map, planner, speed, repeat)."""
-        return (self.map_name, self.planner, self.speed, self.repeat)
+        """The row's identity in a table: (map, planner, controller, speed, repeat)."""
+        return (self.map_name, self.planner, self.controller, self.speed, self.repeat)
 
     @property
     def record_name(self) -> str:
-        return f"{self.map_name}_{self.planner}_v{self.speed:g}_r{self.repeat}.rrd"
+        who = "" if self.controller == DEFAULT_CONTROLLER else "_" + re.sub(r"[^A-Za-z0-9.]+", "-", self.controller)
+        return f"{self.map_name}_{self.planner}{who}_v{self.speed:g}_r{self.repeat}.rrd"
 
 
 def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Sequence[str] = ("default",),
                repeat: int = 1, config: SimConfig = SimConfig(),
-               record_dir: str | Path | None = None, record_every: int = 1) -> list[SweepTask]:
-    """Every map x planner x speed x repeat, in that nesting order. Maps are files or shipped
+               record_dir: str | Path | None = None, record_every: int = 1,
+               controllers: Sequence[str] = (DEFAULT_CONTROLLER,)) -> list[SweepTask]:
+    """Every map x planner x controller x speed x repeat, in that nesting order (controllers:
+    specs, checked by the caller: quadsim.control.plugins.check_controller). Maps are files or shipped
     map names, loaded and validated here (MapError names the file); each must have its own start
     and goal, and no two may share a name (the row's `map`)."""
     unknown = [p for p in planners if p not in PLANNERS]
@@ -99,8 +106,8 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
     for v in speeds:
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise SweepError(f"speeds must be positive finite m/s, got {v!r}")
-    if not maps or not speeds or not planners:
-        raise SweepError("a sweep needs at least one map, one planner and one speed")
+    if not maps or not speeds or not planners or not controllers:
+        raise SweepError("a sweep needs at least one map, one planner, one controller and one speed")
     loaded: dict[str, tuple[str, str]] = {}
     for m in maps:
         path = resolve_map_path(m)
@@ -114,6 +121,6 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
                              f"({loaded[world.name][0]}); rename one, rows are keyed by map name")
         loaded[world.name] = (str(path), path.read_text())
     folder = None if record_dir is None else str(record_dir)
-    return [SweepTask(name, source, text, planner, float(v), r, config, folder, record_every)
-            for name, (source, text) in loaded.items() for planner in planners
+    return [SweepTask(name, source, text, planner, float(v), r, config, folder, record_every, controller)
+            for name, (source, text) in loaded.items() for planner in planners for controller in controllers
             for v in speeds for r in range(repeat)]

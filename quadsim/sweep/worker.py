@@ -37,7 +37,8 @@ def _task_world(task: SweepTask):
 
 def fly_task(task: SweepTask) -> dict:
     """Plan and fly one task (recording it if asked) and return its row."""
-    result = fly(_task_world(task), speed=task.speed, planner=task.planner, config=task.config)
+    result = fly(_task_world(task), speed=task.speed, planner=task.planner, config=task.config,
+                 controller=task.controller)
     return _result_row(task, result)
 
 
@@ -155,10 +156,10 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
             tp = time.perf_counter()  # planning_time starts here, as in mission.fly
             the_plan = plan(world, speed=task.speed, planner=task.planner)
             t1 = time.perf_counter()
-            key = (task.map_name, task.map_source, task.map_text, task.config)
+            key = (task.map_name, task.map_source, task.map_text, task.config, task.controller)
             scene = next((s for s in scenes if s[0] == key), None)
             if scene is None:
-                scene = (key, world, Simulator(world, task.config))
+                scene = (key, world, Simulator(world, task.config, task.controller))
                 scenes.append(scene)
             build_time += time.perf_counter() - t1
         except PlanningError as e:
@@ -181,7 +182,8 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
         try:
             metrics = flight_metrics(flown, p.world, p.simulator.vehicle)
             share = simulation_time * len(flown.log.time) / steps if steps else simulation_time / len(flights)
-            result = FlightResult(p.world, p.plan, flown, metrics, task.speed, p.planning_time, share)
+            result = FlightResult(p.world, p.plan, flown, metrics, task.speed, p.planning_time, share,
+                                  task.controller)
             rows[p.index] = _result_row(task, result)
         except Exception as e:
             rows[p.index] = failed_row(task, ERROR, _describe(e), time.perf_counter() - p.started)
