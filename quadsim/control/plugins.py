@@ -67,9 +67,11 @@ def controller_class(spec: str):
             raise ControllerError(f"controller '{spec}': no module named '{where}' (a file must end in .py)")
         module = _import(where, spec)
     if not hasattr(module, name):
-        defined = [n for n, v in vars(module).items() if isinstance(v, type) and not n.startswith("_")]
-        near = difflib.get_close_matches(name, defined, n=1)
-        hint = f"did you mean '{near[0]}'?" if near else f"it defines {', '.join(defined) or 'no classes'}"
+        defined = [n for n, v in vars(module).items()
+                   if isinstance(v, type) and v.__module__ == module.__name__ and not n.startswith("_")]
+        lower = {n.lower(): n for n in defined}
+        near = difflib.get_close_matches(name.lower(), lower, n=1)
+        hint = f"did you mean '{lower[near[0]]}'?" if near else f"it defines {', '.join(defined) or 'no classes'}"
         raise ControllerError(f"controller '{spec}': {where} has no '{name}'; {hint}")
     return getattr(module, name)
 
