@@ -68,9 +68,9 @@ def main(argv=None) -> None:
     for e in sims:  # warm up: numba compiles or loads its cache
         sims[e][id(jobs[0][0])].run(jobs[0][1])
 
-    batch_engines = ["numpy"] + (["numba"] if "numba" in sims else [])
+    batch_engines = ["numba"] if "numba" in sims else []  # engine python: fly_batch flies one by one
 
-    def batch(threads=0, engine="numpy"):
+    def batch(threads=0, engine="numba"):
         return fly_batch([py[id(w)] for w, _ in jobs], [t for _, t in jobs], threads=threads, engine=engine)
 
     def sequential(engine):
@@ -81,6 +81,7 @@ def main(argv=None) -> None:
     for e in batch_engines:
         flights = batch(engine=e)
         identical[e] = all(same(a, b) for a, b in zip(flights, reference))
+    flights = reference
     steps = sum(len(f.log) for f in flights)
     sim_seconds = sum(len(f.log) * py[id(w)].config.control_dt for f, (w, _) in zip(flights, jobs))
     statuses = {}

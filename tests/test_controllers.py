@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -86,37 +87,15 @@ def test_every_command_level_flies_a_circle_to_2_cm(level):
         assert np.allclose(wrench, log.rotor_commands @ A.T, rtol=0, atol=1e-12)
 
 
-# A user's controller as a file outside the package: the README's example, nearly.
-USER_CONTROLLER = '''
-import json
-
-import numpy as np
-from quadsim.control import ThrustAttitude
-
-
-class PD:
-    """A PD position loop with the reference acceleration fed forward, at the thrust + attitude level."""
-
-    def __init__(self, vehicle):
-        self.m, self.g = vehicle.mass, vehicle.gravity
-
-    def reset(self):
-        pass
-
-    def update(self, t, state, reference):
-        force = self.m * (reference.acceleration + 13.0 * (reference.position - state.position)
-                          + 7.0 * (reference.velocity - state.velocity) + [0.0, 0.0, self.g])
-        b3 = force / np.linalg.norm(force)
-        half = 0.5 * np.arccos(np.clip(b3[2], -1.0, 1.0))  # tilt from z to b3, yaw zero
-        axis = np.cross([0.0, 0.0, 1.0], b3)
-        axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-9 else axis
-        return ThrustAttitude(float(np.linalg.norm(force)), (np.cos(half), *(np.sin(half) * axis)))
-'''
+# A user's controller as a file outside the package: the README's example, so that it stays true.
+README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+USER_CONTROLLER = README.split("## Your own controller", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
 
 
 def test_a_controller_in_a_file_flies_map1_from_the_cli(tmp_path, run_cli):
     path = tmp_path / "my_controller.py"
     path.write_text(USER_CONTROLLER)
+    assert "--controller my_controller.py:PD" in README
     code, out, err = run_cli("fly", "map1", "--controller", f"{path}:PD", "--json")
     result = json.loads(out)
     assert code == 0 and err == "" and result["status"] == "reached_goal", result["message"]

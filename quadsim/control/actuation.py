@@ -30,55 +30,67 @@ class Actuation:
     and body moments (N m) the command asks for, and the four rotor thrusts (N) sent to the
     motors. For the rotor levels u1 and the moments are NaN here: the log fills them in after
     the flight with the wrench the rotor commands make (`wrench_of`), which costs nothing a
-    step. Raises ControllerError for a command of no known level or with a non-finite value."""
+    step. Raises ControllerError for a command of no known level or with a non-finite value.
+
+    The loop calls `handlers[type(command)](command, state)` itself, with the same two checks
+    inline (`reject` raises them), which saves a call a step."""
 
     def __init__(self, vehicle: Vehicle, gains: Gains = Gains()):
         if len(vehicle.thrust_max) != 4:
             raise ValueError("the command levels drive four rotors; this vehicle has "
                              f"{len(vehicle.thrust_max)}")
-        self.mc = mixer_constants(vehicle)
-        self.lo, self.hi = self.mc[16], self.mc[17]
-        self.k_thrust = float(vehicle.k_thrust)
-        self.inner = InnerLoops(vehicle, gains)
         self.allocation = vehicle.allocation_matrix()
-        self._by_type = {RotorThrusts: self._thrusts, RotorSpeeds: self._speeds, ThrustMoments: self._moments,
-                         CTBR: self._inner, ThrustAttitude: self._inner}
+        self.handlers = _handlers(mixer_constants(vehicle), float(vehicle.k_thrust), InnerLoops(vehicle, gains))
 
     def __call__(self, command, state):
-        handler = self._by_type.get(type(command))
-        if handler is None:
-            raise ControllerError(f"update() returned {type(command).__name__}; return one of {LEVELS} "
-                                  "(quadsim.control)")
+        handler = self.handlers.get(type(command)) or self.reject(command)
         try:
             out = handler(command, state)
         except (TypeError, ValueError) as e:
             raise ControllerError(f"update() returned an unusable {type(command).__name__}: {e}") from None
         if not (out[4] + out[5] + out[6] + out[7] < INF):  # NaN anywhere reaches the rotors
-            raise ControllerError(f"update() returned a non-finite command: {command}")
+            self.reject(command)
         return out
 
-    def _thrusts(self, command, state):
-        lo, hi = self.lo, self.hi
-        f1, f2, f3, f4 = command.thrusts
-        return (NAN, NAN, NAN, NAN, min(max(f1, lo), hi), min(max(f2, lo), hi), min(max(f3, lo), hi),
-                min(max(f4, lo), hi))
-
-    def _speeds(self, command, state):
-        lo, hi, k = self.lo, self.hi, self.k_thrust
-        w1, w2, w3, w4 = command.speeds
-        return (NAN, NAN, NAN, NAN, min(max(k * w1 * w1, lo), hi), min(max(k * w2 * w2, lo), hi),
-                min(max(k * w3 * w3, lo), hi), min(max(k * w4 * w4, lo), hi))
-
-    def _moments(self, command, state):
-        u1 = command.thrust
-        mx, my, mz = command.moments
-        return (u1, mx, my, mz, *mix(self.mc, u1, mx, my, mz))
-
-    def _inner(self, command, state):
-        u1 = command.thrust
-        mx, my, mz = self.inner.moments(command, state)
-        return (u1, mx, my, mz, *mix(self.mc, u1, mx, my, mz))
+    def reject(self, command):
+        """Raise the ControllerError that says why `command` cannot fly."""
+        if type(command) not in self.handlers:
+            raise ControllerError(f"update() returned {type(command).__name__}; return one of {LEVELS} "
+                                  "(quadsim.control)")
+        raise ControllerError(f"update() returned a non-finite command: {command}")
 
     def wrench_of(self, rotor_thrusts):
         """(n, 4) [u1, Mx, My, Mz] that (n, 4) rotor thrusts (N) make."""
         return rotor_thrusts @ self.allocation.T
+
+
+def _handlers(mc, k_thrust: float, inner: InnerLoops) -> dict:
+    """One function a command level, its constants bound as closure variables (cheaper than
+    attributes in the hot path)."""
+    lo, hi = mc[16], mc[17]
+    inner_moments = inner.moments
+
+    def thrusts(command, state):
+        f1, f2, f3, f4 = command.thrusts
+        return (NAN, NAN, NAN, NAN, min(max(f1, lo), hi), min(max(f2, lo), hi), min(max(f3, lo), hi),
+                min(max(f4, lo), hi))
+
+    def speeds(command, state):
+        w1, w2, w3, w4 = command.speeds
+        return (NAN, NAN, NAN, NAN, min(max(k_thrust * w1 * w1, lo), hi), min(max(k_thrust * w2 * w2, lo), hi),
+                min(max(k_thrust * w3 * w3, lo), hi), min(max(k_thrust * w4 * w4, lo), hi))
+
+    def moments(command, state):
+        u1 = command.thrust
+        mx, my, mz = command.moments
+        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+        return u1, mx, my, mz, f1, f2, f3, f4
+
+    def inner_loop(command, state):
+        u1 = command.thrust
+        mx, my, mz = inner_moments(command, state)
+        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+        return u1, mx, my, mz, f1, f2, f3, f4
+
+    return {RotorThrusts: thrusts, RotorSpeeds: speeds, ThrustMoments: moments, CTBR: inner_loop,
+            ThrustAttitude: inner_loop}

@@ -274,8 +274,8 @@ class Simulator:
         pack_command = struct.Struct("8d").pack
         state, reference = StateView(data), ReferenceView()
         ref_mv, rows, width = reference._mv, memoryview(table.reshape(-1)), REF_COLUMNS
-        controller, actuate, ctrl = self.controller, self.actuation, memoryview(data.ctrl)
-        update = controller.update
+        controller, ctrl, inf = self.controller, memoryview(data.ctrl), math.inf
+        update, handlers, reject = controller.update, self.actuation.handlers, self.actuation.reject
         check = termination
         controller.reset()
         log = progress[1] = bytearray()
@@ -291,17 +291,20 @@ class Simulator:
             log += act_mv
             ref_mv[:] = rows[k * width:(k + 1) * width]
             try:
-                out = actuate(update(k * dt, state, reference), state)
+                command = update(k * dt, state, reference)
+                u1, mx, my, mz, f1, f2, f3, f4 = (handlers.get(type(command)) or reject(command))(command, state)
+                if not (f1 + f2 + f3 + f4 < inf):  # a NaN anywhere reaches the rotors
+                    reject(command)
             except Exception as e:
                 if k == 0:
                     raise ControllerError(f"controller {type(controller).__name__}: {describe(e, '')} "
                                           "on its first update") from e
                 raise _ControllerRaised() from e
-            ctrl[0] = out[4]
-            ctrl[1] = out[5]
-            ctrl[2] = out[6]
-            ctrl[3] = out[7]
-            log += pack_command(*out)
+            ctrl[0] = f1
+            ctrl[1] = f2
+            ctrl[2] = f3
+            ctrl[3] = f4
+            log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
             step(model, data, nstep)
         raise AssertionError("termination ends every flight at the end of its reference")
 

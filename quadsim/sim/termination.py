@@ -37,13 +37,13 @@ def termination(lim, k, ncon, qpos, qvel):
     (xlo, xhi, ylo, yhi, zlo, zhi, v2max, w2max, gx, gy, gz, tol2, slow2, k_goal, k_end) = lim
     if ncon:
         return COLLISION
-    x, y, z = qpos[0], qpos[1], qpos[2]
+    x, y, z, _, _, _, _ = qpos
     if not (xlo <= x <= xhi and ylo <= y <= yhi and zlo <= z <= zhi):
         for v in qpos:
             if not math.isfinite(v):
                 return NOT_FINITE
         return OUT_OF_BOUNDS
-    vx, vy, vz, wx, wy, wz = qvel[0], qvel[1], qvel[2], qvel[3], qvel[4], qvel[5]
+    vx, vy, vz, wx, wy, wz = qvel
     v2, w2 = vx * vx + vy * vy + vz * vz, wx * wx + wy * wy + wz * wz
     if not (v2 < v2max and w2 < w2max):
         return TOO_FAST
