@@ -72,8 +72,10 @@ _EVENT_TEXT = {
     Status.OUT_OF_BOUNDS: "left the map bounds",
     Status.DIVERGED: "diverged",
     Status.TIMEOUT: "timed out",
+    Status.INTERRUPTED: "interrupted by the user",
+    Status.ERROR: "stopped by an error",
 }
-_EVENT_LEVEL = {Status.REACHED_GOAL: "INFO", Status.TIMEOUT: "WARN"}  # the rest: ERROR
+_EVENT_LEVEL = {Status.REACHED_GOAL: "INFO", Status.TIMEOUT: "WARN", Status.INTERRUPTED: "WARN"}  # the rest: ERROR
 
 
 def xyzw_from_wxyz(q: np.ndarray) -> np.ndarray:

@@ -267,7 +267,9 @@ class Simulator:
         raise AssertionError("termination ends every flight at the end of its reference")
 
     def _fly_plugin(self, data, table, lim, progress) -> int:
-        """A plug-in controller: update() on views, its command through Actuation."""
+        """A plug-in controller: update() on views, its command through Actuation's handlers.
+        The loop of _fly_python with the plug-in's call in place of the inline law: a body
+        shared through a function would cost a call a step on the built-in's path."""
         model, step, nstep, dt = self.model, mujoco.mj_step, self.substeps, self.config.control_dt
         qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
         read_qpos, read_qvel = qpos_mv.tolist, qvel_mv.tolist

@@ -22,10 +22,10 @@ from quadsim.sweep.tasks import SweepTask
 from quadsim.sweep.worker import DEFAULT_FLIGHT_TIMEOUT, fly_task, run_work
 
 RAY_CONNECT_TIMEOUT = 5.0  # s to wait for a Ray head at HOST:PORT to answer
-# Flights a chunk flies together, per fly_batch engine. Measured on planned flights of the
-# shipped maps, 64 flights on one core (benchmarks/bench_sweep.py has the sweep-level figures),
-# after the single-flight loop got 1.4x faster: one at a time 1.9 s; numba chunks of 12: 2.1 s,
-# of 16: 1.8 s, of 32: 1.4 s; numpy chunks of 16: 2.6 s, of 32: 1.9 s, of 64: 1.5 s. The whole
+# Flights a chunk flies together, per fly_batch engine (with engine python fly_batch flies one
+# by one, so chunks buy nothing). Measured on planned flights of the shipped maps, 64 flights on
+# one core (benchmarks/bench_sweep.py has the sweep-level figures): one at a time 1.9 s; numba
+# chunks of 12: 2.1 s, of 16: 1.8 s, of 32: 1.4 s. The whole
 # sweep of bench_sweep on one worker: 15.1-15.6 s one at a time, 12.0-12.5 s in numba chunks of
 # 16, 11.3-11.5 s of 32. The numba kernels cost each worker process ~0.5 s (the control step
 # loads from its disk cache, ~2 s when it must compile first; the batch loop around it

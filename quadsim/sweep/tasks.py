@@ -106,6 +106,9 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
     for v in speeds:
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise SweepError(f"speeds must be positive finite m/s, got {v!r}")
+    if not all(isinstance(c, str) for c in controllers):
+        raise SweepError("controllers are specs (a name, FILE.py:Class or module:Class), so that every "
+                         f"worker loads its own; got {[type(c).__name__ for c in controllers]}")
     if not maps or not speeds or not planners or not controllers:
         raise SweepError("a sweep needs at least one map, one planner, one controller and one speed")
     loaded: dict[str, tuple[str, str]] = {}
