@@ -151,7 +151,8 @@ def main(argv=None) -> None:
     trajectory = plan(world, speed=args.speed).trajectory
     print(f"machine: {machine()}")
     sims = {f"engine {e}": Simulator(world, SimConfig(engine=e)) for e in engines()}
-    sims["plug-in, constant command"] = Simulator(world, controller=ConstantCommand)
+    for e in engines():
+        sims[f"plug-in constant, {e}"] = Simulator(world, SimConfig(engine=e), controller=ConstantCommand)
     for sim in sims.values():
         sim.run(trajectory)  # warm up (numba compiles or loads its cache here)
     first = next(iter(sims.values()))
@@ -174,7 +175,7 @@ def main(argv=None) -> None:
             run_w[e].append(w / len(flight.log) * 1e6)
             run_c[e].append(c / len(flight.log) * 1e6)
             ratios[e].append(run_w[e][-1] / bare_w[-1])
-        own.append(update_cost(sims["plug-in, constant command"], n_steps))
+        own.append(update_cost(sims["plug-in constant, python"], n_steps))
     print(f"{'':34s} {'wall us/step':>12s} {'cpu us/step':>12s} {'x real time':>12s} {'/ bare':>8s}")
     print(f"{'bare mj_step loop':34s} {median(bare_w):12.2f} {median(bare_c):12.2f} "
           f"{dt * 1e6 / median(bare_w):12.0f}")
@@ -187,9 +188,13 @@ def main(argv=None) -> None:
         rt = dt * 1e6 / median(run_w[e])
         print(f"  {e}: real time {'MET' if rt >= REALTIME_TARGET else 'MISSED'} ({rt:.0f}x), "
               f"ratio {'MET' if median(ratios[e]) <= RATIO_TARGET else 'MISSED'} ({median(ratios[e]):.2f}x)")
-    plugin = [p - b - o for p, b, o in zip(run_w["plug-in, constant command"], bare_w, own)]
-    print(f"\nplug-in path beyond its controller's own code: {median(plugin):.2f} us a control step "
-          f"(target <= {PLUGIN_TARGET:g}; the constant controller's update call itself: {median(own):.2f} us)")
+    print(f"\nplug-in path beyond its controller's own code (run - bare - update; target <= {PLUGIN_TARGET:g} us "
+          f"a control step; the constant controller's update call itself: {median(own):.2f} us):")
+    for e in engines():
+        name = f"plug-in constant, {e}"
+        wall = median([p - b - o for p, b, o in zip(run_w[name], bare_w, own)])
+        cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
+        print(f"  engine {e}: {wall:.2f} us wall, {cpu:.2f} us CPU")
 
     for e, sim in sims.items():
         print_profile(e, profile(sim, trajectory, args.repeats))

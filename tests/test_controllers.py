@@ -14,6 +14,7 @@ from quadsim.control.inner import attitude_error
 from quadsim.control.se3 import SE3
 from quadsim.errors import ControllerError
 from quadsim.flightlog import Status
+from quadsim.jit import resolve_engine
 from quadsim.sim import SimConfig, Simulator, open_world
 from quadsim.trajectory import Circle
 
@@ -63,6 +64,10 @@ class PositionPD:
         if self.level == "RotorThrusts":
             return RotorThrusts(thrusts)
         return RotorSpeeds(np.sqrt(np.maximum(thrusts, 0.0) / self.k_thrust))
+
+
+ENGINES = ["python", pytest.param("numba", marks=pytest.mark.skipif(
+    resolve_engine("auto") != "numba", reason="needs the fast extra"))]
 
 
 LEVELS = ["RotorThrusts", "RotorSpeeds", "ThrustMoments", "CTBR", "ThrustAttitude"]
@@ -192,21 +197,42 @@ class LosesTheRadio(PD):
     assert rows == 500  # t = 0 .. 0.998 s: the step that raised has no command
 
 
-def test_a_wrong_command_after_the_first_ends_the_flight_as_error():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_wrong_or_nan_command_after_the_first_ends_the_flight_as_error(engine):
     class Drifts(PositionPD):
         def update(self, t, state, reference):
             return "full throttle" if t > 0.2 else super().update(t, state, reference)
 
-    flight = Simulator(open_world(), controller=Drifts).run(Circle(CENTER, 1.0, 1.5, 1.0))
-    assert flight.status is Status.ERROR and "returned str" in flight.message and len(flight.log) == 101
+    class Diverges(PositionPD):
+        def update(self, t, state, reference):
+            return RotorSpeeds((np.nan,) * 4) if t > 0.2 else super().update(t, state, reference)
+
+    for controller, fragment in ((Drifts, "returned str"), (Diverges, "non-finite command")):
+        flight = Simulator(open_world(), SimConfig(engine=engine), controller=controller).run(
+            Circle(CENTER, 1.0, 1.5, 1.0))
+        assert flight.status is Status.ERROR and fragment in flight.message and len(flight.log) == 101
+        assert np.all(np.isfinite(flight.log.rotor_commands))
 
 
-def test_the_se3_plugin_flies_the_built_in_flight_bit_for_bit():
-    """The general path (views, update, Actuation, the mixer) changes nothing of the numbers:
-    the se3 law as a plug-in gives the log of the built-in's fast paths."""
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("level", ["RotorThrusts", "CTBR"])
+def test_both_plugin_loops_give_the_same_flight(engine, level):
+    controller = type(f"PD{level}", (PositionPD,), {"level": level})
+    circle = Circle(CENTER, 1.0, 1.5, 0.3)
+    a = Simulator(open_world(), SimConfig(engine="python"), controller=controller).run(circle)
+    b = Simulator(open_world(), SimConfig(engine=engine), controller=controller).run(circle)
+    for name in a.log.__dataclass_fields__:
+        assert np.array_equal(getattr(a.log, name), getattr(b.log, name)), name
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_the_se3_plugin_flies_the_built_in_flight_bit_for_bit(engine):
+    """The general path (views, update, the handlers, the mixer; in CPython or compiled around
+    the plug-in) changes nothing of the numbers: the se3 law as a plug-in gives the log of the
+    built-in's fast paths."""
     circle = Circle(CENTER, 1.0, 2.0, 0.5)
     built_in = Simulator(open_world(), SimConfig(engine="python")).run(circle)
-    plugin = Simulator(open_world(), controller=SE3).run(circle)
+    plugin = Simulator(open_world(), SimConfig(engine=engine), controller=SE3).run(circle)
     assert (plugin.status, plugin.message) == (built_in.status, built_in.message)
     for name in built_in.log.__dataclass_fields__:
         assert np.array_equal(getattr(plugin.log, name), getattr(built_in.log, name)), name

@@ -32,25 +32,29 @@ class Actuation:
     the flight with the wrench the rotor commands make (`wrench_of`), which costs nothing a
     step. Raises ControllerError for a command of no known level or with a non-finite value.
 
-    The loop calls `handlers[type(command)](command, state)` itself, with the same two checks
-    inline (`reject` raises them), which saves a call a step."""
+    The loop calls `handlers[type(command)](command, state)` itself (a call a step less): a
+    handler returns the same tuple with the rotor thrusts NaN where the wrench is still to
+    be mixed, and the loop mixes it, as __call__ does."""
 
     def __init__(self, vehicle: Vehicle, gains: Gains = Gains()):
         if len(vehicle.thrust_max) != 4:
             raise ValueError("the command levels drive four rotors; this vehicle has "
                              f"{len(vehicle.thrust_max)}")
         self.allocation = vehicle.allocation_matrix()
-        self.handlers = _handlers(mixer_constants(vehicle), float(vehicle.k_thrust), InnerLoops(vehicle, gains))
+        self.mc = mixer_constants(vehicle)
+        self.handlers = _handlers(self.mc, float(vehicle.k_thrust), InnerLoops(vehicle, gains))
 
     def __call__(self, command, state):
         handler = self.handlers.get(type(command)) or self.reject(command)
         try:
-            out = handler(command, state)
+            u1, mx, my, mz, f1, f2, f3, f4 = handler(command, state)
         except (TypeError, ValueError) as e:
             raise ControllerError(f"update() returned an unusable {type(command).__name__}: {e}") from None
-        if not (out[4] + out[5] + out[6] + out[7] < INF):  # NaN anywhere reaches the rotors
+        if f1 != f1:
+            f1, f2, f3, f4 = mix(self.mc, u1, mx, my, mz)
+        if not (f1 + f2 + f3 + f4 < INF):  # NaN anywhere reaches the rotors
             self.reject(command)
-        return out
+        return u1, mx, my, mz, f1, f2, f3, f4
 
     def reject(self, command):
         """Raise the ControllerError that says why `command` cannot fly."""
@@ -81,16 +85,12 @@ def _handlers(mc, k_thrust: float, inner: InnerLoops) -> dict:
                 min(max(k_thrust * w3 * w3, lo), hi), min(max(k_thrust * w4 * w4, lo), hi))
 
     def moments(command, state):
-        u1 = command.thrust
         mx, my, mz = command.moments
-        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
-        return u1, mx, my, mz, f1, f2, f3, f4
+        return command.thrust, mx, my, mz, NAN, NAN, NAN, NAN
 
     def inner_loop(command, state):
-        u1 = command.thrust
         mx, my, mz = inner_moments(command, state)
-        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
-        return u1, mx, my, mz, f1, f2, f3, f4
+        return command.thrust, mx, my, mz, NAN, NAN, NAN, NAN
 
     return {RotorThrusts: thrusts, RotorSpeeds: speeds, ThrustMoments: moments, CTBR: inner_loop,
             ThrustAttitude: inner_loop}

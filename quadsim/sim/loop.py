@@ -272,20 +272,17 @@ class Simulator:
         shared through a function would cost a call a step on the built-in's path."""
         model, step, nstep, dt = self.model, mujoco.mj_step, self.substeps, self.config.control_dt
         qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
-        read_qpos, read_qvel = qpos_mv.tolist, qvel_mv.tolist
         pack_command = struct.Struct("8d").pack
         state, reference = StateView(data), ReferenceView()
         ref_mv, rows, width = reference._mv, memoryview(table.reshape(-1)), REF_COLUMNS
         controller, ctrl, inf = self.controller, memoryview(data.ctrl), math.inf
         update, handlers, reject = controller.update, self.actuation.handlers, self.actuation.reject
-        check = termination
+        check, mc = termination, self.mixer.constants
         controller.reset()
         log = progress[1] = bytearray()
         for k in range(len(table) + 1):
             progress[0] = k
-            qpos = read_qpos()
-            qvel = read_qvel()
-            code = check(lim, k, data.ncon, qpos, qvel)
+            code = check(lim, k, data.ncon, qpos_mv, qvel_mv)
             if code:
                 return code
             log += qpos_mv
@@ -295,13 +292,12 @@ class Simulator:
             try:
                 command = update(k * dt, state, reference)
                 u1, mx, my, mz, f1, f2, f3, f4 = (handlers.get(type(command)) or reject(command))(command, state)
+                if f1 != f1:  # a wrench level: mix it
+                    f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
                 if not (f1 + f2 + f3 + f4 < inf):  # a NaN anywhere reaches the rotors
                     reject(command)
             except Exception as e:
-                if k == 0:
-                    raise ControllerError(f"controller {type(controller).__name__}: {describe(e, '')} "
-                                          "on its first update") from e
-                raise _ControllerRaised() from e
+                raise _controller_failed(controller, k, e) from e
             ctrl[0] = f1
             ctrl[1] = f2
             ctrl[2] = f3
@@ -325,6 +321,14 @@ class Simulator:
 
 class _ControllerRaised(ControllerError):
     """A plug-in controller's update (or its command) raised in flight; the cause is chained."""
+
+
+def _controller_failed(controller, k: int, e: Exception) -> ControllerError:
+    """What a plug-in's exception at step k becomes: at the first step a plug-in error (nothing
+    flew yet), later the end of its flight (status error)."""
+    if k == 0:
+        return ControllerError(f"controller {type(controller).__name__}: {describe(e, '')} on its first update")
+    return _ControllerRaised()
 
 
 def describe(e: BaseException, prefix: str) -> str:
