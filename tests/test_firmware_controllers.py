@@ -233,3 +233,13 @@ def test_flat_body_rates_match_the_rotation_of_the_desired_frame():
     assert got[:2] == pytest.approx(expected[:2], rel=1e-5)
     # the firmware's yaw rate term is yaw_rate * z_B.z, the first-order part of the exact one
     assert got[2] == pytest.approx(expected[2], rel=0.05)
+
+
+def test_power_distribution_cap_lowers_the_thrust_and_keeps_the_moments(vehicle):
+    units = firmware.FirmwareUnits(vehicle)
+    roll, pitch, yaw = 4000.0, 0.0, 1000.0
+    inside = units.command(30000.0, roll, pitch, yaw)
+    assert inside.thrust == pytest.approx(units.thrust(30000.0))
+    over = units.command(70000.0, roll, pitch, yaw)  # the highest motor wants 70000 + 2000 + 1000
+    assert over.thrust == pytest.approx(units.thrust(firmware.UINT16_MAX - 3000.0))
+    assert over.moments == pytest.approx(inside.moments)

@@ -23,7 +23,11 @@ so that every gain gives the same acceleration it gives the Crazyflie it was tun
     yaw     Mz = -(Jz / CF_Jz) * 4 THRUST2TORQUE y / 528000       (y raises the CCW rotors: -z torque)
 
 with m, J this vehicle's mass and inertia, and CF_MASS, CF_J, ARM_LENGTH, THRUST2TORQUE the
-firmware's. The other SI map in the firmware, THRUST_MAX = 0.1125 N a motor at 65535 PWM
+firmware's. Before the conversion, `command` applies the firmware's upper cap
+(powerDistributionCap): when a motor would exceed 65535, every motor is lowered by the excess,
+i.e. the collective thrust gives way and the moments are kept. quadsim's mixer, which keeps
+thrust before moments, then only clips what the cap leaves (the lower bound: a motor below
+zero), so a saturated climb keeps its attitude authority as on the Crazyflie. The other SI map in the firmware, THRUST_MAX = 0.1125 N a motor at 65535 PWM
 (platform_defaults.h, used only by the force/torque power distribution), is 10% stiffer;
 massThrust is the one the legacy mixing these controllers feed was tuned against.
 """
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 from math import asin, atan2, degrees, sqrt
 
+from quadsim.control.protocol import ThrustMoments
 from quadsim.vehicle import Vehicle
 
 # src/platform/interface/platform_defaults_cf2.h
@@ -66,6 +71,19 @@ class FirmwareUnits:
 
     def thrust(self, pwm: float) -> float:
         return pwm * self.newtons_per_pwm
+
+    def pwm(self, thrust: float) -> float:
+        """The firmware's collective thrust command for `thrust` N on this vehicle."""
+        return thrust / self.newtons_per_pwm
+
+    def command(self, thrust: float, roll: float, pitch: float, yaw: float) -> ThrustMoments:
+        """The power distribution's inputs (PWM scale) as SI thrust and moments, after the
+        legacy mixing's upper cap lowers the thrust so that no motor exceeds UINT16_MAX."""
+        r, p = roll / 2.0, pitch / 2.0
+        highest = thrust + max(-r + p + yaw, -r - p - yaw, r - p + yaw, r + p - yaw)
+        if highest > UINT16_MAX:
+            thrust -= highest - UINT16_MAX
+        return ThrustMoments(self.thrust(thrust), self.moments(roll, pitch, yaw))
 
     def moments(self, roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
         """Body moments (FLU) of the power distribution's roll, pitch and yaw inputs."""

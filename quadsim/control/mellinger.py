@@ -23,8 +23,9 @@ Where this departs from the firmware, and why:
   high-level commander's full-state setpoint (position, velocity, acceleration, yaw, the rates
   above; mode.x = modeAbs), the only mode ported.
 - Thrust leaves in newtons: the firmware multiplies T by massThrust to get PWM, and the power
-  distribution's PWM is turned back into newtons by that same factor, so the two cancel.
-- The motor-level cap of the power distribution is replaced by quadsim's mixer saturation.
+  distribution's PWM is turned back into newtons by that same factor, so the two cancel,
+  except where the power distribution's upper cap lowers it (`FirmwareUnits.command`).
+  Below zero, quadsim's mixer saturation applies.
 """
 
 from __future__ import annotations
@@ -145,8 +146,8 @@ class Mellinger:
             return self.command
         # Body (FLU) moments on the firmware's scale -> the power distribution's inputs
         # (pitch nose up, yaw negated, as controller_mellinger.c hands them over) -> N m.
-        moments = self.units.moments(clamp(mx, MOMENT_LIMIT), -clamp(my, MOMENT_LIMIT), -clamp(mz, MOMENT_LIMIT))
-        self.command = ThrustMoments(thrust, moments)
+        self.command = self.units.command(self.units.pwm(thrust), clamp(mx, MOMENT_LIMIT),
+                                          -clamp(my, MOMENT_LIMIT), -clamp(mz, MOMENT_LIMIT))
         return self.command
 
 

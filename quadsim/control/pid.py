@@ -26,8 +26,8 @@ Where this departs from the firmware, and why:
   velocity_feedforward=True)` adds the reference velocity to the position loop's output (not
   in the firmware): the smallest change that lets the cascade follow a trajectory through a
   maze, within the same tilt limit.
-- The motor-level cap of the power distribution is replaced by quadsim's mixer saturation
-  (collective thrust first, then roll/pitch, then yaw), as for every controller.
+- Of the power distribution, the upper cap is kept (`FirmwareUnits.command`: the thrust gives
+  way so no motor exceeds full scale); below zero, quadsim's mixer saturation applies.
 - Floats throughout: no int16 truncation of r/2, p/2 in the mixing.
 """
 
@@ -197,8 +197,7 @@ class PID:
             roll_cmd = self.roll_rate.update(roll_rate_sp, gx)
             pitch_cmd = self.pitch_rate.update(pitch_rate_sp, -gy)
             yaw_cmd = -self.yaw_rate.update(yaw_rate_sp, gz)  # controller_pid.c negates the yaw output
-            self.command = ThrustMoments(self.units.thrust(self.thrust_pwm),
-                                         self.units.moments(roll_cmd, pitch_cmd, yaw_cmd))
+            self.command = self.units.command(self.thrust_pwm, roll_cmd, pitch_cmd, yaw_cmd)
         return self.command
 
     def _position_velocity(self, state, reference, yaw_deg: float) -> None:
