@@ -10,13 +10,17 @@ import pytest
 from scipy import signal
 from scipy.spatial.transform import Rotation
 
-from quadsim.control import firmware, mellinger, pid
+import quadsim
+from quadsim.control import ThrustMoments, firmware, mellinger, pid
 from quadsim.control.mellinger import Mellinger, MellingerGains, flat_body_rates
-from quadsim.control.pid import PID, FirmwarePid, LoopGains, LowPass2
-from quadsim.control.protocol import ThrustMoments
+from quadsim.control.pid import PID, FirmwarePid, LoopGains, LowPass2, PIDVelocityFeedforward
+from quadsim.experiments import step_metrics
+from quadsim.flightlog import Status
 from quadsim.scene import compile_scene
-from quadsim.sim import open_world
+from quadsim.sim import SimConfig, Simulator, open_world
+from quadsim.trajectory import Hover, Setpoints
 from quadsim.vehicle import vehicle_from_model
+from quadsim.world import shipped_maps
 
 # The firmware's defaults, as read from github:bitcraze/crazyflie-firmware (file, name, value);
 # the closing note of issue 11 lists the same table.
@@ -243,3 +247,54 @@ def test_power_distribution_cap_lowers_the_thrust_and_keeps_the_moments(vehicle)
     over = units.command(70000.0, roll, pitch, yaw)  # the highest motor wants 70000 + 2000 + 1000
     assert over.thrust == pytest.approx(units.thrust(firmware.UINT16_MAX - 3000.0))
     assert over.moments == pytest.approx(inside.moments)
+
+
+
+# Closed loop, against MuJoCo through the real Simulator.
+HOVER = (0.0, 0.0, 1.5)
+
+
+@pytest.mark.parametrize("controller, still_mm", [(Mellinger, 0.1), (PID, 20.0)])
+def test_hovers_in_place(controller, still_mm):
+    """The Mellinger's feed-forward is the weight; the PID's thrustBase is 3% over it, which
+    its integrators (z velocity ki 15, z position ki 0.5) take out within seconds."""
+    flight = Simulator(open_world(), SimConfig(), controller=controller).run(Hover(HOVER, 3.0), stop_at_goal=False)
+    assert flight.status is Status.REACHED_GOAL, flight.message
+    drift = np.linalg.norm(flight.log.position - HOVER, axis=1)
+    assert drift.max() < still_mm / 1000 and drift[-1] < 0.005
+
+
+@pytest.mark.parametrize("controller", [Mellinger, PID])
+@pytest.mark.parametrize("axis", [0, 2])
+def test_answers_a_half_metre_step_stably(controller, axis):
+    target = list(HOVER)
+    target[axis] += 0.5
+    dwell = 6.0
+    flight = Simulator(open_world(), SimConfig(settle_time=0.0), controller=controller).run(
+        Setpoints((HOVER, tuple(target)), dwell), stop_at_goal=False)
+    log = flight.log
+    after = log.time >= dwell
+    m = step_metrics(log.time[after] - dwell, log.position[after], HOVER, target)
+    assert m.rise_time < 1.0 and m.overshoot < 0.15, m
+    assert m.steady_state_error < 0.02 and np.linalg.norm(log.velocity[-1]) < 0.02, m
+    off_axis = np.delete(log.position[after] - target, axis, axis=1)
+    assert np.abs(off_axis).max() < 0.02
+
+
+MAPS = [path.stem for path in shipped_maps()]
+
+
+@pytest.mark.parametrize("name", MAPS)
+def test_mellinger_flies_every_shipped_map_at_1_5_m_s(name):
+    result = quadsim.fly(quadsim.load_world(name), speed=1.5, controller="mellinger")
+    assert result.flight.status is Status.REACHED_GOAL, result.flight.message
+    error = np.linalg.norm(result.flight.log.position - result.flight.log.desired_position, axis=1)
+    assert error.max() < 0.03
+
+
+@pytest.mark.parametrize("name", MAPS)
+def test_pid_with_velocity_feedforward_flies_every_shipped_map_at_0_5_m_s(name):
+    """At 0.5 m/s the planned trajectories need at most 13 degrees of tilt, inside the
+    firmware's 20; at 1.5 m/s they need 20-35 and the PID cascade cannot follow them."""
+    result = quadsim.fly(quadsim.load_world(name), speed=0.5, controller=PIDVelocityFeedforward)
+    assert result.flight.status is Status.REACHED_GOAL, result.flight.message

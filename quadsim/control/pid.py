@@ -22,9 +22,9 @@ Where this departs from the firmware, and why:
   (position, yaw; mode.x/y/z = modeAbs). As in the firmware, the reference velocity and
   acceleration are not used by default: the position loop's output replaces the velocity
   setpoint, so the vehicle trails a moving reference by about v / 2 s (kp = 2 1/s), and the
-  velocity correction is capped at 1.1 m/s and the tilt at 20 degrees. `PID(vehicle,
-  velocity_feedforward=True)` adds the reference velocity to the position loop's output (not
-  in the firmware): the smallest change that lets the cascade follow a trajectory through a
+  velocity correction is capped at 1.1 m/s and the tilt at 20 degrees.
+  `PIDVelocityFeedforward` adds the reference velocity to the position loop's output (not in
+  the firmware): the smallest change that lets the cascade follow a trajectory through a
   maze, within the same tilt limit.
 - Of the power distribution, the upper cap is kept (`FirmwareUnits.command`: the thrust gives
   way so no motor exceeds full scale); below zero, quadsim's mixer saturation applies.
@@ -143,9 +143,10 @@ class PID:
     attitude and rate loops at ATTITUDE_RATE (500 Hz), decimated by t; between runs the last
     command is held, as the firmware holds its control struct. Call it at 500 Hz or faster."""
 
-    def __init__(self, vehicle: Vehicle, velocity_feedforward: bool = False):
+    velocity_feedforward = False  # the firmware ignores the reference velocity in modeAbs
+
+    def __init__(self, vehicle: Vehicle):
         self.units = FirmwareUnits(vehicle)
-        self.velocity_feedforward = velocity_feedforward
         self.position_gate, self.attitude_gate = RateGate(POSITION_RATE), RateGate(ATTITUDE_RATE)
         v_limit = VEL_MAX * VEL_MAX_OVERHEAD
         rp_limit = ROLL_PITCH_MAX * RP_LIMIT_OVERHEAD
@@ -216,3 +217,10 @@ class PID:
         self.roll_sp = clamp(-self.vel_y.update(vy_sp, -vx * s + vy * c), ROLL_PITCH_MAX)
         thrust = self.vel_z.update(vz_sp, vz) * THRUST_SCALE + THRUST_BASE
         self.thrust_pwm = min(max(thrust, THRUST_MIN), UINT16_MAX)
+
+
+class PIDVelocityFeedforward(PID):
+    """PID with the reference velocity added to the position loop's output (world velocity
+    turned into the yawed frame): a departure from the firmware, which discards it."""
+
+    velocity_feedforward = True
