@@ -1,7 +1,7 @@
 """A user controller at the CTBR level: a position PID that commands collective thrust and
 body rates; quadsim's built-in rate loop turns the rates into moments.
 
-    python examples/ctbr_pid.py                     # fly maps/map1.json at 1.5 m/s
+    python examples/ctbr_pid.py                     # fly map1 at 1.5 m/s (or the map named)
     quadsim fly maps/map1.json --controller examples/ctbr_pid.py:CtbrPid
 
 Position PID -> desired acceleration -> thrust vector -> desired attitude (the thrust along
@@ -11,7 +11,7 @@ vector). numpy and scipy for clarity; nothing here knows the airframe beyond `ve
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -57,17 +57,10 @@ class CtbrPid:
         return CTBR(thrust, rates)
 
 
-def main(argv=None):
+if __name__ == "__main__":
     import quadsim
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("map", nargs="?", default="map1")
-    parser.add_argument("--speed", type=float, default=1.5)
-    args = parser.parse_args(argv)
-    result = quadsim.fly(quadsim.load_world(args.map), speed=args.speed, controller=CtbrPid)
-    print(f"{result.flight.status.value}: {result.flight.message}")
-    return 0 if result.flight.ok else 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    world = quadsim.load_world(sys.argv[1] if len(sys.argv) > 1 else "map1")
+    flight = quadsim.fly(world, speed=1.5, controller=CtbrPid).flight
+    print(f"{flight.status.value}: {flight.message}")
+    raise SystemExit(0 if flight.ok else 1)

@@ -1,7 +1,7 @@
 """A user controller at the rotor-thrust level: a geometric (SE(3)) tracking law whose wrench
 the controller itself turns into four rotor thrusts through the vehicle's allocation matrix.
 
-    python examples/rotor_thrusts.py                # fly maps/map1.json at 1.5 m/s
+    python examples/rotor_thrusts.py                # fly map1 at 1.5 m/s (or the map named)
     quadsim fly maps/map1.json --controller examples/rotor_thrusts.py:RotorThrustController
 
 Everything about the airframe comes from `vehicle`: mass, inertia, the allocation matrix
@@ -11,7 +11,7 @@ simplest possible (per rotor); quadsim's mixer still applies the rotor limits af
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 import numpy as np
 
@@ -64,17 +64,10 @@ class RotorThrustController:
         return RotorThrusts(np.clip(thrusts, self.thrust_min, self.thrust_max))
 
 
-def main(argv=None):
+if __name__ == "__main__":
     import quadsim
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("map", nargs="?", default="map1")
-    parser.add_argument("--speed", type=float, default=1.5)
-    args = parser.parse_args(argv)
-    result = quadsim.fly(quadsim.load_world(args.map), speed=args.speed, controller=RotorThrustController)
-    print(f"{result.flight.status.value}: {result.flight.message}")
-    return 0 if result.flight.ok else 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    world = quadsim.load_world(sys.argv[1] if len(sys.argv) > 1 else "map1")
+    flight = quadsim.fly(world, speed=1.5, controller=RotorThrustController).flight
+    print(f"{flight.status.value}: {flight.message}")
+    raise SystemExit(0 if flight.ok else 1)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import runpy
 import sys
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +31,7 @@ def run_script(name: str, *args: str, capsys) -> tuple[int, str]:
 
 @pytest.mark.parametrize("name", ["ctbr_pid.py", "rotor_thrusts.py"])
 def test_user_controller_flies_map1_to_the_goal_at_1_5_m_s(name, capsys):
-    code, out = run_script(name, "map1", "--speed", "1.5", capsys=capsys)
+    code, out = run_script(name, "map1", capsys=capsys)
     assert code == 0 and out.startswith("reached_goal"), out
 
 

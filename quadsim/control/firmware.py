@@ -27,9 +27,12 @@ firmware's. Before the conversion, `command` applies the firmware's upper cap
 (powerDistributionCap): when a motor would exceed 65535, every motor is lowered by the excess,
 i.e. the collective thrust gives way and the moments are kept. quadsim's mixer, which keeps
 thrust before moments, then only clips what the cap leaves (the lower bound: a motor below
-zero), so a saturated climb keeps its attitude authority as on the Crazyflie. The other SI map in the firmware, THRUST_MAX = 0.1125 N a motor at 65535 PWM
-(platform_defaults.h, used only by the force/torque power distribution), is 10% stiffer;
-massThrust is the one the legacy mixing these controllers feed was tuned against.
+zero), so a saturated climb keeps its attitude authority as on the Crazyflie.
+
+The other SI map in the firmware, THRUST_MAX = 0.1125 N a motor at 65535 PWM
+(platform_defaults.h, used only by the force/torque power distribution), is 10% stiffer
+(145600 PWM per newton); massThrust is the factor the Mellinger itself uses, and the PID's
+thrustBase agrees with it (36000 PWM = 0.273 N against a 0.265 N weight).
 """
 
 from __future__ import annotations

@@ -127,7 +127,9 @@ class FirmwarePid:
         derivative = delta / self.dt
         if self.filter is not None:
             derivative = self.filter.apply(derivative)
-        self.integral = clamp(self.integral + error * self.dt, g.i_limit) if g.i_limit else self.integral + error * self.dt
+        self.integral += error * self.dt
+        if g.i_limit:
+            self.integral = clamp(self.integral, g.i_limit)
         out = g.kp * error + g.kd * derivative + g.ki * self.integral + g.kff * desired
         self.previous = measured
         return clamp(out, self.output_limit) if self.output_limit else out
