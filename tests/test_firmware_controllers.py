@@ -170,6 +170,15 @@ def test_pid_runs_its_loops_at_100_and_500_hz_and_holds_the_command_between(vehi
     assert position_runs == [0, 10, 20]  # position and velocity loops every 10 ms
 
 
+def test_a_control_rate_below_the_attitude_rate_is_refused_in_flight(vehicle):
+    controller = Mellinger(vehicle)
+    controller.update(0.0, state_at(), reference_at())
+    with pytest.raises(ValueError, match="500 Hz"):
+        controller.update(0.004, state_at(), reference_at())  # 250 Hz
+    flight = Simulator(open_world(), SimConfig(control_rate=250.0), controller=PID).run(Hover(HOVER, 1.0))
+    assert flight.status is Status.ERROR and "500 Hz" in flight.message
+
+
 def test_pid_at_rest_on_its_setpoint_asks_for_thrust_base_and_no_moment(vehicle):
     command = PID(vehicle).update(0.0, state_at(), reference_at())
     assert isinstance(command, ThrustMoments)

@@ -94,12 +94,13 @@ class FirmwareUnits:
 
 
 class RateGate:
-    """Runs a loop at `rate` Hz inside a controller called at any rate: due(t) is true at the
-    first call at or after each multiple of 1/rate s, as the firmware's RATE_DO_EXECUTE is on
-    its 1 kHz tick. Called slower than `rate`, the loop runs once a call."""
+    """Runs a loop at `rate` Hz inside a controller called at any higher rate: due(t) is true at
+    the first call at or after each multiple of 1/rate s, as the firmware's RATE_DO_EXECUTE is
+    on its 1 kHz tick. A call that skips a whole period raises ValueError: the loop's fixed dt
+    (the firmware's) would then integrate and differentiate wrongly."""
 
     def __init__(self, rate: float):
-        self.period = 1.0 / rate
+        self.rate, self.period = rate, 1.0 / rate
         self.reset()
 
     def reset(self) -> None:
@@ -108,6 +109,9 @@ class RateGate:
     def due(self, t: float) -> bool:
         if t + 1e-9 < self.next:
             return False
+        if t + 1e-9 >= self.next + self.period and self.next > 0.0:
+            raise ValueError(f"a {self.rate:g} Hz firmware loop was not called between t={self.next - self.period:.4f} "
+                             f"and t={t:.4f} s: fly it at a control rate of {self.rate:g} Hz or more")
         self.next = (int((t + 1e-9) / self.period) + 1) * self.period
         return True
 
