@@ -142,7 +142,7 @@ def test_low_pass_is_the_second_order_butterworth():
 
 def test_pid_derivative_acts_on_the_measurement_and_integral_and_output_are_clamped():
     loop = FirmwarePid(LoopGains(kp=1.0, ki=10.0, kd=0.5, i_limit=0.2), rate=100.0, output_limit=3.0)
-    loop.reset(0.0)
+    assert loop.update(0.0, 0.0) == 0.0
     assert loop.update(2.0, 0.0) == pytest.approx(2.0 + 10.0 * 0.02)  # a setpoint jump: no D kick
     assert loop.update(2.0, 0.1) == pytest.approx(1.9 - 0.5 * 10.0 + 10.0 * 0.039)  # D on -dmeasured/dt
     for _ in range(100):
@@ -152,8 +152,10 @@ def test_pid_derivative_acts_on_the_measurement_and_integral_and_output_are_clam
 
 def test_yaw_loop_takes_the_short_way_round():
     loop = FirmwarePid(pid.YAW, rate=500.0, wrap=True)
-    loop.reset(179.0)
     assert loop.update(-179.0, 179.0) > 0  # +2 deg, not -358
+    # The measurement crosses 180 (179 -> 180.5): D sees +1.5 deg in 2 ms, not -358.5.
+    out = loop.update(-179.0, -179.5)
+    assert out == pytest.approx(6.0 * 0.5 - 0.35 * 1.5 * 500.0 + 1.0 * (2.0 + 0.5) * 0.002)
 
 
 def test_pid_runs_its_loops_at_100_and_500_hz_and_holds_the_command_between(vehicle):

@@ -107,21 +107,24 @@ class LowPass2:
 class FirmwarePid:
     """One loop as pid.c runs it: P on the error, D on the measurement (no derivative kick),
     I clamped to +-i_limit, feed-forward kff * desired, output clamped to +-output_limit
-    (0: none). wrap: the error and the measurement's change are taken modulo 360 deg (yaw)."""
+    (0: none). wrap: the error and the measurement's change are taken modulo 360 deg (yaw).
+    After reset() the first update takes no derivative, as after the firmware's
+    pidReset(pid, actual) on the ground."""
 
     def __init__(self, gains: LoopGains, rate: float, output_limit: float = 0.0, wrap: bool = False):
         self.gains, self.dt, self.output_limit, self.wrap = gains, 1.0 / rate, output_limit, wrap
         self.filter = LowPass2(rate, gains.cutoff) if gains.cutoff > 0.0 else None
-        self.reset(0.0)
+        self.reset()
 
-    def reset(self, measured: float) -> None:
-        self.integral, self.previous = 0.0, measured
+    def reset(self) -> None:
+        self.integral, self.previous = 0.0, None
         if self.filter is not None:
             self.filter.reset()
 
     def update(self, desired: float, measured: float) -> float:
         g = self.gains
-        error, delta = desired - measured, self.previous - measured
+        error = desired - measured
+        delta = 0.0 if self.previous is None else self.previous - measured
         if self.wrap:
             error, delta = _wrap180(error), _wrap180(delta)
         derivative = delta / self.dt
@@ -170,13 +173,12 @@ class PID:
 
     def reset(self) -> None:
         for loop in self.loops:
-            loop.reset(0.0)
+            loop.reset()
         self.position_gate.reset()
         self.attitude_gate.reset()
         self.roll_sp = self.pitch_sp = 0.0  # deg, legacy (pitch nose up)
         self.thrust_pwm = 0.0
         self.command = ThrustMoments(0.0, (0.0, 0.0, 0.0))
-        self._started = False
 
     def update(self, t, state, reference) -> ThrustMoments:
         position_due, attitude_due = self.position_gate.due(t), self.attitude_gate.due(t)
@@ -184,11 +186,6 @@ class PID:
             return self.command
         w, qx, qy, qz = state.quaternion.tolist()
         roll, pitch, yaw = legacy_euler_degrees(w, qx, qy, qz)
-        if not self._started:  # pidReset(pid, actual): no derivative kick on the first step
-            self._started = True
-            self.roll.reset(roll)
-            self.pitch.reset(pitch)
-            self.yaw.reset(yaw)
         if position_due:
             self._position_velocity(state, reference, yaw)
         if attitude_due:
