@@ -156,6 +156,8 @@ def flat_body_rates(ax, ay, az_plus_g, jx, jy, jz, yaw, yaw_rate) -> tuple[float
     them for the high-level commander's setpoint: z_B along a + g, h = (j - (z_B.j) z_B) / |a + g|,
     w = [-h.y_B, h.x_B, yaw_rate z_B.z] with y_B = z_B x [cos yaw, sin yaw, 0] normalised."""
     norm = sqrt(ax * ax + ay * ay + az_plus_g * az_plus_g)
+    if norm < 1e-9:  # a reference in free fall: no thrust direction to turn
+        return 0.0, 0.0, yaw_rate
     zb = (ax / norm, ay / norm, az_plus_g / norm)
     cy, sy = cos(yaw), sin(yaw)
     yb = _unit(*_cross(zb, (cy, sy, 0.0)))
