@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import runpy
 import sys
@@ -62,3 +63,12 @@ def test_flip_rolls_a_full_turn_and_recovers_to_hover_in_its_recording(tmp_path,
     assert np.all(np.abs(steps[:, 1:]).sum(axis=0) < 0.2 * np.abs(steps[:, 0]).sum())  # a roll, not a tumble
     tilt = np.degrees(np.arccos(attitude[-1].apply([0.0, 0.0, 1.0])[2]))
     assert tilt < 2.0
+
+
+@pytest.mark.parametrize("spec", ["ctbr_pid.py:CtbrPid", "rotor_thrusts.py:RotorThrustController", "flip.py:Flip"])
+def test_each_example_is_a_plug_in_for_the_cli(spec, run_cli):
+    """`quadsim fly map1 --controller examples/FILE.py:Class`: the flip flips a second into the
+    trajectory and still reaches the goal."""
+    code, out, err = run_cli("fly", "map1", "--controller", f"{EXAMPLES}/{spec}", "--json")
+    assert code == 0, err
+    assert json.loads(out)["status"] == "reached_goal"
