@@ -1,0 +1,218 @@
+"""Can the vehicle fly this trajectory? Rotor thrusts, tilt and body rates from differential flatness.
+
+A quadrotor is differentially flat in position and yaw (Mellinger & Kumar, ICRA 2011): the
+acceleration fixes the thrust direction z_B = (a + g e3) / |a + g e3| and the collective thrust
+m |a + g e3|; the jerk fixes the body rates and the snap the angular acceleration, hence the
+moments M = J dw/dt + w x J w. The rotor thrusts are the allocation matrix (read from the
+compiled model) inverted on [u1, M]. The body frame is the controller's: y_B = z_B x x_C
+normalised, x_C = [cos psi, sin psi, 0], x_B = y_B x z_B; yaw acceleration is taken as zero
+(the planners hold yaw constant).
+
+A trajectory is feasible when, at samples every piece, every rotor stays between its floor and
+ceiling (fractions of its limit: the ceiling below 1 leaves the attitude loop room to correct
+errors, the floor above 0 keeps the vehicle steerable while it pulls down), and the tilt and
+body-rate norm stay within their limits. Each constraint's utilisation is 0 at hover and 1 at
+its limit, so a trajectory is feasible when the largest is <= 1. Retiming by a factor k
+divides acceleration by k^2, jerk by k^3 and snap by k^4 along the same curve, which is how
+`global_time_scale` finds the smallest uniform slow-down that makes a trajectory feasible.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from quadsim.planning.polynomial import PiecewisePolynomial
+from quadsim.scene import VEHICLE_XML
+from quadsim.trajectory import FlatOutputs
+from quadsim.vehicle import Vehicle, vehicle_from_model
+
+CONSTRAINTS = ("rotor_max", "rotor_min", "tilt", "body_rate")
+SAMPLES_PER_PIECE = 48
+_MAX_SCALE = 1e6  # a slow-down beyond this means the limits cannot be met even near hover
+
+
+@dataclass(frozen=True)
+class FeasibilityLimits:
+    """rotor_max_fraction, rotor_min_fraction: each rotor's ceiling and floor, fractions of its
+    thrust limit. max_tilt: rad between body z and world z. max_body_rate: rad/s, norm of w.
+    The default ceiling (0.75) keeps a quarter of every rotor for the attitude loop (the
+    controller itself caps collective demand at 0.9); the floor (0.1) keeps a tenth."""
+
+    rotor_max_fraction: float = 0.75
+    rotor_min_fraction: float = 0.1
+    max_tilt: float = math.radians(60.0)
+    max_body_rate: float = 20.0
+
+    def __post_init__(self):
+        if not 0 <= self.rotor_min_fraction < self.rotor_max_fraction <= 1:
+            raise ValueError("FeasibilityLimits needs 0 <= rotor_min_fraction < rotor_max_fraction <= 1, "
+                             f"got {self.rotor_min_fraction} and {self.rotor_max_fraction}")
+        if not (0 < self.max_tilt < math.pi and self.max_body_rate > 0):
+            raise ValueError("FeasibilityLimits.max_tilt must be in (0, pi) rad and max_body_rate > 0 rad/s")
+
+
+DEFAULT_LIMITS = FeasibilityLimits()
+
+
+@dataclass(frozen=True, eq=False)
+class FlatState:
+    """What flying the flat outputs at N samples takes. collective: (N,) N. rotor_thrusts: (N, r) N.
+    tilt: (N,) rad. body_rates: (N, 3) rad/s, body frame. angular_acceleration: (N, 3) rad/s^2.
+    moments: (N, 3) N m, body frame. rotation: (N, 3, 3) world_from_body."""
+
+    collective: np.ndarray
+    rotor_thrusts: np.ndarray
+    tilt: np.ndarray
+    body_rates: np.ndarray
+    angular_acceleration: np.ndarray
+    moments: np.ndarray
+    rotation: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Feasibility:
+    """feasible: every utilisation <= 1. utilisation: the largest, over samples and constraints.
+    binding: the constraint that reaches it (one of CONSTRAINTS). peaks: the largest rotor thrust
+    (N), the smallest (N), the largest tilt (rad) and body-rate norm (rad/s), and the largest
+    rotor thrust as a fraction of its limit. piece_utilisation: (m,) the largest per piece."""
+
+    feasible: bool
+    utilisation: float
+    binding: str
+    peaks: dict[str, float]
+    piece_utilisation: np.ndarray
+
+    def as_dict(self) -> dict:
+        return {"feasible": self.feasible, "utilisation": self.utilisation, "binding": self.binding,
+                **{f"peak_{k}": v for k, v in self.peaks.items()}}
+
+
+@functools.cache
+def default_vehicle() -> Vehicle:
+    """The Crazyflie as the shipped model defines it (compiled once)."""
+    return vehicle_from_model(mujoco.MjModel.from_xml_path(str(VEHICLE_XML)))
+
+
+def flat_state(flat: FlatOutputs, vehicle: Vehicle) -> FlatState:
+    """Collective thrust, rotor thrusts, tilt, body rates and angular acceleration from the flat
+    outputs (position derivatives to snap, yaw and yaw rate), vectorised over the N samples."""
+    f = flat.acceleration + np.array([0.0, 0.0, vehicle.gravity])  # specific thrust, m/s^2
+    fn = np.maximum(np.linalg.norm(f, axis=1), 1e-9)[:, None]
+    j, s = flat.jerk, flat.snap
+    z = f / fn
+    zj = _dot(z, j)
+    zd = (j - zj * z) / fn
+    zdd = (s - (_dot(zd, j) + _dot(z, s)) * z - zj * zd) / fn - zd * zj / fn
+    c, sn, rate = np.cos(flat.yaw), np.sin(flat.yaw), flat.yaw_rate
+    zero = np.zeros_like(c)
+    xc = np.stack([c, sn, zero], axis=1)
+    xcd = rate[:, None] * np.stack([-sn, c, zero], axis=1)
+    xcdd = -(rate ** 2)[:, None] * xc
+    n = np.cross(z, xc)
+    nd = np.cross(zd, xc) + np.cross(z, xcd)
+    ndd = np.cross(zdd, xc) + 2 * np.cross(zd, xcd) + np.cross(z, xcdd)
+    nn = np.linalg.norm(n, axis=1)[:, None]
+    y = n / nn
+    q = nd - _dot(y, nd) * y
+    yd = q / nn
+    qd = ndd - (_dot(yd, nd) + _dot(y, ndd)) * y - _dot(y, nd) * yd
+    ydd = qd / nn - q * _dot(y, nd) / nn ** 2
+    x = np.cross(y, z)
+    xd = np.cross(yd, z) + np.cross(y, zd)
+    xdd = np.cross(ydd, z) + 2 * np.cross(yd, zd) + np.cross(y, zdd)
+    # w^ = R^T dR/dt with R = [x y z]: w = (z . y', x . z', y . x'); alpha is its derivative.
+    w = np.concatenate([_dot(z, yd), _dot(x, zd), _dot(y, xd)], axis=1)
+    alpha = np.concatenate([_dot(zd, yd) + _dot(z, ydd), _dot(xd, zd) + _dot(x, zdd),
+                            _dot(yd, xd) + _dot(y, xdd)], axis=1)
+    inertia = vehicle.inertia
+    moments = alpha * inertia + np.cross(w, w * inertia)
+    collective = vehicle.mass * fn[:, 0]
+    wrench = np.concatenate([collective[:, None], moments], axis=1)
+    thrusts = wrench @ np.linalg.pinv(vehicle.allocation_matrix()).T
+    return FlatState(collective=collective, rotor_thrusts=thrusts, tilt=np.arccos(np.clip(z[:, 2], -1, 1)),
+                     body_rates=w, angular_acceleration=alpha, moments=moments,
+                     rotation=np.stack([x, y, z], axis=2))
+
+
+def assess(trajectory: PiecewisePolynomial, vehicle: Vehicle | None = None,
+           limits: FeasibilityLimits = DEFAULT_LIMITS, scale: float = 1.0) -> Feasibility:
+    """Feasibility of `trajectory` retimed by `scale` (every duration times it; 1: as it is),
+    from SAMPLES_PER_PIECE samples a piece, ends included."""
+    return _assess_samples(_piece_samples(trajectory), vehicle or default_vehicle(), limits, scale)
+
+
+def global_time_scale(trajectory: PiecewisePolynomial, vehicle: Vehicle | None = None,
+                      limits: FeasibilityLimits = DEFAULT_LIMITS, tolerance: float = 1e-3) -> float:
+    """The smallest factor k >= 1 (to `tolerance`, relative) such that the trajectory with every
+    duration times k is feasible. Raises ValueError when no k up to 1e6 is (limits that even
+    hovering breaks)."""
+    vehicle = vehicle or default_vehicle()
+    samples = _piece_samples(trajectory)
+
+    def ok(k: float) -> bool:
+        return _assess_samples(samples, vehicle, limits, k).feasible
+
+    if ok(1.0):
+        return 1.0
+    hi = 2.0
+    while not ok(hi):
+        hi *= 2.0
+        if hi > _MAX_SCALE:
+            raise ValueError("no slow-down makes the trajectory feasible: the limits exclude hover")
+    lo = hi / 2 if hi > 2.0 else 1.0
+    while hi / lo > 1 + tolerance:
+        mid = math.sqrt(lo * hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi
+
+
+@dataclass(frozen=True, eq=False)
+class _Samples:
+    flat: FlatOutputs  # at scale 1
+    piece: np.ndarray  # (N,) piece of each sample
+    pieces: int
+
+
+def _piece_samples(trajectory: PiecewisePolynomial) -> _Samples:
+    u = np.linspace(0.0, 1.0, SAMPLES_PER_PIECE)
+    t = (trajectory.breaks[:-1, None] + trajectory.durations[:, None] * u).ravel()
+    return _Samples(trajectory.sample(t), np.repeat(np.arange(trajectory.pieces), SAMPLES_PER_PIECE),
+                    trajectory.pieces)
+
+
+def _assess_samples(samples: _Samples, vehicle: Vehicle, limits: FeasibilityLimits, scale: float) -> Feasibility:
+    f = samples.flat
+    if scale != 1.0:
+        f = FlatOutputs(f.position, f.velocity / scale, f.acceleration / scale ** 2, f.jerk / scale ** 3,
+                        f.snap / scale ** 4, f.yaw, f.yaw_rate / scale)
+    state = flat_state(f, vehicle)
+    hover = vehicle.hover_thrust
+    ceiling = limits.rotor_max_fraction * vehicle.thrust_max
+    floor = limits.rotor_min_fraction * vehicle.thrust_max
+    thrusts = state.rotor_thrusts
+    rate = np.linalg.norm(state.body_rates, axis=1)
+    util = np.stack([np.max((thrusts - hover) / (ceiling - hover), axis=1),
+                     np.max((hover - thrusts) / (hover - floor), axis=1),
+                     state.tilt / limits.max_tilt,
+                     rate / limits.max_body_rate], axis=1)  # (N, constraints)
+    util = np.where(np.isfinite(util), util, np.inf)
+    i, c = np.unravel_index(int(np.argmax(util)), util.shape)
+    per_sample = util.max(axis=1)
+    per_piece = np.full(samples.pieces, -np.inf)
+    np.maximum.at(per_piece, samples.piece, per_sample)
+    peaks = {"rotor_thrust": float(thrusts.max()), "rotor_thrust_min": float(thrusts.min()),
+             "rotor_fraction": float(np.max(thrusts / vehicle.thrust_max)),
+             "tilt": float(state.tilt.max()), "body_rate": float(rate.max())}
+    worst = float(util[i, c])
+    return Feasibility(feasible=worst <= 1.0, utilisation=worst, binding=CONSTRAINTS[c], peaks=peaks,
+                       piece_utilisation=per_piece)
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 1) row-wise dot products of (N, 3) arrays."""
+    return np.einsum("ij,ij->i", a, b)[:, None]
