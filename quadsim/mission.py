@@ -40,6 +40,8 @@ class FlightResult:
             **self.metrics.as_dict(),
             "planned_path_length": self.plan.path_length,
             "planned_time": self.plan.total_time,
+            "planned_mean_speed": self.plan.mean_speed,
+            "speed_capped": self.plan.speed_capped,
             "planning_time": self.planning_time,
             "simulation_time": self.simulation_time,
             "wall_time": self.planning_time + self.simulation_time,

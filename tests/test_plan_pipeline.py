@@ -6,6 +6,7 @@ import pytest
 from quadsim.errors import MapError, PlanningError, QuadsimError
 from quadsim.planning import waypoints as prune
 from quadsim.planning.astar import astar
+from quadsim.planning.feasibility import DEFAULT_LIMITS, default_vehicle
 from quadsim.planning.occupancy import build_occupancy
 from quadsim.planning.pipeline import PLANNERS, STAGES, Plan, PlannerConfig, _free_voxels, plan
 from quadsim.planning.timing import segment_durations
@@ -96,26 +97,22 @@ def test_default_repair_clears_a_colliding_trajectory(tiny):
         assert len(results[True].waypoints) > len(results[False].waypoints)
 
 
-def test_descent_stretch_keeps_thrust_positive():
-    """A 2 m drop between walls at 6 m/s asks for more than free fall unless time is stretched."""
+def test_slow_down_keeps_the_rotors_within_their_limits():
+    """A 2 m drop between walls at 6 m/s asks for more than free fall unless it is slowed."""
     world = world_from_dict({"bounds": {"extents": [0, 4, 0, 1, 0, 3]},
                              "blocks": [{"extents": [1.0, 1.2, 0, 1, 0, 2.2]},
                                         {"extents": [2.8, 3.0, 0, 1, 0.8, 3]}],
                              "start": [0.4, 0.5, 2.6], "goal": [3.6, 0.5, 0.4]})
-    unlimited = plan(world, 6.0, PlannerConfig(name="free", max_descent_g=None))
-    limited = plan(world, 6.0, PlannerConfig(name="limited", max_descent_g=0.8))
+    unlimited = plan(world, 6.0, PlannerConfig(name="free", feasible=False))
+    limited = plan(world, 6.0)
     t = np.linspace(0, unlimited.total_time, 5000)
-    assert unlimited.trajectory.sample(t).acceleration[:, 2].min() < -0.8 * 9.81
-    assert limited.time_stretch > 1
-    np.testing.assert_allclose(limited.waypoints, unlimited.waypoints)
-    np.testing.assert_allclose(limited.segment_durations,
-                               unlimited.segment_durations * limited.time_stretch)
-    t = np.linspace(0, limited.total_time, 5000)
-    assert limited.trajectory.sample(t).acceleration[:, 2].min() >= -0.8 * 9.81 * 1.01
-    # Same curve, re-timed: positions at scaled times agree.
-    np.testing.assert_allclose(limited.trajectory.sample(t).position,
-                               unlimited.trajectory.sample(t / limited.time_stretch).position,
-                               atol=1e-9)
+    assert unlimited.trajectory.sample(t).acceleration[:, 2].min() < -9.81  # needs negative thrust
+    assert not unlimited.feasibility.feasible and not unlimited.speed_capped
+    assert limited.feasibility.feasible and limited.speed_capped
+    assert limited.total_time > unlimited.total_time
+    floor = DEFAULT_LIMITS.rotor_min_fraction * default_vehicle().thrust_max.min()
+    assert limited.feasibility.peaks["rotor_thrust_min"] >= floor * 0.99
+    assert limited.cap_message().startswith("the requested speed 6 m/s is beyond")
 
 
 def test_colinear_cap_limits_successive_pruned_points():
@@ -189,8 +186,8 @@ def test_bad_speed_is_refused(tiny, speed):
 
 
 def test_unknown_planner_lists_the_known_ones(tiny):
-    with pytest.raises(QuadsimError, match="unknown planner 'fast'; choose one of default, report"):
-        plan(tiny, planner="fast")
+    with pytest.raises(QuadsimError, match="unknown planner 'quick'; choose one of default, fast, report"):
+        plan(tiny, planner="quick")
 
 
 def test_no_path_is_a_planning_error():

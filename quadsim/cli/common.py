@@ -38,6 +38,22 @@ def point(text: str) -> tuple[float, float, float]:
     return tuple(finite_float(p) for p in parts)
 
 
+def planner_arg(text: str) -> str:
+    """A built-in planner's name, or a user planner's spec whose function loads."""
+    from quadsim.planning.pipeline import PLANNERS
+    from quadsim.planning.plugin import is_spec, load_planner
+
+    if is_spec(text):
+        try:
+            load_planner(text)
+        except QuadsimError as e:
+            raise argparse.ArgumentTypeError(str(e).removeprefix(f"--planner {text}: ")) from None
+    elif text not in PLANNERS:
+        raise argparse.ArgumentTypeError(f"unknown planner '{text}'; choose one of {', '.join(sorted(PLANNERS))}, "
+                                         "or give FILE.py:function or module:function")
+    return text
+
+
 def add_plan_args(p: argparse.ArgumentParser) -> None:
     """MAP, --speed, --planner, --start and --goal: what `plan` and `fly` both take."""
     from quadsim.planning.pipeline import PLANNERS
@@ -46,8 +62,10 @@ def add_plan_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=positive_float, default=1.5, metavar="V",
                    help="v_avg in m/s: a segment's naive time is its length / V, before the planner's "
                         "Eqn. 7 scaling (default 1.5)")
-    p.add_argument("--planner", choices=sorted(PLANNERS), default="default",
-                   help="planner configuration (default: default; 'report' is the report's method)")
+    p.add_argument("--planner", type=planner_arg, default="default", metavar="NAME|FILE.py:FUNC|MODULE:FUNC",
+                   help=f"planner configuration, one of {', '.join(sorted(PLANNERS))} (default: default; 'report' "
+                        "is the report's method, 'fast' minimum time), or a user planner: a function "
+                        "(world, start, goal, speed) -> waypoints or Trajectory")
     p.add_argument("--start", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),
                    help="start point in m, overriding the map's (needed for RotorPy worlds)")
     p.add_argument("--goal", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),
@@ -104,16 +122,16 @@ def sim_config_from_args(args) -> SimConfig:
                      engine=args.engine)
 
 
-def _json_safe(obj):
+def json_safe(obj):
     """NaN and infinities become null: JSON has no spelling for them."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
+        return [json_safe(v) for v in obj]
     return obj
 
 
 def print_json(obj) -> None:
-    print(json.dumps(_json_safe(obj), indent=2, allow_nan=False))
+    print(json.dumps(json_safe(obj), indent=2, allow_nan=False))

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 import warnings
 
 from quadsim.atomic import write_atomically
-from quadsim.cli.common import add_plan_args
+from quadsim.cli.common import add_plan_args, json_safe
+from quadsim.errors import QuadsimError
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
 from quadsim.planning.pipeline import STAGES, plan
 from quadsim.world import load_world
@@ -30,21 +32,33 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     world = load_world(args.map)
     result = plan(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal)
+    warn_if_capped(result)
     if args.export:
+        if not hasattr(result.trajectory, "coefficients"):
+            raise QuadsimError(f"--export {args.export}: planner '{result.planner}' returned a trajectory "
+                               "that is not piecewise polynomial; only those export to the Crazyflie format")
         if result.trajectory.pieces > CRAZYFLIE_MAX_PIECES:
             warnings.warn(f"{args.export}: {result.trajectory.pieces} pieces exceed the "
                           f"{CRAZYFLIE_MAX_PIECES} a Crazyflie's trajectory memory holds",
                           stacklevel=1)
         write_atomically(args.export, crazyflie_csv(result.trajectory).encode())
     if args.json:
-        print(json.dumps(_as_dict(result, args)))
+        print(json.dumps(json_safe(_as_dict(result, args)), allow_nan=False))
     else:
         _print_text(result, args)
     return 0
 
 
+def warn_if_capped(result) -> None:
+    """The warning line a capped plan deserves (stderr, through the CLI's warning format)."""
+    message = result.cap_message()
+    if message is not None:
+        warnings.warn(message, stacklevel=1)
+
+
 def _as_dict(result, args) -> dict:
-    collision = result.safety.first
+    collision = None if result.safety is None else result.safety.first
+    clearance = result.clearance
     return {
         "map": args.map,
         "planner": result.planner,
@@ -58,11 +72,16 @@ def _as_dict(result, args) -> dict:
         "astar_cost": result.astar_cost,
         "max_speed": result.max_speed,
         "max_acceleration": result.max_acceleration,
-        "clear": result.safety.clear,
+        "clear": None if result.safety is None else result.safety.clear,
         "first_collision": None if collision is None else
         {"time": collision.time, "point": collision.point.tolist()},
         "repairs": result.repairs,
         "time_stretch": result.time_stretch,
+        "speed_capped": result.speed_capped,
+        "mean_speed": result.mean_speed,
+        "feasibility": result.feasibility.as_dict(),
+        "certified_clearance": None if clearance is None else clearance.lower_bound,
+        "clearance_certified": None if clearance is None else clearance.clear,
         "timings_ms": result.timings_ms,
         "export": args.export,
     }
@@ -83,12 +102,19 @@ def _print_text(result, args) -> None:
     print(f"path length  {result.path_length:.3f} m (of the trajectory)")
     print(f"max speed    {result.max_speed:.3f} m/s")
     print(f"max accel    {result.max_acceleration:.3f} m/s^2")
-    if result.time_stretch > 1:
-        print(f"time stretch {result.time_stretch:.3f} (keeps the demanded descent within the limit)")
-    if result.safety.clear:
+    f = result.feasibility
+    print(f"mean speed   {result.mean_speed:.3f} m/s" + ("  (capped: the request was infeasible)" if result.speed_capped else ""))
+    print(f"feasibility  {'feasible' if f.feasible else 'INFEASIBLE'}: binding {f.binding} at {f.utilisation:.0%} of its "
+          f"limit; peak rotor {f.peaks['rotor_fraction']:.0%} of its thrust, tilt "
+          f"{math.degrees(f.peaks['tilt']):.1f} deg, body rate {f.peaks['body_rate']:.2f} rad/s")
+    if result.clearance is not None:
+        c = result.clearance
+        print(f"clearance    certified >= {c.lower_bound:.3f} m from every block and wall "
+              f"({'meets' if c.clear else 'BELOW'} the margin {c.required:g} m)")
+    if result.safety is not None and result.safety.clear:
         print(f"collision    none (dense check, {result.safety.samples} samples; "
               f"{result.repairs} repair rounds)")
-    else:
+    elif result.safety is not None:
         c = result.safety.first
         print(f"collision    first at t = {c.time:.3f} s, {vec(c.point)} m "
               f"(planner '{result.planner}' does not repair)")

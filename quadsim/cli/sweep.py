@@ -9,11 +9,12 @@ import sys
 from tqdm import tqdm
 
 from quadsim import sweep
-from quadsim.cli.common import (add_controller_args, add_record_rate_arg, positive_float, record_every_from_args,
-                                sim_config_from_args)
+from quadsim.cli.common import (add_controller_args, add_record_rate_arg, planner_arg, positive_float,
+                                record_every_from_args, sim_config_from_args)
 from quadsim.errors import QuadsimError
 from quadsim.jit import numba_available
 from quadsim.planning.pipeline import PLANNERS
+from quadsim.planning.plugin import is_spec
 
 EXIT_OK, EXIT_BROKEN_FLIGHTS, EXIT_INTERRUPTED = 0, 1, 130
 
@@ -26,8 +27,12 @@ def speeds_arg(text: str) -> tuple[float, ...]:
 
 
 def planners_arg(text: str) -> tuple[str, ...]:
+    """Built-in planner names and user planner specs (FILE.py:function, module:function)."""
     names = tuple(dict.fromkeys(n.strip() for n in text.split(",")))
-    unknown = [n for n in names if n not in PLANNERS]
+    unknown = [n for n in names if n not in PLANNERS and not is_spec(n)]
+    for n in names:
+        if is_spec(n):
+            planner_arg(n)  # a user planner that does not load is refused here, with the reason
     if unknown:
         raise argparse.ArgumentTypeError(f"unknown planner '{','.join(unknown)}'; choose from "
                                          f"{', '.join(sorted(PLANNERS))} (comma-separated for several)")

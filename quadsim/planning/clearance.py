@@ -46,12 +46,8 @@ def distance_to_map(world: World, points: np.ndarray) -> np.ndarray:
     """(N,) m from each of the (N, 3) points to the nearest block (0 inside one) or face of the
     bounds (negative outside them)."""
     points = np.atleast_2d(points)
-    d = np.min(np.minimum(points - world.lower, world.upper - points), axis=1)
-    if len(world.blocks):
-        lo, hi = world.blocks[:, 0::2], world.blocks[:, 1::2]  # (B, 3)
-        gap = np.maximum(np.maximum(lo[None] - points[:, None], points[:, None] - hi[None]), 0.0)
-        d = np.minimum(d, np.sqrt(np.min(np.einsum("nbk,nbk->nb", gap, gap), axis=1)))
-    return d
+    walls = np.min(np.minimum(points - world.lower, world.upper - points), axis=1)
+    return np.minimum(walls, world.distance_to_blocks(points))
 
 
 def speed_bounds(trajectory: PiecewisePolynomial) -> np.ndarray:

@@ -33,6 +33,8 @@ from quadsim.vehicle import Vehicle, vehicle_from_model
 
 CONSTRAINTS = ("rotor_max", "rotor_min", "tilt", "body_rate")
 SAMPLES_PER_PIECE = 48
+_OTHER_RATE = 500.0  # Hz, samples of a trajectory that is not piecewise polynomial
+_SCALE_STEPS = 12
 _MAX_SCALE = 1e6  # a slow-down beyond this means the limits cannot be met even near hover
 
 
@@ -40,10 +42,10 @@ _MAX_SCALE = 1e6  # a slow-down beyond this means the limits cannot be met even 
 class FeasibilityLimits:
     """rotor_max_fraction, rotor_min_fraction: each rotor's ceiling and floor, fractions of its
     thrust limit. max_tilt: rad between body z and world z. max_body_rate: rad/s, norm of w.
-    The default ceiling (0.75) keeps a quarter of every rotor for the attitude loop (the
-    controller itself caps collective demand at 0.9); the floor (0.1) keeps a tenth."""
+    The default ceiling (0.85) keeps 15% of every rotor for the attitude loop to correct errors
+    with (the controller itself caps collective demand at 0.9); the floor (0.1) keeps a tenth."""
 
-    rotor_max_fraction: float = 0.75
+    rotor_max_fraction: float = 0.85
     rotor_min_fraction: float = 0.1
     max_tilt: float = math.radians(60.0)
     max_body_rate: float = 20.0
@@ -113,62 +115,81 @@ def flat_state(flat: FlatOutputs, vehicle: Vehicle) -> FlatState:
     xc = np.stack([c, sn, zero], axis=1)
     xcd = rate[:, None] * np.stack([-sn, c, zero], axis=1)
     xcdd = -(rate ** 2)[:, None] * xc
-    n = np.cross(z, xc)
-    nd = np.cross(zd, xc) + np.cross(z, xcd)
-    ndd = np.cross(zdd, xc) + 2 * np.cross(zd, xcd) + np.cross(z, xcdd)
+    n = _cross(z, xc)
+    nd = _cross(zd, xc) + _cross(z, xcd)
+    ndd = _cross(zdd, xc) + 2 * _cross(zd, xcd) + _cross(z, xcdd)
     nn = np.linalg.norm(n, axis=1)[:, None]
     y = n / nn
     q = nd - _dot(y, nd) * y
     yd = q / nn
     qd = ndd - (_dot(yd, nd) + _dot(y, ndd)) * y - _dot(y, nd) * yd
     ydd = qd / nn - q * _dot(y, nd) / nn ** 2
-    x = np.cross(y, z)
-    xd = np.cross(yd, z) + np.cross(y, zd)
-    xdd = np.cross(ydd, z) + 2 * np.cross(yd, zd) + np.cross(y, zdd)
+    x = _cross(y, z)
+    xd = _cross(yd, z) + _cross(y, zd)
+    xdd = _cross(ydd, z) + 2 * _cross(yd, zd) + _cross(y, zdd)
     # w^ = R^T dR/dt with R = [x y z]: w = (z . y', x . z', y . x'); alpha is its derivative.
     w = np.concatenate([_dot(z, yd), _dot(x, zd), _dot(y, xd)], axis=1)
     alpha = np.concatenate([_dot(zd, yd) + _dot(z, ydd), _dot(xd, zd) + _dot(x, zdd),
                             _dot(yd, xd) + _dot(y, xdd)], axis=1)
     inertia = vehicle.inertia
-    moments = alpha * inertia + np.cross(w, w * inertia)
+    moments = alpha * inertia + _cross(w, w * inertia)
     collective = vehicle.mass * fn[:, 0]
     wrench = np.concatenate([collective[:, None], moments], axis=1)
-    thrusts = wrench @ np.linalg.pinv(vehicle.allocation_matrix()).T
+    thrusts = wrench @ _thrusts_from_wrench(vehicle)
     return FlatState(collective=collective, rotor_thrusts=thrusts, tilt=np.arccos(np.clip(z[:, 2], -1, 1)),
                      body_rates=w, angular_acceleration=alpha, moments=moments,
                      rotation=np.stack([x, y, z], axis=2))
 
 
-def assess(trajectory: PiecewisePolynomial, vehicle: Vehicle | None = None,
+def assess(trajectory, vehicle: Vehicle | None = None,
            limits: FeasibilityLimits = DEFAULT_LIMITS, scale: float = 1.0) -> Feasibility:
-    """Feasibility of `trajectory` retimed by `scale` (every duration times it; 1: as it is),
-    from SAMPLES_PER_PIECE samples a piece, ends included."""
+    """Feasibility of `trajectory` (a PiecewisePolynomial, or any Trajectory) retimed by `scale`
+    (every duration times it; 1: as it is), from SAMPLES_PER_PIECE samples a piece, ends included."""
     return _assess_samples(_piece_samples(trajectory), vehicle or default_vehicle(), limits, scale)
 
 
 def global_time_scale(trajectory: PiecewisePolynomial, vehicle: Vehicle | None = None,
-                      limits: FeasibilityLimits = DEFAULT_LIMITS, tolerance: float = 1e-3) -> float:
-    """The smallest factor k >= 1 (to `tolerance`, relative) such that the trajectory with every
-    duration times k is feasible. Raises ValueError when no k up to 1e6 is (limits that even
-    hovering breaks)."""
+                      limits: FeasibilityLimits = DEFAULT_LIMITS, tolerance: float = 1e-3,
+                      lowest: float = 1.0) -> float:
+    """`time_scale_and_feasibility`'s factor alone."""
+    return time_scale_and_feasibility(trajectory, vehicle, limits, tolerance, lowest)[0]
+
+
+def time_scale_and_feasibility(trajectory: PiecewisePolynomial, vehicle: Vehicle | None = None,
+                               limits: FeasibilityLimits = DEFAULT_LIMITS, tolerance: float = 1e-3,
+                               lowest: float = 1.0) -> tuple[float, Feasibility]:
+    """(k, the Feasibility of the trajectory retimed by k): the smallest factor k >= `lowest` (to about `tolerance`, relative) such that the trajectory
+    with every duration times k is feasible: with lowest = 1 the least slow-down, below 1 also how
+    much faster a feasible trajectory could fly. Raises ValueError when no k up to 1e6 is feasible
+    (limits that even hovering breaks).
+
+    Utilisation falls as a power of k (k^-2 where acceleration binds, up to k^-4 where snap
+    does), so a secant step on log u against log k converges in a few evaluations; a final bump
+    by `tolerance` at a time makes sure the result is feasible."""
     vehicle = vehicle or default_vehicle()
     samples = _piece_samples(trajectory)
 
-    def ok(k: float) -> bool:
-        return _assess_samples(samples, vehicle, limits, k).feasible
+    def at(k: float) -> tuple[float, Feasibility]:
+        return k, _assess_samples(samples, vehicle, limits, k)
 
-    if ok(1.0):
-        return 1.0
-    hi = 2.0
-    while not ok(hi):
-        hi *= 2.0
-        if hi > _MAX_SCALE:
+    target = 1 - tolerance / 4  # aim just inside, so the bump rarely runs
+    k, f = at(1.0)
+    power = 2.0  # -d log u / d log k, re-estimated after each step
+    for _ in range(_SCALE_STEPS):
+        u = f.utilisation
+        if u <= 0 or (k <= lowest and u <= 1):
+            return (k, f) if k == lowest else at(lowest)
+        if target - tolerance / 2 <= u <= 1:
+            break
+        k_new, f_new = at(min(max(k * (u / target) ** (1 / power), lowest), _MAX_SCALE))
+        if f_new.utilisation > 0 and u > 0 and k_new != k:
+            power = float(np.clip(-math.log(f_new.utilisation / u) / math.log(k_new / k), 0.5, 8.0))
+        k, f = k_new, f_new
+    while not f.feasible:
+        if k >= _MAX_SCALE:
             raise ValueError("no slow-down makes the trajectory feasible: the limits exclude hover")
-    lo = hi / 2 if hi > 2.0 else 1.0
-    while hi / lo > 1 + tolerance:
-        mid = math.sqrt(lo * hi)
-        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-    return hi
+        k, f = at(k * (1 + tolerance))
+    return k, f
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,7 +199,11 @@ class _Samples:
     pieces: int
 
 
-def _piece_samples(trajectory: PiecewisePolynomial) -> _Samples:
+def _piece_samples(trajectory) -> _Samples:
+    """SAMPLES_PER_PIECE a piece; any other Trajectory, one piece sampled at _OTHER_RATE."""
+    if not isinstance(trajectory, PiecewisePolynomial):
+        t = np.linspace(0.0, trajectory.duration, max(int(trajectory.duration * _OTHER_RATE), 2) + 1)
+        return _Samples(trajectory.sample(t), np.zeros(len(t), dtype=np.int64), 1)
     u = np.linspace(0.0, 1.0, SAMPLES_PER_PIECE)
     t = (trajectory.breaks[:-1, None] + trajectory.durations[:, None] * u).ravel()
     return _Samples(trajectory.sample(t), np.repeat(np.arange(trajectory.pieces), SAMPLES_PER_PIECE),
@@ -211,6 +236,21 @@ def _assess_samples(samples: _Samples, vehicle: Vehicle, limits: FeasibilityLimi
     worst = float(util[i, c])
     return Feasibility(feasible=worst <= 1.0, utilisation=worst, binding=CONSTRAINTS[c], peaks=peaks,
                        piece_utilisation=per_piece)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (N, 3) arrays (np.cross costs ~10x more at these sizes)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _thrusts_from_wrench(vehicle: Vehicle) -> np.ndarray:
+    """(4, r): rotor thrusts = wrench @ this, the allocation matrix's (pseudo-)inverse, transposed."""
+    return np.linalg.pinv(vehicle.allocation_matrix()).T
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,33 +1,48 @@
-"""`plan()`: World -> occupancy -> A* -> pruning -> timing -> minimum snap -> safety -> Plan.
+"""`plan()`: World -> occupancy -> A* -> pruning -> timing -> minimum snap -> safety ->
+feasibility -> Plan.
 
 `PLANNERS` names the configurations: "report" is the report's method exactly (Euclidean
-A*, co-linear + proximity pruning, Eqn. 7 timing, no repair); "default" goes past it where
-the report says it fell short (octile A* without corner cutting, line-of-sight pruning, the
-same Eqn. 7 timing, insertion repair until the dense check is clear, and a time stretch that
-keeps the demanded descent within what a quadrotor can do).
+A*, co-linear + proximity pruning, Eqn. 7 timing, no repair, no limits); "default" goes past it
+where the report says it fell short: octile A* without corner cutting on a grid inflated beyond
+the margin where the map allows it, line-of-sight pruning, Eqn. 7 timing, insertion repair until
+the clearance certificate holds the margin (`clearance.py`), and a slow-down until the rotor
+thrusts, tilt and body rates are within the vehicle's limits (`feasibility.py`, `allocation.py`);
+"fast" is default with minimum-time durations instead of Eqn. 7 (`allocation.minimum_time`), its
+speed the requested mean speed. A user planner (`plugin.py`) may replace A* and pruning.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
-from quadsim.errors import MapError, QuadsimError
+from scipy import ndimage
+
+from quadsim.errors import MapError, PlanningError, QuadsimError
 from quadsim.planning import waypoints as prune
+from quadsim.planning.allocation import minimum_time, retimed, slow_to_feasible, split_durations
 from quadsim.planning.astar import HEURISTICS, astar
+from quadsim.planning.clearance import ClearanceCertificate, certify
+from quadsim.planning.feasibility import (DEFAULT_LIMITS, Feasibility, FeasibilityLimits, assess,
+                                          default_vehicle)
 from quadsim.planning.minsnap import MinSnapTrajectory, minimum_snap
 from quadsim.planning.occupancy import OccupancyGrid, build_occupancy
+from quadsim.planning.plugin import is_spec, load_planner, user_waypoints_or_trajectory
+from quadsim.planning.polynomial import PiecewisePolynomial
 from quadsim.planning.safety import MAX_REPAIR_ROUNDS, SafetyReport, check, repair
-from quadsim.planning.timing import METHODS, REPORT_ALPHA, descent_stretch, segment_durations
+from quadsim.planning.timing import METHODS, REPORT_ALPHA, segment_durations
+from quadsim.trajectory import Trajectory
 from quadsim.world import World
 
 PRUNERS = ("colinear+proximity", "line_of_sight")
+ALLOCATIONS = ("request", "minimum_time")
 STAGES = ("occupancy", "astar", "prune", "timing", "minsnap", "safety", "feasibility")
-GRAVITY = 9.81  # m/s^2
+_SEARCH_REPAIR_ROUNDS = 3  # insertion rounds the minimum-time search may spend on one candidate
 # Samples per second of trajectory for the Plan's speed/acceleration/length summaries.
 _SUMMARY_RATE = 1000.0
 
@@ -45,10 +60,16 @@ class PlannerConfig:
     proximity_voxels: proximity pruning merges points closer than this many largest voxel
         edges (1.75, just over sqrt(3), merges neighbouring voxels in any direction).
     timing: "naive" (L / v) or "eqn7" (sqrt(alpha L / v)); alpha in seconds.
-    repair: insert waypoints until the dense collision check is clear.
-    max_descent_g: the largest downward acceleration the trajectory may demand, in g; all
-        durations are stretched alike until it holds (None: no limit). At 1 the vehicle
-        would free-fall with zero thrust; 0.8 keeps a fifth of hover thrust to steer with.
+    repair: insert waypoints until the trajectory is clear (certified, or the dense check).
+    certified: A* on a grid inflated beyond the margin (by the first of `extra_inflation`, in
+        half voxel diagonals, that still connects start and goal, else not: at 1, every point of
+        a free voxel is more than the margin from every block, so repairs converge), and repair
+        until the clearance certificate holds the margin; off, the dense grid check decides.
+    feasible: slow the trajectory until `limits` hold (per segment, then uniformly); off, the
+        plan is reported against the limits but flown as timed.
+    allocation: "request" (durations from `timing` at the requested speed) or "minimum_time"
+        (the shortest feasible durations, then slowed uniformly to the requested mean speed).
+    limits: rotor headroom, tilt and body-rate limits of the feasibility check.
     """
 
     name: str
@@ -61,21 +82,27 @@ class PlannerConfig:
     alpha: float = REPORT_ALPHA
     repair: bool = True
     max_repair_rounds: int = MAX_REPAIR_ROUNDS
-    max_descent_g: float | None = 0.8
+    certified: bool = True
+    feasible: bool = True
+    allocation: str = "request"
+    limits: FeasibilityLimits = DEFAULT_LIMITS
+    extra_inflation: tuple[float, ...] = (1.0, 0.5)
 
     def __post_init__(self):
         for field, value, allowed in (("heuristic", self.heuristic, HEURISTICS),
                                       ("pruning", self.pruning, PRUNERS),
-                                      ("timing", self.timing, METHODS)):
+                                      ("timing", self.timing, METHODS),
+                                      ("allocation", self.allocation, ALLOCATIONS)):
             if value not in allowed:
                 raise ValueError(f"PlannerConfig.{field} must be one of {allowed}, got {value!r}")
 
 
 PLANNERS: dict[str, PlannerConfig] = {
     "default": PlannerConfig(name="default"),
+    "fast": PlannerConfig(name="fast", allocation="minimum_time", extra_inflation=()),
     "report": PlannerConfig(name="report", heuristic="euclidean", corner_cutting=True,
                             pruning="colinear+proximity", timing="eqn7", repair=False,
-                            max_descent_g=None),
+                            certified=False, feasible=False),
 }
 
 
@@ -83,25 +110,35 @@ PLANNERS: dict[str, PlannerConfig] = {
 class Plan:
     """The planner's output.
 
-    path: (K, 3) m, the A* path: start, voxel centres, goal.
+    path: (K, 3) m, the A* path: start, voxel centres, goal (a user planner's waypoints).
     waypoints: (m + 1, 3) m, what the trajectory passes through.
     segment_durations: (m,) s.
-    trajectory: the minimum-snap trajectory (Trajectory protocol).
-    safety: the dense collision check of `trajectory` against the inflated grid.
+    trajectory: the minimum-snap trajectory (Trajectory protocol; a user planner's own object).
+    safety: the dense collision check of `trajectory` against the inflated grid (None for a
+        trajectory that is not piecewise polynomial).
+    clearance: the certified clearance from the map's blocks and bounds (None likewise).
+    feasibility: peak rotor thrust, tilt and body rate against the limits, and the binding one.
     repairs: repair rounds run (0 if none were needed or the planner does not repair).
-    time_stretch: factor (>= 1) applied to every duration for the descent limit.
+    time_stretch: the uniform slow-down factor (>= 1) of the last feasibility step (1: none).
+    speed_capped: the requested speed was infeasible and the trajectory was slowed.
+    requested_speed: m/s, what was asked for.
     astar_cost: m, length of the A* voxel-centre chain (what A* minimised).
-    timings_ms: wall time of each stage in STAGES, plus "total"; "safety" includes repairs.
-    planner: the configuration's name.
+    timings_ms: wall time of each stage in STAGES, plus "total"; "safety" includes repairs,
+        "feasibility" the slow-down or minimum-time search.
+    planner: the configuration's name (or the user planner's spec).
     """
 
     path: np.ndarray
     waypoints: np.ndarray
     segment_durations: np.ndarray
-    trajectory: MinSnapTrajectory
-    safety: SafetyReport
+    trajectory: Trajectory
+    safety: SafetyReport | None
+    clearance: ClearanceCertificate | None
+    feasibility: Feasibility
     repairs: int
     time_stretch: float
+    speed_capped: bool
+    requested_speed: float
     astar_cost: float
     timings_ms: dict[str, float]
     planner: str
@@ -109,12 +146,17 @@ class Plan:
     @property
     def total_time(self) -> float:
         """s, the trajectory's duration."""
-        return self.trajectory.duration
+        return float(self.trajectory.duration)
 
     @property
     def path_length(self) -> float:
         """m, the arc length of the trajectory (what is flown), not of the waypoint polyline."""
         return self._summary[0]
+
+    @property
+    def mean_speed(self) -> float:
+        """m/s, the planned mean speed: path_length / total_time (what a cap caps)."""
+        return self.path_length / self.total_time
 
     @property
     def max_speed(self) -> float:
@@ -128,26 +170,46 @@ class Plan:
 
     @cached_property
     def _summary(self) -> tuple[float, float, float]:
-        n = max(int(math.ceil(self.total_time * _SUMMARY_RATE)), 100 * self.trajectory.pieces) + 1
-        t = np.linspace(0.0, self.total_time, n)
-        s = self.trajectory.sample(t)
-        speed = np.linalg.norm(s.velocity, axis=1)
-        length = float(np.sum(0.5 * (speed[1:] + speed[:-1]) * np.diff(t)))
-        return length, float(speed.max()), float(np.linalg.norm(s.acceleration, axis=1).max())
+        return _summary(self.trajectory)
+
+    def cap_message(self) -> str | None:
+        """The warning line for a capped plan, or None."""
+        if not self.speed_capped:
+            return None
+        return (f"the requested speed {self.requested_speed:g} m/s is beyond what the vehicle can fly "
+                f"here; planner '{self.planner}' slowed the trajectory to a mean of {self.mean_speed:.2f} m/s "
+                f"({self.total_time:.2f} s; binding: {self.feasibility.binding})")
 
 
-def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig = "default",
+def _summary(trajectory) -> tuple[float, float, float]:
+    """Arc length (m), largest speed (m/s) and acceleration (m/s^2), from dense samples."""
+    pieces = getattr(trajectory, "pieces", 1)
+    n = max(int(math.ceil(trajectory.duration * _SUMMARY_RATE)), 100 * pieces) + 1
+    t = np.linspace(0.0, trajectory.duration, n)
+    s = trajectory.sample(t)
+    speed = np.linalg.norm(s.velocity, axis=1)
+    length = float(np.sum(0.5 * (speed[1:] + speed[:-1]) * np.diff(t)))
+    return length, float(speed.max()), float(np.linalg.norm(s.acceleration, axis=1).max())
+
+
+def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callable = "default",
          start=None, goal=None) -> Plan:
-    """Plan a collision-free minimum-snap trajectory from start to goal.
+    """Plan a collision-free minimum-snap trajectory from start to goal that the vehicle can fly.
 
-    speed: m/s, the report's v_avg: naive durations are L_i / speed, before any Eqn. 7 scaling
-        (which slows short segments and speeds up long ones, so the flown mean speed differs).
-    planner: a name in PLANNERS or a PlannerConfig.
+    speed: m/s. For "report" and "default", the report's v_avg: naive durations are L_i / speed,
+        before any Eqn. 7 scaling (which slows short segments and speeds up long ones, so the flown
+        mean speed differs). For "fast", the mean speed asked for. Either is capped (and the plan
+        says so) where the vehicle cannot fly it, except by "report".
+    planner: a name in PLANNERS, a PlannerConfig, a user planner's spec ('FILE.py:function',
+        'module:function') or the function itself (see quadsim.planning.plugin).
     start, goal: (3,) m overriding the world's (validated like the map's own).
-    Raises MapError for bad input and PlanningError when no path or no clear trajectory exists.
+    Raises MapError for bad input, QuadsimError for a bad planner and PlanningError when no path
+    or no clear trajectory exists.
     """
     t_begin = time.perf_counter()
-    config = _config(planner)
+    user = planner if callable(planner) and not isinstance(planner, PlannerConfig) else \
+        load_planner(planner) if isinstance(planner, str) and is_spec(planner) else None
+    config = PLANNERS["default"] if user is not None else _config(planner)
     if isinstance(speed, bool) or not isinstance(speed, (int, float)) \
             or not math.isfinite(speed) or speed <= 0:
         raise QuadsimError(f"speed must be a positive finite number of m/s (--speed), got {speed!r}")
@@ -162,14 +224,19 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig = "defau
                        f"{world.start.tolist()}; nothing to plan")
     timings: dict[str, float] = {}
     clock = _Clock(timings)
+    if user is not None:
+        label = planner if isinstance(planner, str) else getattr(user, "__name__", "user planner")
+        return _user_plan(world, speed, user, label, config, clock, t_begin)
 
-    grid = _free_voxels(build_occupancy(world), np.stack([world.start, world.goal]))
+    ends = np.stack([world.start, world.goal])
+    grid = _free_voxels(build_occupancy(world), ends)
+    search = _widest_connected(world, grid, ends, config.extra_inflation) if config.certified else grid
     clock.lap("occupancy")
-    found = astar(grid, world.start, world.goal, config.heuristic, config.corner_cutting)
+    found = astar(search, world.start, world.goal, config.heuristic, config.corner_cutting)
     path = found.points
     clock.lap("astar")
     if config.pruning == "line_of_sight":
-        u = prune.line_of_sight(path, grid)
+        u = prune.line_of_sight(path, search)
     else:
         u = prune.colinear(path, config.colinear_cap)
         u = prune.proximity(path, u, config.proximity_voxels * float(np.max(grid.resolution)))
@@ -183,23 +250,128 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig = "defau
     clock.lap("timing")
     trajectory = minimum_snap(points, durations)
     clock.lap("minsnap")
-    report = check(trajectory, grid)
+
+    def verify(t: MinSnapTrajectory):
+        return certify(t, world) if config.certified else check(t, grid)
+
+    report = verify(trajectory)
     rounds = 0
     if config.repair and not report.clear:
         u, trajectory, report, rounds = repair(
             path, u, trajectory, report, grid,
-            lambda w: minimum_snap(w, timed(w)), config.max_repair_rounds)
+            lambda w: minimum_snap(w, timed(w)), config.max_repair_rounds, verify)
     clock.lap("safety")
-    stretch = 1.0
-    if config.max_descent_g is not None:
-        stretch = descent_stretch(trajectory, config.max_descent_g * GRAVITY)
-        if stretch > 1.0:
-            trajectory = minimum_snap(trajectory.waypoints, trajectory.durations * stretch)
+
+    def make_clear(candidate: MinSnapTrajectory, u_candidate: np.ndarray):
+        """The candidate if clear, else repaired by insertion (its durations split), else None."""
+        report = verify(candidate)
+        if report.clear:
+            return candidate, u_candidate
+        if not config.repair:
+            return None
+        try:
+            u_new, repaired, _, _ = repair(
+                path, u_candidate, candidate, report, grid,
+                lambda w: minimum_snap(w, split_durations(candidate.waypoints, candidate.durations, w)),
+                _SEARCH_REPAIR_ROUNDS, verify)
+        except PlanningError:
+            return None
+        return repaired, u_new
+
+    trajectory, stretch, capped = _fit_to_vehicle(trajectory, speed, config, verify, make_clear, u)
+    feasibility = assess(trajectory, default_vehicle(), config.limits)
     clock.lap("feasibility")
+    return _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, speed,
+                 found.cost, timings, config.name, t_begin)
+
+
+def _fit_to_vehicle(trajectory: MinSnapTrajectory, speed: float, config: PlannerConfig, verify,
+                    make_clear, tag=None):
+    """(trajectory, uniform stretch, capped): the configuration's timing made feasible.
+    verify(trajectory) -> a report with `clear`; make_clear(candidate, tag): see
+    allocation.minimum_time."""
+    if not config.feasible:
+        return trajectory, 1.0, False
+    vehicle = default_vehicle()
+    if config.allocation == "minimum_time":
+        fastest = minimum_time(trajectory, vehicle, config.limits, make_clear, tag)
+        k = _summary(fastest)[0] / speed / fastest.duration  # the requested mean speed's stretch
+        return (retimed(fastest, k), k, False) if k >= 1 else (fastest, 1.0, True)
+    allocation = slow_to_feasible(trajectory, vehicle, config.limits, lambda t: verify(t).clear)
+    return allocation.trajectory, allocation.uniform_scale, allocation.slowed
+
+
+def _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, speed, cost, timings,
+          name, t_begin) -> Plan:
+    polynomial = isinstance(trajectory, PiecewisePolynomial)
+    safety = check(trajectory, grid) if polynomial else None
+    clearance = certify(trajectory, world) if polynomial else None
     timings["total"] = (time.perf_counter() - t_begin) * 1e3
-    return Plan(path=path, waypoints=trajectory.waypoints,
-                segment_durations=trajectory.durations, trajectory=trajectory, safety=report,
-                repairs=rounds, time_stretch=stretch, astar_cost=found.cost, timings_ms=timings, planner=config.name)
+    waypoints = getattr(trajectory, "waypoints", path[[0, -1]])
+    durations = trajectory.durations if polynomial else np.array([float(trajectory.duration)])
+    return Plan(path=path, waypoints=waypoints, segment_durations=durations, trajectory=trajectory,
+                safety=safety, clearance=clearance, feasibility=feasibility, repairs=rounds,
+                time_stretch=stretch, speed_capped=capped, requested_speed=float(speed), astar_cost=cost,
+                timings_ms=timings, planner=name)
+
+
+def _user_plan(world, speed, user, label, config, clock, t_begin) -> Plan:
+    """A user planner's plan: its waypoints timed, min-snapped and fitted to the vehicle like the
+    default planner's (no repair: there is no A* path to insert from), or its trajectory as is."""
+    for stage in STAGES[:2]:
+        clock.lap(stage)
+    ends = np.stack([world.start, world.goal])
+    grid = _free_voxels(build_occupancy(world), ends)
+    kind, out = user_waypoints_or_trajectory(user, label, world, speed)
+    clock.lap("prune")
+    if kind == "trajectory":
+        for stage in STAGES[3:-1]:
+            clock.lap(stage)
+        feasibility = assess(out, default_vehicle(), config.limits)
+        clock.lap("feasibility")
+        return _plan(ends, out, grid, world, feasibility, 0, 1.0, False, speed, 0.0, clock.timings,
+                     label, t_begin)
+    points = _with_ends(out, world)
+    durations = segment_durations(points, speed, config.timing, config.alpha)
+    clock.lap("timing")
+    trajectory = minimum_snap(points, durations)
+    clock.lap("minsnap")
+    clock.lap("safety")
+    def verify(t: MinSnapTrajectory):
+        return certify(t, world)
+
+    trajectory, stretch, capped = _fit_to_vehicle(
+        trajectory, speed, config, verify, lambda t, tag: (t, tag) if verify(t).clear else None)
+    feasibility = assess(trajectory, default_vehicle(), config.limits)
+    clock.lap("feasibility")
+    cost = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+    return _plan(points, trajectory, grid, world, feasibility, 0, stretch, capped, speed, cost,
+                 clock.timings, label, t_begin)
+
+
+def _with_ends(points: np.ndarray, world: World) -> np.ndarray:
+    """The user's waypoints from the exact start to the exact goal, repeated points dropped."""
+    points = np.vstack([world.start, points, world.goal])
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9])
+    points = points[keep]
+    if np.linalg.norm(points[-1] - world.goal) > 0:  # the goal was within 1e-9 of the last point
+        points[-1] = world.goal
+    return points
+
+
+def _widest_connected(world: World, grid: OccupancyGrid, ends: np.ndarray,
+                      extra_inflation: tuple[float, ...]) -> OccupancyGrid:
+    """The grid inflated by the first of `extra_inflation` (half voxel diagonals beyond the
+    margin) that keeps start and goal connected through face-adjacent free voxels (what A*
+    without corner cutting needs), else `grid` (the margin's)."""
+    h = 0.5 * float(np.linalg.norm(world.resolution))
+    for extra in extra_inflation:
+        wide = _free_voxels(build_occupancy(world, margin=world.margin + extra * h), ends)
+        labels, _ = ndimage.label(~wide.occupied)
+        a, b = wide.index_of(ends)
+        if labels[tuple(a)] and labels[tuple(a)] == labels[tuple(b)]:
+            return wide
+    return grid
 
 
 def _config(planner: str | PlannerConfig) -> PlannerConfig:

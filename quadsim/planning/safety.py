@@ -88,11 +88,12 @@ def check(trajectory: PiecewisePolynomial, grid: OccupancyGrid,
 def repair(path: np.ndarray, u: np.ndarray, trajectory: PiecewisePolynomial,
            report: SafetyReport, grid: OccupancyGrid,
            build: Callable[[np.ndarray], PiecewisePolynomial],
-           max_rounds: int = MAX_REPAIR_ROUNDS):
+           max_rounds: int = MAX_REPAIR_ROUNDS, verify: Callable | None = None):
     """Insert waypoints until the trajectory is clear.
 
     path: (K, 3) m, the A* path; u: (m + 1,) float indices of the waypoints into it;
-    build: waypoints ((n, 3) m) -> trajectory (timing and min-snap). Each round adds, to
+    build: waypoints ((n, 3) m) -> trajectory (timing and min-snap). verify: trajectory -> a
+    report with `clear`, `pieces` and `first` (default: `check` against `grid`). Each round adds, to
     every colliding piece, the path point halfway (in path index) between its waypoints, or
     the midpoint of the path segment when they are adjacent path points.
     Returns (u, trajectory, report, rounds). Raises PlanningError after `max_rounds`.
@@ -111,7 +112,7 @@ def repair(path: np.ndarray, u: np.ndarray, trajectory: PiecewisePolynomial,
         inserted = np.where((whole > lo) & (whole < hi), whole, mid)
         u = np.sort(np.concatenate([u, inserted]))
         trajectory = build(at(path, u))
-        report = check(trajectory, grid)
+        report = check(trajectory, grid) if verify is None else verify(trajectory)
         rounds += 1
     return u, trajectory, report, rounds
 

@@ -1,4 +1,4 @@
-"""Segment durations from segment lengths and a speed, and a stretch for thrust limits.
+"""Segment durations from segment lengths and a speed.
 
 - naive: T_i = L_i / v, constant speed on every segment.
 - Eqn. 7 of the report: T_i' = T_i sqrt(alpha / T_i) = sqrt(alpha T_i), which gives short
@@ -9,8 +9,6 @@
 from __future__ import annotations
 
 import numpy as np
-
-from quadsim.planning.polynomial import PiecewisePolynomial
 
 REPORT_ALPHA = 1.2  # s, the report's tuned value
 METHODS = ("naive", "eqn7")
@@ -34,20 +32,3 @@ def segment_durations(waypoints: np.ndarray, speed: float, method: str = "eqn7",
     if method == "naive":
         return naive
     return np.sqrt(alpha * naive)
-
-
-def descent_stretch(trajectory: PiecewisePolynomial, max_descent: float,
-                    samples_per_piece: int = 64) -> float:
-    """The factor (>= 1) to multiply every duration by so that the downward acceleration
-    stays within `max_descent` (m/s^2, positive), from samples of the trajectory.
-
-    A quadrotor cannot push itself down: a vertical acceleration below -g needs negative
-    thrust, and one near -g leaves no thrust to steer with. Stretching time by k divides
-    accelerations by k^2 and keeps the path (so its collision check still holds), and with
-    every duration scaled alike the minimum-snap solution is the same curve, re-timed.
-    """
-    T, start = trajectory.durations, trajectory.breaks[:-1]
-    u = (np.arange(samples_per_piece) + 0.5) / samples_per_piece
-    az = trajectory.evaluate((start[:, None] + T[:, None] * u).ravel(), 2)[:, 2]
-    worst = -float(az.min())
-    return 1.0 if worst <= max_descent else float(np.sqrt(worst / max_descent))

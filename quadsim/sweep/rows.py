@@ -27,10 +27,10 @@ COLUMNS = (
     *KEY_COLUMNS, "status", "message", "collided_with",
     "flight_time", "path_length", "mean_speed", "max_speed", "min_clearance", "peak_rotor_saturation",
     *(f"{name}_{axis}" for name in VECTOR_COLUMNS for axis in "xyz"),
-    "planned_path_length", "planned_time", *WALL_TIME_COLUMNS, "record",
+    "planned_path_length", "planned_time", "planned_mean_speed", "speed_capped", *WALL_TIME_COLUMNS, "record",
 )
 TEXT_COLUMNS = ("map", "planner", "status", "message", "collided_with", "record")
-INT_COLUMNS = ("repeat",)
+INT_COLUMNS = ("repeat", "speed_capped")  # speed_capped: 1 when the planner slowed an infeasible request
 
 
 def row_from_result(result: dict, repeat: int) -> dict:
@@ -40,6 +40,8 @@ def row_from_result(result: dict, repeat: int) -> dict:
     for name, value in result.items():
         if name in VECTOR_COLUMNS:
             flat.update({f"{name}_{axis}": float(v) for axis, v in zip("xyz", value)})
+        elif isinstance(value, bool):
+            flat[name] = int(value)
         else:
             flat[name] = value
     return {c: flat[c] for c in COLUMNS}

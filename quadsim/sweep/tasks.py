@@ -4,12 +4,14 @@ repeats, and the speed specs ('1,2,4' or '1:8:0.5') that `parse_speeds` reads.""
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 from quadsim.errors import SweepError
 from quadsim.planning.pipeline import PLANNERS
+from quadsim.planning.plugin import is_spec
 from quadsim.sim import SimConfig
 from quadsim.world import load_world, resolve_map_path
 
@@ -82,7 +84,8 @@ class SweepTask:
 
     @property
     def record_name(self) -> str:
-        return f"{self.map_name}_{self.planner}_v{self.speed:g}_r{self.repeat}.rrd"
+        planner = re.sub(r"[^A-Za-z0-9_.-]", "_", self.planner)  # a user planner's spec holds / and :
+        return f"{self.map_name}_{planner}_v{self.speed:g}_r{self.repeat}.rrd"
 
 
 def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Sequence[str] = ("default",),
@@ -91,7 +94,7 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
     """Every map x planner x speed x repeat, in that nesting order. Maps are files or shipped
     map names, loaded and validated here (MapError names the file); each must have its own start
     and goal, and no two may share a name (the row's `map`)."""
-    unknown = [p for p in planners if p not in PLANNERS]
+    unknown = [p for p in planners if p not in PLANNERS and not is_spec(p)]
     if unknown:
         raise SweepError(f"planner '{','.join(unknown)}' is not known; choose from {', '.join(sorted(PLANNERS))}")
     if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:

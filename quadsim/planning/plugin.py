@@ -1,0 +1,89 @@
+"""User planners: a function `(world, start, goal, speed) -> waypoints or Trajectory`, named by a
+spec `FILE.py:function` or `module:function` (what `--planner` takes besides the built-in names).
+
+The function gets the World, the start and goal ((3,) m) and the requested speed (m/s), and
+returns either waypoints ((N, 3) m, N >= 2, from start to goal; quadsim times them, solves the
+minimum-snap trajectory and slows it to what the vehicle can fly) or an object with the
+`quadsim.trajectory.Trajectory` protocol (`duration`, `sample(t)`), flown as it is.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from quadsim.errors import QuadsimError
+
+PlannerFunction = Callable[..., object]
+
+
+def is_spec(text: str) -> bool:
+    """Whether `text` names a user planner (it holds a ':')."""
+    return ":" in text
+
+
+def load_planner(spec: str) -> PlannerFunction:
+    """The function that `spec` ('path/to/file.py:function' or 'package.module:function') names.
+    Raises QuadsimError, naming the spec and the fix, when the file, module or function is missing
+    or importing the file raises."""
+    where, _, name = spec.rpartition(":")
+    if not where or not name:
+        raise QuadsimError(f"--planner {spec}: a user planner is FILE.py:function or module:function")
+    if where.endswith(".py"):
+        path = Path(where)
+        if not path.is_file():
+            raise QuadsimError(f"--planner {spec}: no such file {where}")
+        module_name = f"quadsim_user_planner_{abs(hash(str(path.resolve())))}"
+        module = sys.modules.get(module_name)
+        if module is None:
+            loader_spec = importlib.util.spec_from_file_location(module_name, path)
+            module = importlib.util.module_from_spec(loader_spec)
+            try:
+                loader_spec.loader.exec_module(module)
+            except Exception as e:
+                raise QuadsimError(f"--planner {spec}: importing {where} raised "
+                                   f"{type(e).__name__}: {e}") from None
+            sys.modules[module_name] = module
+    else:
+        try:
+            module = importlib.import_module(where)
+        except ImportError as e:
+            raise QuadsimError(f"--planner {spec}: cannot import module '{where}' ({e})") from None
+        except Exception as e:
+            raise QuadsimError(f"--planner {spec}: importing module '{where}' raised "
+                               f"{type(e).__name__}: {e}") from None
+    function = getattr(module, name, None)
+    if not callable(function):
+        known = sorted(k for k, v in vars(module).items() if callable(v) and not k.startswith("_")
+                       and getattr(v, "__module__", None) == module.__name__)
+        raise QuadsimError(f"--planner {spec}: {where} has no function '{name}'"
+                           + (f" (it defines {', '.join(known)})" if known else ""))
+    return function
+
+
+def user_waypoints_or_trajectory(function: PlannerFunction, label: str, world, speed: float):
+    """Call the user planner; return ("waypoints", (N, 3) array) or ("trajectory", obj).
+    Raises QuadsimError when it returns anything else."""
+    out = function(world, world.start.copy(), world.goal.copy(), speed)
+    if hasattr(out, "duration") and hasattr(out, "sample") and not isinstance(out, np.ndarray):
+        duration = getattr(out, "duration")
+        if not (isinstance(duration, (int, float)) and np.isfinite(duration) and duration > 0):
+            raise QuadsimError(f"--planner {label}: the returned trajectory's duration must be a "
+                               f"positive number of seconds, got {duration!r}")
+        return "trajectory", out
+    try:
+        points = np.asarray(out, dtype=float)
+    except (TypeError, ValueError):
+        points = None
+    if points is None or points.ndim != 2 or points.shape[1] != 3 or len(points) < 2 \
+            or not np.all(np.isfinite(points)):
+        shape = getattr(points, "shape", None) if points is not None else type(out).__name__
+        raise QuadsimError(f"--planner {label}: the function must return waypoints, an (N, 3) array of "
+                           f"finite metres with N >= 2, or a quadsim.trajectory.Trajectory; it returned "
+                           f"{shape}")
+    return "waypoints", points
