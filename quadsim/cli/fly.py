@@ -8,6 +8,7 @@ from pathlib import Path
 from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, print_json,
                                 record_every_from_args, sim_config_from_args)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from quadsim.cli.plan import warn_if_capped
 from quadsim.errors import QuadsimError
 from quadsim.mission import FlightResult, fly
 from quadsim.sim import FlightError, FlightInterrupted
@@ -74,6 +75,7 @@ def run(args) -> int:
         if not args.record:
             print(e.flight.message, file=sys.stderr)
         return EXIT_INTERRUPTED
+    warn_if_capped(result.plan)
     if args.record:
         _record(args.record, result.world, result.flight, result.plan, every)
     if args.json:

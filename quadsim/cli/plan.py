@@ -111,12 +111,14 @@ def _print_text(result, args) -> None:
         c = result.clearance
         print(f"clearance    certified >= {c.lower_bound:.3f} m from every block and wall "
               f"({'meets' if c.clear else 'BELOW'} the margin {c.required:g} m)")
+    certified = result.safety is result.clearance
     if result.safety is not None and result.safety.clear:
-        print(f"collision    none (dense check, {result.safety.samples} samples; "
+        print(f"collision    none ({'certified' if certified else 'dense check'}, {result.safety.samples} samples; "
               f"{result.repairs} repair rounds)")
     elif result.safety is not None:
         c = result.safety.first
-        print(f"collision    first at t = {c.time:.3f} s, {vec(c.point)} m "
+        what = "nearer than the margin" if certified else "in an occupied voxel"
+        print(f"collision    first {what} at t = {c.time:.3f} s, {vec(c.point)} m "
               f"(planner '{result.planner}' does not repair)")
     print("stage times  " + ", ".join(f"{k} {result.timings_ms[k]:.1f}" for k in STAGES)
           + f"; total {result.timings_ms['total']:.1f} ms")

@@ -114,8 +114,9 @@ class Plan:
     waypoints: (m + 1, 3) m, what the trajectory passes through.
     segment_durations: (m,) s.
     trajectory: the minimum-snap trajectory (Trajectory protocol; a user planner's own object).
-    safety: the dense collision check of `trajectory` against the inflated grid (None for a
-        trajectory that is not piecewise polynomial).
+    safety: the check the planner applied: for "report", the dense collision check against the
+        inflated grid (a SafetyReport); for the others, `clearance`. None for a trajectory that
+        is not piecewise polynomial.
     clearance: the certified clearance from the map's blocks and bounds (None likewise).
     feasibility: peak rotor thrust, tilt and body rate against the limits, and the binding one.
     repairs: repair rounds run (0 if none were needed or the planner does not repair).
@@ -132,7 +133,7 @@ class Plan:
     waypoints: np.ndarray
     segment_durations: np.ndarray
     trajectory: Trajectory
-    safety: SafetyReport | None
+    safety: SafetyReport | ClearanceCertificate | None
     clearance: ClearanceCertificate | None
     feasibility: Feasibility
     repairs: int
@@ -282,7 +283,7 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     feasibility = assess(trajectory, default_vehicle(), config.limits)
     clock.lap("feasibility")
     return _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, speed,
-                 found.cost, timings, config.name, t_begin)
+                 found.cost, timings, config.name, t_begin, config.certified)
 
 
 def _fit_to_vehicle(trajectory: MinSnapTrajectory, speed: float, config: PlannerConfig, verify,
@@ -302,10 +303,10 @@ def _fit_to_vehicle(trajectory: MinSnapTrajectory, speed: float, config: Planner
 
 
 def _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, speed, cost, timings,
-          name, t_begin) -> Plan:
+          name, t_begin, certified: bool = True) -> Plan:
     polynomial = isinstance(trajectory, PiecewisePolynomial)
-    safety = check(trajectory, grid) if polynomial else None
     clearance = certify(trajectory, world) if polynomial else None
+    safety = clearance if certified or not polynomial else check(trajectory, grid)
     timings["total"] = (time.perf_counter() - t_begin) * 1e3
     waypoints = getattr(trajectory, "waypoints", path[[0, -1]])
     durations = trajectory.durations if polynomial else np.array([float(trajectory.duration)])

@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import sys
+import traceback
 from collections.abc import Callable
 from pathlib import Path
 
@@ -69,7 +70,12 @@ def load_planner(spec: str) -> PlannerFunction:
 def user_waypoints_or_trajectory(function: PlannerFunction, label: str, world, speed: float):
     """Call the user planner; return ("waypoints", (N, 3) array) or ("trajectory", obj).
     Raises QuadsimError when it returns anything else."""
-    out = function(world, world.start.copy(), world.goal.copy(), speed)
+    try:
+        out = function(world, world.start.copy(), world.goal.copy(), speed)
+    except Exception as e:
+        frames = traceback.extract_tb(e.__traceback__)
+        where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if len(frames) > 1 else ""
+        raise QuadsimError(f"--planner {label}: the function raised {type(e).__name__}: {e}{where}") from None
     if hasattr(out, "duration") and hasattr(out, "sample") and not isinstance(out, np.ndarray):
         duration = getattr(out, "duration")
         if not (isinstance(duration, (int, float)) and np.isfinite(duration) and duration > 0):
