@@ -75,7 +75,8 @@ def run(args) -> int:
         if not args.record:
             print(e.flight.message, file=sys.stderr)
         return EXIT_INTERRUPTED
-    warn_if_capped(result.plan)
+    if not args.quiet:
+        warn_if_capped(result.plan)
     if args.record:
         _record(args.record, result.world, result.flight, result.plan, every)
     if args.json:
