@@ -48,7 +48,9 @@ class Allocation:
 def slow_to_feasible(trajectory: MinSnapTrajectory, vehicle: Vehicle, limits: FeasibilityLimits,
                      is_clear: Callable[[MinSnapTrajectory], bool]) -> Allocation:
     """The trajectory slowed until it is feasible: per segment where the re-solved curve stays
-    clear (`is_clear`), then uniformly."""
+    clear (`is_clear`), then uniformly; or only uniformly, when that is shorter."""
+    uniform = global_time_scale(trajectory, vehicle, limits, _SCALE_TOLERANCE)
+    original = trajectory
     slowed = False
     for _ in range(SLOW_DOWN_ROUNDS):
         f = assess(trajectory, vehicle, limits)
@@ -59,10 +61,10 @@ def slow_to_feasible(trajectory: MinSnapTrajectory, vehicle: Vehicle, limits: Fe
         if not is_clear(candidate):
             break
         trajectory, slowed = candidate, True
-    k = global_time_scale(trajectory, vehicle, limits, _SCALE_TOLERANCE)
-    if k > 1.0:
-        trajectory, slowed = retimed(trajectory, k), True
-    return Allocation(trajectory, slowed, k)
+    k = global_time_scale(trajectory, vehicle, limits, _SCALE_TOLERANCE) if slowed else uniform
+    if k * trajectory.duration >= uniform * original.duration:
+        trajectory, k = original, uniform
+    return Allocation(retimed(trajectory, k), trajectory is not original or k > 1.0, k)
 
 
 def minimum_time(initial: MinSnapTrajectory, vehicle: Vehicle, limits: FeasibilityLimits,

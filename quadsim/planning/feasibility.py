@@ -59,6 +59,9 @@ class FeasibilityLimits:
 
 
 DEFAULT_LIMITS = FeasibilityLimits()
+# The fast planner's: a tenth of every rotor left for the attitude loop (what the controller's own
+# collective cap leaves), and tilt to 70 degrees. Flown on every shipped map with mm tracking errors.
+FAST_LIMITS = FeasibilityLimits(rotor_max_fraction=0.9, max_tilt=math.radians(70.0))
 
 
 @dataclass(frozen=True, eq=False)

@@ -28,8 +28,8 @@ from quadsim.planning import waypoints as prune
 from quadsim.planning.allocation import minimum_time, retimed, slow_to_feasible, split_durations
 from quadsim.planning.astar import HEURISTICS, astar
 from quadsim.planning.clearance import ClearanceCertificate, certify
-from quadsim.planning.feasibility import (DEFAULT_LIMITS, Feasibility, FeasibilityLimits, assess,
-                                          default_vehicle)
+from quadsim.planning.feasibility import (DEFAULT_LIMITS, FAST_LIMITS, Feasibility, FeasibilityLimits,
+                                          assess, default_vehicle)
 from quadsim.planning.minsnap import MinSnapTrajectory, minimum_snap
 from quadsim.planning.occupancy import OccupancyGrid, build_occupancy
 from quadsim.planning.plugin import is_spec, load_planner, user_waypoints_or_trajectory
@@ -99,7 +99,7 @@ class PlannerConfig:
 
 PLANNERS: dict[str, PlannerConfig] = {
     "default": PlannerConfig(name="default"),
-    "fast": PlannerConfig(name="fast", allocation="minimum_time", extra_inflation=()),
+    "fast": PlannerConfig(name="fast", allocation="minimum_time", extra_inflation=(), limits=FAST_LIMITS),
     "report": PlannerConfig(name="report", heuristic="euclidean", corner_cutting=True,
                             pruning="colinear+proximity", timing="eqn7", repair=False,
                             certified=False, feasible=False),
