@@ -37,10 +37,11 @@ def test_flatness_matches_finite_differences_of_the_attitude(case):
         else _random_trajectory(int(case[-1]))
     h = 1e-5
     t = np.linspace(0.05, traj.duration - 0.05, 41)
-    # Yaw: the circle and min-snap trajectories hold it at zero; rotate it to test the yaw terms.
+    # Yaw: the circle and min-snap trajectories hold it at zero; turn it at a constant rate to
+    # test the yaw terms.
     def attitude(times):
         f = traj.sample(times)
-        return _rotation_from_acceleration(f.acceleration, 0.3 + 0 * times, vehicle.gravity)
+        return _rotation_from_acceleration(f.acceleration, 0.3 + 0.5 * times, vehicle.gravity)
 
     def rates(times):
         r0, r1 = attitude(times - h), attitude(times + h)
@@ -52,7 +53,7 @@ def test_flatness_matches_finite_differences_of_the_attitude(case):
     alpha_fd = (rates(t + 10 * h) - rates(t - 10 * h)) / (20 * h)
     flat = traj.sample(t)
     flat = type(flat)(flat.position, flat.velocity, flat.acceleration, flat.jerk, flat.snap,
-                      flat.yaw + 0.3, flat.yaw_rate)
+                      0.3 + 0.5 * t, np.full(len(t), 0.5))
     state = flat_state(flat, vehicle)
     np.testing.assert_allclose(state.rotation, attitude(t), atol=1e-12)
     np.testing.assert_allclose(state.body_rates, w_fd, atol=1e-4 * max(1, np.abs(w_fd).max()))

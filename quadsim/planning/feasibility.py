@@ -116,11 +116,14 @@ def flat_state(flat: FlatOutputs, vehicle: Vehicle) -> FlatState:
     c, sn, rate = np.cos(flat.yaw), np.sin(flat.yaw), flat.yaw_rate
     zero = np.zeros_like(c)
     xc = np.stack([c, sn, zero], axis=1)
-    xcd = rate[:, None] * np.stack([-sn, c, zero], axis=1)
-    xcdd = -(rate ** 2)[:, None] * xc
     n = _cross(z, xc)
-    nd = _cross(zd, xc) + _cross(z, xcd)
-    ndd = _cross(zdd, xc) + 2 * _cross(zd, xcd) + _cross(z, xcdd)
+    nd = _cross(zd, xc)
+    ndd = _cross(zdd, xc)
+    if np.any(rate):  # the yaw terms (the planners hold yaw constant, so usually skipped)
+        xcd = rate[:, None] * np.stack([-sn, c, zero], axis=1)
+        xcdd = -(rate ** 2)[:, None] * xc
+        nd = nd + _cross(z, xcd)
+        ndd = ndd + 2 * _cross(zd, xcd) + _cross(z, xcdd)
     nn = np.linalg.norm(n, axis=1)[:, None]
     y = n / nn
     q = nd - _dot(y, nd) * y
