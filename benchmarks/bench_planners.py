@@ -118,21 +118,25 @@ def full_table(rows) -> str:
 
 
 def planning_time(repeats: int) -> None:
-    print(f"\nplanning time, fast planner, median of {repeats} runs after a cold one (ms; target "
-          f"{PLANNING_TARGET_MS:g}):")
-    worst = 0.0
+    print(f"\nplanning time, fast planner at 16 m/s, median of {repeats} runs after a cold one, ms of wall "
+          f"and of CPU time (on a loaded machine, wall time includes waiting for a core; target "
+          f"{PLANNING_TARGET_MS:g} ms):")
+    worst = {"wall": 0.0, "cpu": 0.0}
     for path in shipped_maps():
         world = load_world(path)
         plan(world, 16.0, "fast")
-        times = []
+        wall, cpu = [], []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             plan(world, 16.0, "fast")
-            times.append((time.perf_counter() - t0) * 1e3)
-        median = statistics.median(times)
-        worst = max(worst, median)
-        print(f"  {path.stem:12s} {median:6.1f} (min {min(times):.1f}, max {max(times):.1f})")
-    print(f"  worst median {worst:.1f} ms: {'meets' if worst <= PLANNING_TARGET_MS else 'misses'} the target")
+            wall.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.process_time() - c0) * 1e3)
+        medians = {"wall": statistics.median(wall), "cpu": statistics.median(cpu)}
+        worst = {k: max(worst[k], v) for k, v in medians.items()}
+        print(f"  {path.stem:12s} wall {medians['wall']:6.1f} (min {min(wall):.1f}), cpu {medians['cpu']:6.1f}")
+    for kind, value in worst.items():
+        print(f"  worst median, {kind}: {value:.1f} ms: {'meets' if value <= PLANNING_TARGET_MS else 'misses'} "
+              "the target")
 
 
 def main() -> None:

@@ -31,7 +31,7 @@ from quadsim.vehicle import Vehicle
 SLOW_DOWN_ROUNDS = 4  # per-segment rounds before the uniform slow-down
 MIN_TIME_ITERATIONS = 12
 _SHRINK_FLOOR = 0.25  # a piece's utilisation below this shrinks it as if it were this
-_SCALE_TOLERANCE = 2e-3  # relative, of the uniform scale to the boundary
+_SCALE_TOLERANCE = 5e-3  # relative, of the uniform scale to the boundary
 _MIN_GAIN = 0.01  # the search stops when no piece would shrink by more than this
 
 
