@@ -88,11 +88,13 @@ def summary_table(rows) -> str:
                         if best else "- | - | - | - |"))
     lines.append("")
     for planner, r in ratios.items():
-        if planner != "report":
+        if planner == "report":
+            continue
+        line = f"{planner}: fastest safe flight / report's: mean {statistics.mean(r):.3f}, worst {max(r):.3f}"
+        if planner == "fast":
             verdict = "meets" if statistics.mean(r) <= RATIO_TARGET_MEAN and max(r) <= RATIO_TARGET_EACH else "misses"
-            lines.append(f"{planner}: fastest safe flight / report's: mean {statistics.mean(r):.2f}, worst "
-                         f"{max(r):.2f} ({verdict} the target of {RATIO_TARGET_MEAN} on average and "
-                         f"{RATIO_TARGET_EACH} on every map for fast)")
+            line += f" ({verdict} the target: <= {RATIO_TARGET_MEAN} on average, <= {RATIO_TARGET_EACH} on every map)"
+        lines.append(line)
     return "\n".join(lines)
 
 

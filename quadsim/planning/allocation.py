@@ -12,7 +12,8 @@
   goes as 1 / T^2, so a piece at utilisation u shrinks by u^(1/2)), re-solve, re-scale to the
   boundary, and keep the result when it is shorter and certified clear, after inserting A* path
   points where the faster curve cuts a corner (as the repair does); a rejected step halves the
-  exponent.
+  exponent. That stalls where pieces interact, so a coordinate descent follows: each piece in
+  turn, least used first, shortened by a fifth, kept under the same test.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from quadsim.vehicle import Vehicle
 
 SLOW_DOWN_ROUNDS = 4  # per-segment rounds before the uniform slow-down
 MIN_TIME_ITERATIONS = 12
+COORDINATE_SWEEPS = 1
+_COORDINATE_SHRINK = 0.8  # a coordinate step: one piece's duration times this
 _SHRINK_FLOOR = 0.25  # a piece's utilisation below this shrinks it as if it were this
 _SCALE_TOLERANCE = 5e-3  # relative, of the uniform scale to the boundary
 _MIN_GAIN = 0.01  # the search stops when no piece would shrink by more than this
@@ -75,19 +78,37 @@ def minimum_time(initial: MinSnapTrajectory, vehicle: Vehicle, limits: Feasibili
     version of it with waypoints inserted (and its new tag), when that is clear, else None;
     `tag` is the caller's record of `initial`'s waypoints (the pipeline's path indices)."""
     best, feasibility = _to_boundary(initial, vehicle, limits)  # initial's curve, so as clear
+
+    def attempt(durations: np.ndarray):
+        """(trajectory, feasibility, tag) at the boundary if shorter than `best` and clear, else None."""
+        candidate, f = _to_boundary(minimum_snap(best.waypoints, durations), vehicle, limits)
+        cleared = make_clear(candidate, tag) if candidate.duration < best.duration * (1 - _MIN_GAIN / 10) else None
+        if cleared is not None and cleared[0] is not candidate:  # waypoints were inserted:
+            candidate, f = _to_boundary(cleared[0], vehicle, limits)  # retimed, the same clear curve
+        return (candidate, f, cleared[1]) if cleared is not None and candidate.duration < best.duration else None
+
     exponent = 0.5
-    for _ in range(iterations):
+    for _ in range(iterations):  # all pieces at once, towards equal utilisation
         shrink = np.clip(feasibility.piece_utilisation, _SHRINK_FLOOR, 1.0) ** exponent
         if np.all(shrink > 1 - _MIN_GAIN):
             break
-        candidate, f = _to_boundary(minimum_snap(best.waypoints, best.durations * shrink), vehicle, limits)
-        cleared = make_clear(candidate, tag) if candidate.duration < best.duration * (1 - _MIN_GAIN / 4) else None
-        if cleared is not None and cleared[0] is not candidate:  # waypoints were inserted:
-            candidate, f = _to_boundary(cleared[0], vehicle, limits)  # retimed, the same clear curve
-        if cleared is not None and candidate.duration < best.duration:
-            best, feasibility, tag = candidate, f, cleared[1]
-        else:
+        found = attempt(best.durations * shrink)
+        if found is None:
             exponent /= 2
+        else:
+            best, feasibility, tag = found
+    for _ in range(COORDINATE_SWEEPS):  # then one piece at a time, the least used first
+        improved = False
+        for i in np.argsort(feasibility.piece_utilisation):
+            if i >= best.pieces:
+                continue  # an insertion renumbered the pieces; the next sweep sees them
+            durations = best.durations.copy()
+            durations[i] *= _COORDINATE_SHRINK
+            found = attempt(durations)
+            if found is not None:
+                (best, feasibility, tag), improved = found, True
+        if not improved:
+            break
     return best
 
 
