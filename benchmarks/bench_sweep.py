@@ -12,7 +12,8 @@
    against per flight, and 2 workers against 1 against the target (two workers on two
    cores: at least 1.7x one).
 2. The sweep: every shipped map at 1 to 8 m/s in steps of 0.5, report and default planners,
-   on all cores; prints the summary table per map and planner (what the README shows).
+   on all cores; prints the summary table per map and planner (the README now shows
+   bench_planners.py's, over report, default and fast at 1 to 16 m/s).
 Wall times depend on the machine and its load (printed: on a shared machine, other work
 takes cores from the 2-worker runs); the numbers are medians.
 """
