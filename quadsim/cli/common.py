@@ -38,6 +38,28 @@ def point(text: str) -> tuple[float, float, float]:
     return tuple(finite_float(p) for p in parts)
 
 
+def non_negative_float(text: str) -> float:
+    value = finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got '{text}'")
+    return value
+
+
+def planner_from_args(args):
+    """--planner, with --tracking-error folded into a built-in planner's configuration."""
+    if args.tracking_error is None:
+        return args.planner
+    from dataclasses import replace
+
+    from quadsim.planning.pipeline import PLANNERS
+    from quadsim.planning.robust import tracking_error_only
+
+    if args.planner not in PLANNERS:
+        raise QuadsimError(f"--tracking-error: applies to the built-in planners ({', '.join(sorted(PLANNERS))}), "
+                           f"not to the user planner {args.planner}")
+    return replace(PLANNERS[args.planner], tracking=tracking_error_only(args.tracking_error))
+
+
 def planner_arg(text: str) -> str:
     """A built-in planner's name, or a user planner's spec whose function loads."""
     from quadsim.planning.pipeline import PLANNERS
@@ -66,6 +88,9 @@ def add_plan_args(p: argparse.ArgumentParser) -> None:
                    help=f"planner configuration, one of {', '.join(sorted(PLANNERS))} (default: default; 'report' "
                         "is the report's method, 'fast' minimum time), or a user planner: a function "
                         "(world, start, goal, speed) -> waypoints or Trajectory")
+    p.add_argument("--tracking-error", type=non_negative_float, default=None, metavar="M",
+                   help="tracking error measured on earlier flights, m: grows the margin the built-in planners "
+                        "keep (A* grid and certified clearance) by M")
     p.add_argument("--start", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),
                    help="start point in m, overriding the map's (needed for RotorPy worlds)")
     p.add_argument("--goal", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),

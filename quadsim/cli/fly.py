@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, print_json,
-                                record_every_from_args, sim_config_from_args)
+from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, planner_from_args,
+                                print_json, record_every_from_args, sim_config_from_args)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from quadsim.cli.plan import warn_if_capped
 from quadsim.errors import QuadsimError
@@ -64,7 +64,7 @@ def run(args) -> int:
     every = record_every_from_args(args, args.record is not None, needs="--record")
     world = load_world(args.map)
     try:
-        result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal,
+        result = fly(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal,
                      config=sim_config_from_args(args))
     except (FlightInterrupted, FlightError) as e:
         if args.record:

@@ -7,7 +7,7 @@ import math
 import warnings
 
 from quadsim.atomic import write_atomically
-from quadsim.cli.common import add_plan_args, json_safe
+from quadsim.cli.common import add_plan_args, json_safe, planner_from_args
 from quadsim.errors import QuadsimError
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
 from quadsim.planning.pipeline import STAGES, plan
@@ -31,7 +31,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     world = load_world(args.map)
-    result = plan(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal)
+    result = plan(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal)
     warn_if_capped(result)
     if args.export:
         if not hasattr(result.trajectory, "coefficients"):

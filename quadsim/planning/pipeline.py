@@ -13,6 +13,7 @@ speed the requested mean speed. A user planner (`plugin.py`) may replace A* and 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -34,6 +35,7 @@ from quadsim.planning.minsnap import MinSnapTrajectory, minimum_snap
 from quadsim.planning.occupancy import OccupancyGrid, build_occupancy
 from quadsim.planning.plugin import is_spec, load_planner, user_waypoints_or_trajectory
 from quadsim.planning.polynomial import PiecewisePolynomial
+from quadsim.planning.robust import TrackingProfile
 from quadsim.planning.safety import MAX_REPAIR_ROUNDS, SafetyReport, check, repair
 from quadsim.planning.timing import METHODS, REPORT_ALPHA, segment_durations
 from quadsim.trajectory import Trajectory
@@ -70,6 +72,9 @@ class PlannerConfig:
     allocation: "request" (durations from `timing` at the requested speed) or "minimum_time"
         (the shortest feasible durations, then slowed uniformly to the requested mean speed).
     limits: rotor headroom, tilt and body-rate limits of the feasibility check.
+    tracking: a TrackingProfile measured on earlier flights (planning/robust.py): its mean error
+        grows the margin, and segments that pass where tracking was worse get more time (the
+        "request" allocation; "minimum_time" takes only the margin). None: neither.
     """
 
     name: str
@@ -87,6 +92,7 @@ class PlannerConfig:
     allocation: str = "request"
     limits: FeasibilityLimits = DEFAULT_LIMITS
     extra_inflation: tuple[float, ...] = (1.0, 0.5)
+    tracking: TrackingProfile | None = None
 
     def __post_init__(self):
         for field, value, allowed in (("heuristic", self.heuristic, HEURISTICS),
@@ -223,6 +229,8 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     if np.array_equal(world.start, world.goal):
         raise MapError(f"{world.name}: start and goal are the same point "
                        f"{world.start.tolist()}; nothing to plan")
+    if config.tracking is not None:  # plan, and certify, against the margin grown by the error
+        world = dataclasses.replace(world, margin=world.margin + config.tracking.mean_error)
     timings: dict[str, float] = {}
     clock = _Clock(timings)
     if user is not None:
@@ -244,7 +252,10 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     clock.lap("prune")
 
     def timed(points: np.ndarray) -> np.ndarray:
-        return segment_durations(points, speed, config.timing, config.alpha)
+        durations = segment_durations(points, speed, config.timing, config.alpha)
+        if config.tracking is not None and config.allocation == "request":
+            durations = durations * config.tracking.segment_stretch(points)
+        return durations
 
     points = prune.at(path, u)
     durations = timed(points)
