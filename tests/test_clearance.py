@@ -58,3 +58,16 @@ def test_certificate_names_the_pieces_that_come_too_near():
     assert not cert.clear and 0.0 < cert.lower_bound < 0.1
     assert set(cert.pieces.tolist()) <= {0, 1} and cert.first.point[0] == pytest.approx(2.0, abs=0.2)
     assert certify(traj, world, required=0.05).clear
+
+
+def test_a_start_just_outside_the_margin_lowers_what_is_required():
+    """A start validated at 0.18 m from a wall (margin 0.175 m) can only be certified to 0.17 m
+    there, and the default plan flies from it."""
+    import quadsim
+
+    world = quadsim.load_world("map1")
+    p = quadsim.plan(world, 2.0, start=[0.18, 0.6, 1.0])
+    assert p.clearance.required == pytest.approx(0.18 - 0.01)
+    assert p.clearance.clear
+    far = certify(p.trajectory, world, required=world.margin)
+    assert not far.clear and far.lower_bound < world.margin

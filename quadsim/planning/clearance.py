@@ -61,10 +61,14 @@ def speed_bounds(trajectory: PiecewisePolynomial) -> np.ndarray:
 def certify(trajectory: PiecewisePolynomial, world: World, required: float | None = None,
             tolerance: float = DEFAULT_TOLERANCE) -> ClearanceCertificate:
     """The certified clearance of `trajectory` from `world`'s blocks and bounds, against
-    `required` (m; default the map's margin)."""
-    required = world.margin if required is None else float(required)
+    `required` (m). Default: the map's margin, or, when the trajectory's own first or last point
+    lies within margin + tolerance of the map (a start validated to be just outside the margin),
+    that point's distance less the tolerance, which is the most a bound can certify there."""
     vmax = speed_bounds(trajectory)
     T, start = trajectory.durations, trajectory.breaks[:-1]
+    if required is None:
+        ends = trajectory.evaluate(np.array([0.0, trajectory.duration]))[:, :3]
+        required = min(world.margin, float(distance_to_map(world, ends).min()) - tolerance)
     # n samples, n - 1 gaps of T / (n - 1): slack vmax T / (2 (n - 1)) <= tolerance.
     n = np.maximum(np.ceil(vmax * T / (2 * tolerance)).astype(np.int64), 1) + 1
     piece = np.repeat(np.arange(len(T)), n)
