@@ -83,7 +83,8 @@ def add_plan_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
     p.add_argument("--speed", type=positive_float, default=1.5, metavar="V",
                    help="v_avg in m/s: a segment's naive time is its length / V, before the planner's "
-                        "Eqn. 7 scaling (default 1.5)")
+                        "Eqn. 7 scaling (default 1.5); for --planner fast, the mean speed. default and fast "
+                        "cap it where the vehicle cannot fly it, and warn")
     p.add_argument("--planner", type=planner_arg, default="default", metavar="NAME|FILE.py:FUNC|MODULE:FUNC",
                    help=f"planner configuration, one of {', '.join(sorted(PLANNERS))} (default: default; 'report' "
                         "is the report's method, 'fast' minimum time), or a user planner: a function "

@@ -18,9 +18,11 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "plan", help="plan a trajectory (A* + pruning + minimum snap) and print it",
         description="Plan from the map's start to its goal: occupancy grid, A*, pruning, segment "
-                    "timing, minimum snap, dense collision check (and repair). Prints the waypoints, "
-                    "segment durations, total time, path length, maximum speed and acceleration, "
-                    "and the wall time of each stage. Exit 2 on bad input, 3 if no path exists.")
+                    "timing, minimum snap, clearance certificate (and repair), and the slow-down to what "
+                    "the vehicle can fly (default, fast). Prints the waypoints, segment durations, total "
+                    "time, path length, speeds, maximum acceleration, the feasibility peaks and binding "
+                    "constraint, the certified clearance and the wall time of each stage; warns when the "
+                    "requested speed was capped. Exit 2 on bad input, 3 if no path exists.")
     add_plan_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON object instead of text")
     p.add_argument("--export", metavar="TRAJ.csv",
