@@ -31,6 +31,7 @@ from quadsim.vehicle import Vehicle
 
 SLOW_DOWN_ROUNDS = 4  # per-segment rounds before the uniform slow-down
 MIN_TIME_ITERATIONS = 12
+_MAX_REJECTED = 2  # successive rejected all-pieces steps before the coordinate descent takes over
 COORDINATE_SWEEPS = 1
 _COORDINATE_SHRINK = 0.8  # a coordinate step: one piece's duration times this
 _SHRINK_FLOOR = 0.25  # a piece's utilisation below this shrinks it as if it were this
@@ -87,16 +88,16 @@ def minimum_time(initial: MinSnapTrajectory, vehicle: Vehicle, limits: Feasibili
             candidate, f = _to_boundary(cleared[0], vehicle, limits)  # retimed, the same clear curve
         return (candidate, f, cleared[1]) if cleared is not None and candidate.duration < best.duration else None
 
-    exponent = 0.5
+    exponent, rejected = 0.5, 0
     for _ in range(iterations):  # all pieces at once, towards equal utilisation
         shrink = np.clip(feasibility.piece_utilisation, _SHRINK_FLOOR, 1.0) ** exponent
-        if np.all(shrink > 1 - _MIN_GAIN):
+        if np.all(shrink > 1 - _MIN_GAIN) or rejected == _MAX_REJECTED:
             break
         found = attempt(best.durations * shrink)
         if found is None:
-            exponent /= 2
+            exponent, rejected = exponent / 2, rejected + 1
         else:
-            best, feasibility, tag = found
+            (best, feasibility, tag), rejected = found, 0
     for _ in range(COORDINATE_SWEEPS):  # then one piece at a time, the least used first
         improved = False
         for i in np.argsort(feasibility.piece_utilisation):
