@@ -22,6 +22,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import mujoco
 import numpy as np
@@ -80,17 +81,47 @@ class FlatState:
 
 
 @dataclass(frozen=True, eq=False)
-class Feasibility:
-    """feasible: every utilisation <= 1. utilisation: the largest, over samples and constraints.
-    binding: the constraint that reaches it (one of CONSTRAINTS). peaks: the largest rotor thrust
-    (N), the smallest (N), the largest tilt (rad) and body-rate norm (rad/s), and the largest
-    rotor thrust as a fraction of its limit. piece_utilisation: (m,) the largest per piece."""
+class _Samples:
+    flat: FlatOutputs  # at scale 1
+    piece: np.ndarray  # (N,) piece of each sample
+    pieces: int
 
-    feasible: bool
+
+@dataclass(frozen=True, eq=False)
+class Feasibility:
+    """utilisation: the largest, over samples and constraints (feasible when <= 1). binding: the
+    constraint that reaches it (one of CONSTRAINTS). peaks: the largest rotor thrust (N), the
+    smallest (N), the largest rotor thrust as a fraction of its limit, the largest tilt (rad) and
+    body-rate norm (rad/s). piece_utilisation: (m,) the largest per piece. The searches read only
+    `utilisation` of most evaluations, so the rest is computed when asked for."""
+
     utilisation: float
-    binding: str
-    peaks: dict[str, float]
-    piece_utilisation: np.ndarray
+    samples: _Samples
+    util: np.ndarray  # (N, constraints)
+    state: FlatState
+    thrust_max: np.ndarray
+
+    @property
+    def feasible(self) -> bool:
+        return self.utilisation <= 1.0
+
+    @cached_property
+    def binding(self) -> str:
+        return CONSTRAINTS[int(np.argmax(self.util)) % len(CONSTRAINTS)]
+
+    @cached_property
+    def peaks(self) -> dict[str, float]:
+        thrusts = self.state.rotor_thrusts
+        return {"rotor_thrust": float(thrusts.max()), "rotor_thrust_min": float(thrusts.min()),
+                "rotor_fraction": float(np.max(thrusts / self.thrust_max)),
+                "tilt": float(self.state.tilt.max()),
+                "body_rate": float(np.linalg.norm(self.state.body_rates, axis=1).max())}
+
+    @cached_property
+    def piece_utilisation(self) -> np.ndarray:
+        per_piece = np.full(self.samples.pieces, -np.inf)
+        np.maximum.at(per_piece, self.samples.piece, self.util.max(axis=1))
+        return per_piece
 
     def as_dict(self) -> dict:
         return {"feasible": self.feasible, "utilisation": self.utilisation, "binding": self.binding,
@@ -198,13 +229,6 @@ def time_scale_and_feasibility(trajectory: PiecewisePolynomial, vehicle: Vehicle
     return k, f
 
 
-@dataclass(frozen=True, eq=False)
-class _Samples:
-    flat: FlatOutputs  # at scale 1
-    piece: np.ndarray  # (N,) piece of each sample
-    pieces: int
-
-
 def _piece_samples(trajectory) -> _Samples:
     """SAMPLES_PER_PIECE a piece; any other Trajectory, one piece sampled at _OTHER_RATE."""
     if not isinstance(trajectory, PiecewisePolynomial):
@@ -226,22 +250,12 @@ def _assess_samples(samples: _Samples, vehicle: Vehicle, limits: FeasibilityLimi
     ceiling = limits.rotor_max_fraction * vehicle.thrust_max
     floor = limits.rotor_min_fraction * vehicle.thrust_max
     thrusts = state.rotor_thrusts
-    rate = np.linalg.norm(state.body_rates, axis=1)
     util = np.stack([np.max((thrusts - hover) / (ceiling - hover), axis=1),
                      np.max((hover - thrusts) / (hover - floor), axis=1),
                      state.tilt / limits.max_tilt,
-                     rate / limits.max_body_rate], axis=1)  # (N, constraints)
-    util = np.where(np.isfinite(util), util, np.inf)
-    i, c = np.unravel_index(int(np.argmax(util)), util.shape)
-    per_sample = util.max(axis=1)
-    per_piece = np.full(samples.pieces, -np.inf)
-    np.maximum.at(per_piece, samples.piece, per_sample)
-    peaks = {"rotor_thrust": float(thrusts.max()), "rotor_thrust_min": float(thrusts.min()),
-             "rotor_fraction": float(np.max(thrusts / vehicle.thrust_max)),
-             "tilt": float(state.tilt.max()), "body_rate": float(rate.max())}
-    worst = float(util[i, c])
-    return Feasibility(feasible=worst <= 1.0, utilisation=worst, binding=CONSTRAINTS[c], peaks=peaks,
-                       piece_utilisation=per_piece)
+                     np.linalg.norm(state.body_rates, axis=1) / limits.max_body_rate], axis=1)
+    util = np.where(np.isfinite(util), util, np.inf)  # (N, constraints)
+    return Feasibility(float(util.max()), samples, util, state, vehicle.thrust_max)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
