@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-
 from scipy import ndimage
 
 from quadsim.errors import MapError, PlanningError, QuadsimError
@@ -349,6 +348,7 @@ def _user_plan(world, speed, user, label, config, clock, t_begin) -> Plan:
     trajectory = minimum_snap(points, durations)
     clock.lap("minsnap")
     clock.lap("safety")
+
     def verify(t: MinSnapTrajectory):
         return certify(t, world)
 
