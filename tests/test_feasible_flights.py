@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 import quadsim
-from quadsim.planning.feasibility import FeasibilityLimits, assess
+from quadsim.planning.feasibility import DEFAULT_LIMITS, FeasibilityLimits, assess
 
 
 @pytest.mark.parametrize("planner", ["default", "fast"])
@@ -42,3 +44,19 @@ def test_a_tighter_headroom_slows_the_plan():
     assert tight.total_time > loose.total_time
     assert tight.feasibility.peaks["rotor_fraction"] <= 0.6 + 1e-9
     assert not assess(tight.trajectory, limits=FeasibilityLimits(rotor_max_fraction=0.55)).feasible
+
+
+def test_plan_json_reports_the_peaks_the_binding_constraint_and_the_cap(run_cli):
+    code, out, err = run_cli("plan", "map1", "--speed", "1000", "--json")
+    assert code == 0
+    d = json.loads(out)
+    assert d["speed_capped"] is True and 0 < d["mean_speed"] < 16
+    f = d["feasibility"]
+    assert f["feasible"] and f["binding"] in ("rotor_max", "rotor_min", "tilt", "body_rate")
+    assert 0 < f["peak_rotor_fraction"] <= DEFAULT_LIMITS.rotor_max_fraction + 1e-9
+    assert f["peak_tilt"] <= DEFAULT_LIMITS.max_tilt and f["peak_body_rate"] <= DEFAULT_LIMITS.max_body_rate
+    assert d["clearance_certified"] and d["certified_clearance"] >= 0.175
+    assert err.startswith("warning: the requested speed 1000 m/s is beyond what the vehicle can fly")
+    assert len(err.strip().splitlines()) == 1
+    code, out, err = run_cli("fly", "map1", "--speed", "1000", "--planner", "fast", "--json")
+    assert code == 0 and json.loads(out)["speed_capped"] is True and err.startswith("warning:")
