@@ -38,6 +38,44 @@ def point(text: str) -> tuple[float, float, float]:
     return tuple(finite_float(p) for p in parts)
 
 
+def non_negative_float(text: str) -> float:
+    value = finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got '{text}'")
+    return value
+
+
+def planner_from_args(args):
+    """--planner, with --tracking-error folded into a built-in planner's configuration."""
+    if args.tracking_error is None:
+        return args.planner
+    from dataclasses import replace
+
+    from quadsim.planning.pipeline import PLANNERS
+    from quadsim.planning.robust import tracking_error_only
+
+    if args.planner not in PLANNERS:
+        raise QuadsimError(f"--tracking-error: applies to the built-in planners ({', '.join(sorted(PLANNERS))}), "
+                           f"not to the user planner {args.planner}")
+    return replace(PLANNERS[args.planner], tracking=tracking_error_only(args.tracking_error))
+
+
+def planner_arg(text: str) -> str:
+    """A built-in planner's name, or a user planner's spec whose function loads."""
+    from quadsim.planning.pipeline import PLANNERS
+    from quadsim.planning.plugin import is_spec, load_planner
+
+    if is_spec(text):
+        try:
+            load_planner(text)
+        except QuadsimError as e:
+            raise argparse.ArgumentTypeError(str(e).removeprefix(f"--planner {text}: ")) from None
+    elif text not in PLANNERS:
+        raise argparse.ArgumentTypeError(f"unknown planner '{text}'; choose one of {', '.join(sorted(PLANNERS))}, "
+                                         "or give FILE.py:function or module:function")
+    return text
+
+
 def add_plan_args(p: argparse.ArgumentParser) -> None:
     """MAP, --speed, --planner, --start and --goal: what `plan` and `fly` both take."""
     from quadsim.planning.pipeline import PLANNERS
@@ -45,9 +83,15 @@ def add_plan_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
     p.add_argument("--speed", type=positive_float, default=1.5, metavar="V",
                    help="v_avg in m/s: a segment's naive time is its length / V, before the planner's "
-                        "Eqn. 7 scaling (default 1.5)")
-    p.add_argument("--planner", choices=sorted(PLANNERS), default="default",
-                   help="planner configuration (default: default; 'report' is the report's method)")
+                        "Eqn. 7 scaling (default 1.5); for --planner fast, the mean speed. default and fast "
+                        "cap it where the vehicle cannot fly it, and warn")
+    p.add_argument("--planner", type=planner_arg, default="default", metavar="NAME|FILE.py:FUNC|MODULE:FUNC",
+                   help=f"planner configuration, one of {', '.join(sorted(PLANNERS))} (default: default; 'report' "
+                        "is the report's method, 'fast' minimum time), or a user planner: a function "
+                        "(world, start, goal, speed) -> waypoints or Trajectory")
+    p.add_argument("--tracking-error", type=non_negative_float, default=None, metavar="M",
+                   help="tracking error measured on earlier flights, m: grows the margin the built-in planners "
+                        "keep (A* grid and certified clearance) by M")
     p.add_argument("--start", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),
                    help="start point in m, overriding the map's (needed for RotorPy worlds)")
     p.add_argument("--goal", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),
@@ -141,16 +185,16 @@ def sim_config_from_args(args) -> SimConfig:
                      engine=args.engine)
 
 
-def _json_safe(obj):
+def json_safe(obj):
     """NaN and infinities become null: JSON has no spelling for them."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
+        return [json_safe(v) for v in obj]
     return obj
 
 
 def print_json(obj) -> None:
-    print(json.dumps(_json_safe(obj), indent=2, allow_nan=False))
+    print(json.dumps(json_safe(obj), indent=2, allow_nan=False))

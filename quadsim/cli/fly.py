@@ -6,8 +6,9 @@ import sys
 from pathlib import Path
 
 from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, controller_from_args,
-                                print_json, record_every_from_args, sim_config_from_args)
+                                planner_from_args, print_json, record_every_from_args, sim_config_from_args)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from quadsim.cli.plan import warn_if_capped
 from quadsim.errors import QuadsimError
 from quadsim.mission import FlightResult, fly
 from quadsim.sim import FlightError, FlightInterrupted
@@ -64,7 +65,7 @@ def run(args) -> int:
     config, controller = sim_config_from_args(args), controller_from_args(args)
     world = load_world(args.map)
     try:
-        result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal,
+        result = fly(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal,
                      config=config, controller=controller)
     except (FlightInterrupted, FlightError) as e:
         if args.record:
@@ -75,6 +76,8 @@ def run(args) -> int:
         if not args.record:
             print(e.flight.message, file=sys.stderr)
         return EXIT_INTERRUPTED
+    if not args.quiet:
+        warn_if_capped(result.plan)
     if args.record:
         _record(args.record, result.world, result.flight, result.plan, every)
     if args.json:

@@ -12,6 +12,7 @@ from typing import Sequence
 from quadsim.control.plugins import DEFAULT as DEFAULT_CONTROLLER
 from quadsim.errors import SweepError
 from quadsim.planning.pipeline import PLANNERS
+from quadsim.planning.plugin import is_spec
 from quadsim.sim import SimConfig
 from quadsim.world import load_world, resolve_map_path
 
@@ -86,8 +87,9 @@ class SweepTask:
 
     @property
     def record_name(self) -> str:
+        planner = re.sub(r"[^A-Za-z0-9_.-]", "_", self.planner)  # a user planner's spec holds / and :
         who = "" if self.controller == DEFAULT_CONTROLLER else "_" + re.sub(r"[^A-Za-z0-9.]+", "-", self.controller)
-        return f"{self.map_name}_{self.planner}{who}_v{self.speed:g}_r{self.repeat}.rrd"
+        return f"{self.map_name}_{planner}{who}_v{self.speed:g}_r{self.repeat}.rrd"
 
 
 def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Sequence[str] = ("default",),
@@ -98,7 +100,7 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
     specs, checked by the caller: quadsim.control.plugins.check_controller). Maps are files or shipped
     map names, loaded and validated here (MapError names the file); each must have its own start
     and goal, and no two may share a name (the row's `map`)."""
-    unknown = [p for p in planners if p not in PLANNERS]
+    unknown = [p for p in planners if p not in PLANNERS and not is_spec(p)]
     if unknown:
         raise SweepError(f"planner '{','.join(unknown)}' is not known; choose from {', '.join(sorted(PLANNERS))}")
     if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
