@@ -44,7 +44,7 @@ from quadsim.control.mixer import mix
 from quadsim.control.se3 import INTEGRAL_LIMIT, THRUST_HEADROOM, controller_constants, se3_wrench
 from quadsim.flightlog import RAN_TO_END, Flight, Status, end_message
 from quadsim.jit import numba_available
-from quadsim.scene import build_spec
+from quadsim.scene import build_spec, geom_obstacle
 from quadsim.sim import SimConfig, Simulator, flight_log
 from quadsim.trajectory import Trajectory
 from quadsim.world import World
@@ -124,7 +124,7 @@ def _scene(simulator: Simulator) -> _Scene:
     vehicle = simulator.vehicle
     if list(vehicle.actuator_ids) != list(range(model.nu)):
         raise ValueError("the vehicle's actuators must be the model's only actuators")
-    names = [model.geom(i).name for i in range(model.ngeom)]
+    names = [geom_obstacle(model.geom(i).name) for i in range(model.ngeom)]
     quad = frozenset(i for i in range(model.ngeom) if model.geom_bodyid[i] == vehicle.body_id)
     return _Scene(simulator, model, int(model.sensor(CONTACT_SENSOR).adr[0]), mujoco.MjData(model),
                   names, quad)

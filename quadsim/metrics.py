@@ -10,13 +10,13 @@ from quadsim.flightlog import Flight
 from quadsim.vehicle import Vehicle
 from quadsim.world import World
 
-CLEARANCE_CHUNK = 4096  # rows of the (rows, blocks) distance matrix computed at once
+CLEARANCE_CHUNK = 4096  # rows of the (rows, obstacles) distance matrix computed at once
 
 
 @dataclass(frozen=True)
 class FlightMetrics:
     """flight_time: s. path_length: m flown. mean_speed, max_speed: m/s. min_clearance: m from
-    the vehicle's centre to the nearest block over the flown path. peak_rotor_saturation:
+    the vehicle's centre to the nearest obstacle over the flown path. peak_rotor_saturation:
     largest commanded rotor thrust as a fraction of its limit (1 = saturated).
     mean_abs_position_error, mean_abs_velocity_error: [x, y, z] m and m/s (Table I)."""
 
@@ -34,10 +34,10 @@ class FlightMetrics:
 
 
 def min_clearance(world: World, positions: np.ndarray) -> float:
-    """Smallest distance (m) from any of (N, 3) positions to any block (inf with no blocks)."""
-    if len(world.blocks) == 0 or len(positions) == 0:
+    """Smallest distance (m) from any of (N, 3) positions to any obstacle, block or shape (inf with none)."""
+    if len(world.blocks) + len(world.shapes) == 0 or len(positions) == 0:
         return float("inf")
-    return float(min(world.distance_to_blocks(positions[i:i + CLEARANCE_CHUNK]).min()
+    return float(min(world.distance_to_obstacles(positions[i:i + CLEARANCE_CHUNK]).min()
                      for i in range(0, len(positions), CLEARANCE_CHUNK)))
 
 

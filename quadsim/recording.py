@@ -8,6 +8,8 @@ a duration in seconds from the flight start, one row per control step, or per n-
 
     world/bounds            static  Boxes3D wireframe of the map bounds
     world/obstacles         static  Boxes3D, one per block, in the block colors, labelled block_i
+    world/shapes/<name>     static  Mesh3D of each shape (cylinders, spheres, capsules, hoops and
+                                    meshes, tessellated), in its color
     world/start, world/goal static  Points3D (absent when the map has none)
     plan/path               static  LineStrips3D, the A* path          (absent without a plan)
     plan/waypoints          static  Points3D, the pruned waypoints     (absent without a plan)
@@ -182,6 +184,12 @@ def _log_world(rec, world: World) -> None:
         rec.log("world/obstacles", rr.Boxes3D(
             mins=mins, sizes=maxs - mins, colors=colors, fill_mode=rr.components.FillMode.Solid,
             labels=[block_name(i) for i in range(len(mins))], show_labels=False), static=True)
+    for shape in world.shapes:
+        surface = shape.surface()
+        rec.log(rr.new_entity_path(["world", "shapes", shape.name]), rr.Mesh3D(
+            vertex_positions=surface.vertices, triangle_indices=surface.faces,
+            vertex_normals=surface.vertex_normals,
+            albedo_factor=np.round(np.clip(shape.color, 0, 1) * 255).astype(np.uint8)), static=True)
     for key, point, color in (("start", world.start, (46, 204, 64)),
                               ("goal", world.goal, (255, 65, 54))):
         if point is not None:

@@ -8,6 +8,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from quadsim import shapes as sh
 from quadsim.world import World
 
 VEHICLE_XML = Path(__file__).parent / "assets" / "crazyflie.xml"
@@ -27,9 +28,15 @@ def block_name(index: int) -> str:
     return f"block_{index}"
 
 
+def geom_obstacle(geom_name: str) -> str:
+    """The obstacle a scene geom belongs to: a shape compiled as several geoms (a hoop's ring of
+    capsules, a mesh's convex pieces) names them `<shape name>/<k>`."""
+    return geom_name.split("/", 1)[0]
+
+
 def build_spec(world: World, start=None, timestep: float | None = None,
                vehicle_xml: Path = VEHICLE_XML) -> mujoco.MjSpec:
-    """The scene for `world`: static boxes `block_<i>`, floor, non-colliding start and goal
+    """The scene for `world`: static boxes `block_<i>`, the shapes (see `_add_shape`), floor, non-colliding start and goal
     markers, lights, an overview and a chase camera, and the vehicle at `start` (default the
     map's start, else the middle of the floor plan at 1 m). `timestep` overrides physics dt (s)."""
     spec = mujoco.MjSpec.from_file(str(vehicle_xml))
@@ -53,6 +60,8 @@ def build_spec(world: World, start=None, timestep: float | None = None,
                         pos=((b_lo + b_hi) / 2).tolist(), size=((b_hi - b_lo) / 2).tolist(),
                         rgba=[*rgb.tolist(), 1.0])
         _static(g)
+    for shape in world.shapes:
+        _add_shape(spec, shape)
     for name, point, rgba in (("start", world.start, [0.1, 0.8, 0.2, 0.6]),
                               ("goal", world.goal, [0.9, 0.2, 0.2, 0.6])):
         if point is not None:
@@ -87,6 +96,49 @@ def scene_xml(world: World, start=None, timestep: float | None = None) -> str:
     spec = build_spec(world, start, timestep)
     spec.compile()
     return spec.to_xml()
+
+
+def _add_shape(spec: mujoco.MjSpec, shape: sh.Shape) -> None:
+    """Static geoms for `shape`, named after it: a sphere, cylinder or capsule as that geom; a hoop
+    as a ring of HOOP_SEGMENTS capsules `<name>/<k>` along its centre circle; a mesh as one
+    colliding mesh geom per convex piece (`<name>/<k>`, drawn in group 3, hidden by default) under
+    a non-colliding geom of the mesh itself that the viewer draws."""
+    wb, rgba = spec.worldbody, [*shape.color.tolist(), 1.0]
+    geom = mujoco.mjtGeom
+    if isinstance(shape, sh.Sphere):
+        _static(wb.add_geom(name=shape.name, type=geom.mjGEOM_SPHERE, pos=shape.center.tolist(),
+                            size=[shape.radius, 0, 0], rgba=rgba))
+    elif isinstance(shape, sh.Cylinder):
+        _static(wb.add_geom(name=shape.name, type=geom.mjGEOM_CYLINDER, pos=shape.center.tolist(),
+                            quat=_quat_z_to(shape.axis), size=[shape.radius, shape.height / 2, 0],
+                            rgba=rgba))
+    elif isinstance(shape, sh.Capsule):
+        _static(wb.add_geom(name=shape.name, type=geom.mjGEOM_CAPSULE,
+                            fromto=[*shape.start.tolist(), *shape.end.tolist()],
+                            size=[shape.radius, 0, 0], rgba=rgba))
+    elif isinstance(shape, sh.Hoop):
+        for k, (a, b) in enumerate(shape.ring_segments()):
+            _static(wb.add_geom(name=f"{shape.name}/{k}", type=geom.mjGEOM_CAPSULE,
+                                fromto=[*a.tolist(), *b.tolist()], size=[shape.thickness / 2, 0, 0],
+                                rgba=rgba))
+    else:
+        spec.add_mesh(name=shape.name, uservert=shape.vertices.ravel().tolist(),
+                      userface=shape.faces.ravel().tolist())
+        visual = wb.add_geom(name=shape.name, type=geom.mjGEOM_MESH, meshname=shape.name, rgba=rgba)
+        visual.contype = visual.conaffinity = 0
+        for k, piece in enumerate(shape.convex_pieces()):
+            spec.add_mesh(name=f"{shape.name}/{k}", uservert=piece.ravel().tolist())
+            _static(wb.add_geom(name=f"{shape.name}/{k}", type=geom.mjGEOM_MESH,
+                                meshname=f"{shape.name}/{k}", rgba=rgba, group=3))
+
+
+def _quat_z_to(axis: np.ndarray) -> list[float]:
+    """Quaternion [w, x, y, z] of the shortest rotation taking the z axis to unit `axis`."""
+    w, (x, y, z) = 1.0 + axis[2], np.cross([0.0, 0.0, 1.0], axis)
+    if w < 1e-12:  # axis = -z: half a turn about x
+        return [0.0, 1.0, 0.0, 0.0]
+    q = np.array([w, x, y, z])
+    return (q / np.linalg.norm(q)).tolist()
 
 
 def _static(geom) -> None:

@@ -21,7 +21,7 @@ from quadsim.control.se3 import Gains, controller_constants, se3_wrench
 from quadsim.errors import QuadsimError
 from quadsim.flightlog import RAN_TO_END, Flight, FlightLog, Status, end_message
 from quadsim.jit import compile_kernel, resolve_engine
-from quadsim.scene import compile_scene
+from quadsim.scene import compile_scene, geom_obstacle
 from quadsim.trajectory import Trajectory
 from quadsim.vehicle import Vehicle, vehicle_from_model
 from quadsim.world import World
@@ -127,7 +127,7 @@ class Simulator:
         if self.substeps < 1 or abs(ratio - self.substeps) > 1e-6:
             raise QuadsimError(f"physics timestep {self.model.opt.timestep} s must divide the control "
                                f"period {config.control_dt} s")
-        self._geom_names = [self.model.geom(i).name for i in range(self.model.ngeom)]
+        self._geom_names = [geom_obstacle(self.model.geom(i).name) for i in range(self.model.ngeom)]
         self._quad_geoms = {i for i in range(self.model.ngeom)
                             if self.model.geom_bodyid[i] == self.vehicle.body_id}
 

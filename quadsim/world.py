@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadsim import shapes as sh
 from quadsim.errors import MapError
 
 DEFAULT_RESOLUTION = 0.2  # m, the report's voxel size
@@ -23,12 +24,24 @@ DEFAULT_COLOR = [0.55, 0.55, 0.6]
 # A* needs about 34 bytes a voxel (occupancy, costs, parents, open set); 1e8 voxels is ~3.4 GB.
 MAX_VOXELS = 100_000_000
 
-KNOWN_KEYS = {"bounds", "blocks", "start", "goal", "resolution", "margin"}
+KNOWN_KEYS = {"bounds", "blocks", "shapes", "start", "goal", "resolution", "margin"}
 # Keys that peers (flightsim, RotorPy, our own maps) carry; accepted and kept, never used.
 PEER_KEYS = {"features", "expected_path_length", "timeout", "algorithms", "name", "description",
              "map", "comment", "source"}
 
 MAPS_DIR = Path(__file__).parent / "maps"
+
+# The keys of each shape in the "shapes" list: required, then optional with their defaults.
+SHAPE_KEYS = {
+    "cylinder": (("center", "radius", "height"), {"axis": [0.0, 0.0, 1.0]}),
+    "sphere": (("center", "radius"), {}),
+    "capsule": (("from", "to", "radius"), {}),
+    "hoop": (("center", "radius", "thickness", "normal"), {}),
+    "mesh": (("file",), {"position": [0.0, 0.0, 0.0], "orientation": [1.0, 0.0, 0.0, 0.0], "scale": 1.0}),
+}
+SHAPE_COMMON_KEYS = ("type", "name", "color")
+# Geom names the scene gives other things; a shape may not take them.
+RESERVED_NAMES = {"floor", "start_marker", "goal_marker"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,6 +51,8 @@ class World:
     bounds: (6,) [xmin, xmax, ymin, ymax, zmin, zmax] metres.
     blocks: (N, 6) obstacle extents, same layout, metres.
     colors: (N, 3) RGB in [0, 1], one per block.
+    shapes: the map's other obstacles (quadsim.shapes: cylinders, spheres, capsules, hoops,
+        meshes), each with a unique name.
     start, goal: (3,) world-frame metres, or None (RotorPy worlds have none).
     resolution: (3,) voxel size per axis, metres.
     margin: safety distance kept from every block and from the bounds, metres.
@@ -52,6 +67,7 @@ class World:
     margin: float
     name: str = "world"
     extras: dict = field(default_factory=dict)
+    shapes: tuple = ()
 
     @property
     def lower(self) -> np.ndarray:
@@ -71,7 +87,7 @@ class World:
         s = self.start if start is None else _point(start, "start", self.name)
         g = self.goal if goal is None else _point(goal, "goal", self.name)
         w = World(self.bounds, self.blocks, self.colors, s, g, self.resolution, self.margin,
-                  self.name, self.extras)
+                  self.name, self.extras, self.shapes)
         for key, p in (("start", s), ("goal", g)):
             if p is not None:
                 _check_free(w, p, key, self.name)
@@ -90,6 +106,24 @@ class World:
         if len(self.blocks) == 0:
             return np.full(len(points), np.inf)
         return self.block_distances(points).min(axis=1)
+
+    def obstacle_distances(self, points: np.ndarray) -> np.ndarray:
+        """(N, B + S) distance from each of (N, 3) points to each block, then each shape (0 inside)."""
+        points = np.atleast_2d(points)
+        return np.column_stack([self.block_distances(points).reshape(len(points), -1),
+                                *(s.distance(points) for s in self.shapes)])
+
+    def distance_to_obstacles(self, points: np.ndarray) -> np.ndarray:
+        """(N,) distance from each of (N, 3) points to the nearest block or shape, m (inf if none)."""
+        points = np.atleast_2d(points)
+        if len(self.blocks) + len(self.shapes) == 0:
+            return np.full(len(points), np.inf)
+        return self.obstacle_distances(points).min(axis=1)
+
+    def obstacle_name(self, index: int) -> str:
+        """The name of column `index` of `obstacle_distances`: block_<i> or the shape's name."""
+        n = len(self.blocks)
+        return f"block {index}" if index < n else f"{self.shapes[index - n].type} '{self.shapes[index - n].name}'"
 
 
 def resolve_map_path(name: str | Path) -> Path:
@@ -127,7 +161,8 @@ def load_world(path: str | Path) -> World:
 
 
 def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
-    """Validate a decoded map (a dict in the flightsim/RotorPy schema) into a World."""
+    """Validate a decoded map (a dict in the flightsim/RotorPy schema) into a World. Mesh files
+    are read relative to the directory of `source` (the map file's path)."""
     if not isinstance(data, dict):
         raise MapError(f"{source}: the top level must be a JSON object, got {_kind(data)}")
     for key in data:
@@ -153,6 +188,7 @@ def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
         blocks.append(_extents(b["extents"], f"{where}.extents", source))
         colors.append(_color(b.get("color", DEFAULT_COLOR), f"{where}.color", source))
 
+    shapes = _shapes(data.get("shapes", []), len(blocks), source)
     resolution = _resolution(data.get("resolution", DEFAULT_RESOLUTION), source)
     size = bounds[1::2] - bounds[0::2]
     for axis, res, extent in zip("xyz", resolution, size):
@@ -172,7 +208,7 @@ def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
         blocks=_frozen(np.array(blocks, dtype=float).reshape(-1, 6)),
         colors=_frozen(np.array(colors, dtype=float).reshape(-1, 3)),
         start=None, goal=None, resolution=_frozen(resolution), margin=margin,
-        name=name, extras=extras,
+        name=name, extras=extras, shapes=shapes,
     )
     with np.errstate(over="ignore"):  # in floats: a fine grid may overflow int, giving inf
         voxels = float(np.prod(np.ceil(size / resolution)))
@@ -186,7 +222,7 @@ def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
         if p is not None:
             _check_free(world, p, key, source)
     return World(world.bounds, world.blocks, world.colors, start, goal, world.resolution,
-                 margin, name, extras)
+                 margin, name, extras, shapes)
 
 
 def _reject_constant(token: str):
@@ -261,17 +297,151 @@ def _check_free(world: World, p: np.ndarray, where: str, source: str) -> None:
         raise MapError(
             f"{source}: field '{where}' {p.tolist()} is outside the bounds shrunk by the margin "
             f"{world.margin:g} m ({lo.tolist()} to {hi.tolist()}); move it inside")
-    if len(world.blocks) == 0:
+    if len(world.blocks) + len(world.shapes) == 0:
         return
-    d = world.block_distances(p)[0]
+    d = world.obstacle_distances(p)[0]
     i = int(np.argmin(d))
     if d[i] <= world.margin:
         raise MapError(
-            f"{source}: field '{where}' {p.tolist()} is inside block {i} inflated by the margin "
-            f"{world.margin:g} m (clearance {d[i]:.3f} m); move it into free space")
+            f"{source}: field '{where}' {p.tolist()} is inside {world.obstacle_name(i)} inflated by the "
+            f"margin {world.margin:g} m (clearance {d[i]:.3f} m); move it into free space")
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.asarray(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def _shapes(value, n_blocks: int, source: str) -> tuple:
+    """The "shapes" list: each an object with a known "type" and exactly that type's keys."""
+    if not isinstance(value, list):
+        raise MapError(f"{source}: field 'shapes' must be a list of {{\"type\": ...}} objects, got {_kind(value)}")
+    taken = {*RESERVED_NAMES, *(f"block_{i}" for i in range(n_blocks))}
+    shapes = []
+    for i, obj in enumerate(value):
+        where = f"shapes[{i}]"
+        if not isinstance(obj, dict) or "type" not in obj:
+            raise MapError(f"{source}: field '{where}' must be an object with a 'type' "
+                           f"({', '.join(SHAPE_KEYS)}), got {_kind(obj)}")
+        kind = obj["type"]
+        if kind not in SHAPE_KEYS:
+            close = difflib.get_close_matches(str(kind), list(SHAPE_KEYS), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise MapError(f"{source}: field '{where}.type' {_kind(kind)} is not a shape type{hint}; "
+                           f"use one of {', '.join(SHAPE_KEYS)}")
+        required, optional = SHAPE_KEYS[kind]
+        allowed = [*required, *optional, *SHAPE_COMMON_KEYS]
+        for key in obj:
+            if key not in allowed:
+                close = difflib.get_close_matches(key, allowed, n=1)
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                raise MapError(f"{source}: field '{where}.{key}' is not a key of a {kind}{hint}; "
+                               f"a {kind} takes {', '.join(allowed)}")
+        for key in required:
+            if key not in obj:
+                raise MapError(f"{source}: field '{where}' ({kind}) is missing '{key}'; "
+                               f"a {kind} needs {', '.join(required)}")
+        name = obj.get("name", f"{kind}_{i}")
+        if not isinstance(name, str) or not name or "/" in name:
+            raise MapError(f"{source}: field '{where}.name' must be a non-empty string without '/', "
+                           f"got {_kind(name)}")
+        if name in taken:
+            raise MapError(f"{source}: field '{where}.name' '{name}' is already the name of another "
+                           f"obstacle or of the scene's {name}; give it a unique name")
+        taken.add(name)
+        color = _color(obj.get("color", DEFAULT_COLOR), f"{where}.color", source)
+        keys = {**optional, **obj}
+        shapes.append(_SHAPE_PARSERS[kind](keys, name, color, where, source))
+    return tuple(shapes)
+
+
+def _positive(value, where: str, source: str) -> float:
+    x = _number(value, where, source)
+    if x <= 0:
+        raise MapError(f"{source}: field '{where}' must be positive metres, got {x:g}")
+    return x
+
+
+def _direction(value, where: str, source: str) -> np.ndarray:
+    v = _numbers(value, 3, where, source)
+    norm = float(np.linalg.norm(v))
+    if not norm > 0 or not math.isfinite(norm):
+        raise MapError(f"{source}: field '{where}' must be a non-zero direction [x, y, z], got {value}")
+    return _frozen(v / norm)
+
+
+def _cylinder(k: dict, name, color, where, source):
+    return sh.Cylinder(name, color, _point(k["center"], f"{where}.center", source),
+                       _positive(k["radius"], f"{where}.radius", source),
+                       _positive(k["height"], f"{where}.height", source),
+                       _direction(k["axis"], f"{where}.axis", source))
+
+
+def _sphere(k: dict, name, color, where, source):
+    return sh.Sphere(name, color, _point(k["center"], f"{where}.center", source),
+                     _positive(k["radius"], f"{where}.radius", source))
+
+
+def _capsule(k: dict, name, color, where, source):
+    a, b = _point(k["from"], f"{where}.from", source), _point(k["to"], f"{where}.to", source)
+    if np.array_equal(a, b):
+        raise MapError(f"{source}: field '{where}.to' is the same point as 'from' {a.tolist()}; "
+                       f"use a sphere, or move one end")
+    return sh.Capsule(name, color, a, b, _positive(k["radius"], f"{where}.radius", source))
+
+
+def _hoop(k: dict, name, color, where, source):
+    radius = _positive(k["radius"], f"{where}.radius", source)
+    thickness = _positive(k["thickness"], f"{where}.thickness", source)
+    if thickness >= 2 * radius:
+        raise MapError(f"{source}: field '{where}.thickness' {thickness:g} m leaves no hole in a hoop of "
+                       f"radius {radius:g} m (the tube's diameter must be less than {2 * radius:g})")
+    return sh.Hoop(name, color, _point(k["center"], f"{where}.center", source), radius, thickness,
+                   _direction(k["normal"], f"{where}.normal", source))
+
+
+def _mesh(k: dict, name, color, where, source):
+    import trimesh
+    from scipy.spatial.transform import Rotation
+
+    file = k["file"]
+    if not isinstance(file, str) or not file:
+        raise MapError(f"{source}: field '{where}.file' must be the path of an STL or OBJ file, got {_kind(file)}")
+    path = Path(file) if Path(file).is_absolute() else Path(source).parent / file
+    if not path.is_file():
+        raise MapError(f"{source}: field '{where}.file': no such file {path} (paths are relative to the map file)")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=True)
+    except Exception as e:  # trimesh raises many kinds for unreadable files
+        raise MapError(f"{source}: field '{where}.file': cannot read {path} as a mesh ({e})") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise MapError(f"{source}: field '{where}.file': {path} holds no triangles")
+    if not sh.is_closed(mesh):
+        raise MapError(f"{source}: field '{where}.file': {path} is not a closed surface (watertight, "
+                       f"consistently wound); the planner needs its inside: repair it (e.g. "
+                       f"trimesh.repair.fill_holes) or use primitive shapes")
+    scale = k["scale"]
+    scale = np.full(3, _number(scale, f"{where}.scale", source)) if not isinstance(scale, list) \
+        else _numbers(scale, 3, f"{where}.scale", source)
+    if np.any(scale <= 0):
+        raise MapError(f"{source}: field '{where}.scale' must be positive (a number or [sx, sy, sz]), got {k['scale']}")
+    q = _numbers(k["orientation"], 4, f"{where}.orientation", source)
+    if not np.linalg.norm(q) > 0:
+        raise MapError(f"{source}: field '{where}.orientation' must be a non-zero quaternion [w, x, y, z], got {k['orientation']}")
+    rotation = Rotation.from_quat(q, scalar_first=True).as_matrix()
+    position = _point(k["position"], f"{where}.position", source)
+    vertices = (np.asarray(mesh.vertices) * scale) @ rotation.T + position
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    if mesh.volume * np.prod(scale) < 0:  # inward-wound: flip so the winding number is +1 inside
+        faces = faces[:, ::-1]
+    return sh.Mesh(name, color, str(path), _frozen(vertices), _frozen_int(faces))
+
+
+_SHAPE_PARSERS = {"cylinder": _cylinder, "sphere": _sphere, "capsule": _capsule, "hoop": _hoop, "mesh": _mesh}
+
+
+def _frozen_int(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.int64)
     a.setflags(write=False)
     return a

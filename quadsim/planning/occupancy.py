@@ -1,4 +1,4 @@
-"""Voxel occupancy of a World: blocks inflated by the margin, bounds shrunk by it."""
+"""Voxel occupancy of a World: obstacles (blocks and shapes) inflated by the margin, bounds shrunk by it."""
 
 from __future__ import annotations
 
@@ -10,11 +10,13 @@ import numpy as np
 from quadsim.errors import MapError
 from quadsim.world import MAX_VOXELS, World
 
+_SHAPE_CHUNK = 1 << 20  # voxel centres tested against a shape at once
+
 
 @dataclass(frozen=True, eq=False)
 class OccupancyGrid:
-    """occupied: (nx, ny, nz) bool, True where a voxel centre lies within `margin` of a block
-    or to the bounds. Voxel (i, j, k) has its centre at origin + (index + 0.5) * resolution."""
+    """occupied: (nx, ny, nz) bool, True where a voxel centre lies within `margin` of an obstacle
+    (a block or a shape) or to the bounds. Voxel (i, j, k) has its centre at origin + (index + 0.5) * resolution."""
 
     occupied: np.ndarray
     origin: np.ndarray  # (3,) metres, the bounds' lower corner
@@ -64,17 +66,33 @@ def build_occupancy(world: World, resolution=None, margin: float | None = None) 
     inside = [(ax >= world.lower[a] + margin) & (ax <= world.upper[a] - margin) for a, ax in enumerate(axes)]
     occupied = ~(inside[0][:, None, None] & inside[1][None, :, None] & inside[2][None, None, :])
     for block in world.blocks:
-        lo, hi = block[0::2] - margin, block[1::2] + margin
-        sl, d2 = [], []
+        sl = _window(axes, block[0::2] - margin, block[1::2] + margin)
+        if sl is None:
+            continue
+        d2 = []
         for a in range(3):
-            i0 = int(np.searchsorted(axes[a], lo[a], side="left"))
-            i1 = int(np.searchsorted(axes[a], hi[a], side="right"))
-            sl.append(slice(i0, i1))
-            c = axes[a][i0:i1]
+            c = axes[a][sl[a]]
             d = np.maximum(np.maximum(block[2 * a] - c, c - block[2 * a + 1]), 0.0)
             d2.append(d * d)
-        if any(s.stop <= s.start for s in sl):
-            continue
         dist2 = d2[0][:, None, None] + d2[1][None, :, None] + d2[2][None, None, :]
         occupied[sl[0], sl[1], sl[2]] |= dist2 <= margin * margin
+    for shape in world.shapes:
+        lo, hi = shape.bounding_box()
+        sl = _window(axes, lo - margin, hi + margin)
+        if sl is None:
+            continue
+        ys, zs = axes[1][sl[1]], axes[2][sl[2]]
+        step = max(1, _SHAPE_CHUNK // (len(ys) * len(zs)))  # x slabs of a bounded number of voxels
+        for i in range(sl[0].start, sl[0].stop, step):
+            xs = axes[0][i:min(i + step, sl[0].stop)]
+            centres = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1)
+            near = shape.distance(centres.reshape(-1, 3)) <= margin
+            occupied[i:i + len(xs), sl[1], sl[2]] |= near.reshape(centres.shape[:3])
     return OccupancyGrid(occupied=occupied, origin=origin, resolution=res, margin=margin)
+
+
+def _window(axes: list[np.ndarray], lo: np.ndarray, hi: np.ndarray) -> tuple[slice, ...] | None:
+    """Slices of the voxel centres `axes` that lie in the box lo..hi (m), or None if none do."""
+    sl = tuple(slice(int(np.searchsorted(ax, lo[a], side="left")), int(np.searchsorted(ax, hi[a], side="right")))
+               for a, ax in enumerate(axes))
+    return None if any(s.stop <= s.start for s in sl) else sl

@@ -1,13 +1,14 @@
 """Dense collision check of a trajectory against the inflated grid, and repair by insertion.
 
-Why it is sound: a voxel is free only if its centre is more than `margin` from every block,
-so any point inside a free voxel is more than margin - h from every block (h = half the voxel
-diagonal). Samples at most `spacing` apart along the curve leave every point of it within
-spacing / 2 of a sample, so a trajectory whose samples all lie in free voxels keeps at least
-`margin - h - spacing / 2` (the report's `certified_clearance`) from every block. The spacing
-is chosen to keep that positive where the map allows it (margin > h), so a passing trajectory
-never touches a block. The exception is the start's and goal's own voxels, which the pipeline
-frees; there the bound is margin - 2h, from the validated start or goal point.
+Why it is sound: a voxel is free only if its centre is more than `margin` from every obstacle
+(block or shape; distance is 1-Lipschitz for any solid), so any point inside a free voxel is
+more than margin - h from every obstacle (h = half the voxel diagonal). Samples at most
+`spacing` apart along the curve leave every point of it within spacing / 2 of a sample, so a
+trajectory whose samples all lie in free voxels keeps at least `margin - h - spacing / 2` (the
+report's `certified_clearance`) from every obstacle. The spacing is chosen to keep that
+positive where the map allows it (margin > h), so a passing trajectory never touches one. The
+exception is the start's and goal's own voxels, which the pipeline frees; there the bound is
+margin - 2h, from the validated start or goal point.
 
 Samples are placed per piece from its arc length, estimated as 1.25 times the largest of 33
 sampled speeds times the duration (speed is a degree-6 polynomial, smooth at that scale).

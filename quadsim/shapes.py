@@ -1,0 +1,265 @@
+"""Obstacles beyond boxes: cylinders, spheres, capsules, hoops and triangle meshes.
+
+Every shape answers what the stages downstream ask of an obstacle, in world-frame metres:
+`distance(points)` to the solid (0 inside; the planner's voxels, the start/goal check and the
+clearance metric), `bounding_box()` (where to look) and `surface()` (triangles to draw).
+Compiling them to MuJoCo geoms is scene.py's job; validating map input is world.py's.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+import trimesh
+
+from quadsim.errors import MapError
+
+# Points x triangles evaluated at once by the mesh distance (about 100 MB of temporaries).
+_MESH_CHUNK = 1_000_000
+# Tessellation of the drawn surfaces (the planner and MuJoCo use the exact shapes).
+_SECTIONS = 48
+# Segments of the capsule ring a hoop collides as in MuJoCo: the chords sag R (1 - cos(pi/n))
+# inside the tube's centre circle, 0.2 % of R at 48.
+HOOP_SEGMENTS = 48
+COACD_THRESHOLD = 0.05  # coacd's concavity tolerance, a fraction of the mesh's size
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _axial_radial(points: np.ndarray, center: np.ndarray, axis: np.ndarray):
+    """(N,) signed distance along `axis` from `center` and (N,) distance from the axis line."""
+    d = np.atleast_2d(points) - center
+    a = d @ axis
+    rho = np.sqrt(np.maximum((d * d).sum(-1) - a * a, 0.0))
+    return a, rho
+
+
+def _align_z(axis: np.ndarray, center: np.ndarray) -> np.ndarray:
+    """4 x 4 transform taking the z axis to `axis` and the origin to `center`."""
+    t = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], axis)
+    t[:3, 3] = center
+    return t
+
+
+def _circle_extent(axis: np.ndarray, radius: float) -> np.ndarray:
+    """(3,) half-extents per world axis of a circle of `radius` normal to unit `axis`."""
+    return radius * np.sqrt(np.maximum(1.0 - axis * axis, 0.0))
+
+
+@dataclass(frozen=True, eq=False)
+class Cylinder:
+    """A solid cylinder: center (3,) m, radius m, height m along unit axis (3,)."""
+
+    name: str
+    color: np.ndarray
+    center: np.ndarray
+    radius: float
+    height: float
+    axis: np.ndarray
+    type: ClassVar[str] = "cylinder"
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        a, rho = _axial_radial(points, self.center, self.axis)
+        dr = np.maximum(rho - self.radius, 0.0)
+        da = np.maximum(np.abs(a) - self.height / 2, 0.0)
+        return np.hypot(dr, da)
+
+    def bounding_box(self):
+        half = np.abs(self.axis) * self.height / 2 + _circle_extent(self.axis, self.radius)
+        return self.center - half, self.center + half
+
+    def surface(self) -> trimesh.Trimesh:
+        return trimesh.creation.cylinder(radius=self.radius, height=self.height, sections=_SECTIONS,
+                                         transform=_align_z(self.axis, self.center))
+
+
+@dataclass(frozen=True, eq=False)
+class Sphere:
+    """A solid ball: center (3,) m, radius m."""
+
+    name: str
+    color: np.ndarray
+    center: np.ndarray
+    radius: float
+    type: ClassVar[str] = "sphere"
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        return np.maximum(np.linalg.norm(np.atleast_2d(points) - self.center, axis=1) - self.radius, 0.0)
+
+    def bounding_box(self):
+        return self.center - self.radius, self.center + self.radius
+
+    def surface(self) -> trimesh.Trimesh:
+        return trimesh.creation.icosphere(subdivisions=3, radius=self.radius).apply_translation(self.center)
+
+
+@dataclass(frozen=True, eq=False)
+class Capsule:
+    """The points within radius m of the segment start-end ((3,) m each; the map's from/to)."""
+
+    name: str
+    color: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    radius: float
+    type: ClassVar[str] = "capsule"
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        d = _edge_distance(np.atleast_2d(points), self.start[None], self.end[None])[:, 0]
+        return np.maximum(d - self.radius, 0.0)
+
+    def bounding_box(self):
+        return np.minimum(self.start, self.end) - self.radius, np.maximum(self.start, self.end) + self.radius
+
+    def surface(self) -> trimesh.Trimesh:
+        axis = self.end - self.start
+        length = float(np.linalg.norm(axis))
+        direction = _unit(axis) if length > 0 else np.array([0.0, 0.0, 1.0])
+        return trimesh.creation.capsule(height=length, radius=self.radius, count=[_SECTIONS, _SECTIONS],
+                                        transform=_align_z(direction, (self.start + self.end) / 2))
+
+
+@dataclass(frozen=True, eq=False)
+class Hoop:
+    """A torus: the points within thickness / 2 m of the circle of radius m about center (3,) m
+    in the plane normal to unit normal (3,). radius is to the tube's centre line; thickness is
+    the tube's diameter."""
+
+    name: str
+    color: np.ndarray
+    center: np.ndarray
+    radius: float
+    thickness: float
+    normal: np.ndarray
+    type: ClassVar[str] = "hoop"
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        a, rho = _axial_radial(points, self.center, self.normal)
+        return np.maximum(np.hypot(rho - self.radius, a) - self.thickness / 2, 0.0)
+
+    def bounding_box(self):
+        half = _circle_extent(self.normal, self.radius) + self.thickness / 2
+        return self.center - half, self.center + half
+
+    def surface(self) -> trimesh.Trimesh:
+        return trimesh.creation.torus(self.radius, self.thickness / 2, major_sections=2 * _SECTIONS,
+                                      minor_sections=_SECTIONS // 3,
+                                      transform=_align_z(self.normal, self.center))
+
+    def ring_segments(self, n: int = HOOP_SEGMENTS) -> np.ndarray:
+        """(n, 2, 3) m: the chords of the centre circle that MuJoCo collides as capsules."""
+        u = _unit(np.cross(self.normal, [1.0, 0.0, 0.0] if abs(self.normal[0]) < 0.9 else [0.0, 1.0, 0.0]))
+        v = np.cross(self.normal, u)
+        phi = 2 * np.pi * np.arange(n + 1) / n
+        ring = self.center + self.radius * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v)
+        return np.stack([ring[:-1], ring[1:]], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A closed triangle mesh: vertices (V, 3) world-frame metres (the file's, scaled, rotated
+    and moved), faces (F, 3) int, outward-wound. file: the path it was read from."""
+
+    name: str
+    color: np.ndarray
+    file: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    type: ClassVar[str] = "mesh"
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """0 inside (winding number above 1/2), else the distance to the nearest triangle."""
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        tri = self.vertices[self.faces]  # (F, 3, 3)
+        step = max(1, _MESH_CHUNK // len(tri))
+        out = np.empty(len(points))
+        for i in range(0, len(points), step):
+            p = points[i:i + step]
+            d = _triangle_distance(p, tri)
+            out[i:i + step] = np.where(_winding_number(p, tri) > 0.5, 0.0, d)
+        return out
+
+    def bounding_box(self):
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+    def surface(self) -> trimesh.Trimesh:
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+    @property
+    def is_convex(self) -> bool:
+        return bool(self.surface().is_convex)
+
+    def convex_pieces(self) -> list[np.ndarray]:
+        """Vertex sets ((k, 3) m) whose convex hulls make up the mesh, for MuJoCo, which collides
+        with the hull of each mesh geom. A convex mesh is its own piece; any other is decomposed
+        with coacd (the optional extra `quadsim[meshes]`), once a process per mesh."""
+        if self.is_convex:
+            return [self.vertices]
+        return list(_decompose(self.vertices.tobytes(), self.faces.tobytes(), self.name, self.file))
+
+
+@functools.lru_cache(maxsize=32)
+def _decompose(vertices: bytes, faces: bytes, name: str, file: str) -> tuple[np.ndarray, ...]:
+    try:
+        import coacd
+    except ImportError:
+        raise MapError(f"{file}: mesh shape '{name}' is not convex; MuJoCo collides with convex pieces, "
+                       f"and decomposing it needs coacd: pip install 'quadsim[meshes]'") from None
+    coacd.set_log_level("error")
+    v = np.frombuffer(vertices).reshape(-1, 3)
+    f = np.frombuffer(faces, dtype=np.int64).reshape(-1, 3)
+    parts = coacd.run_coacd(coacd.Mesh(v, f), threshold=COACD_THRESHOLD, seed=0)
+    return tuple(np.asarray(pv, dtype=float) for pv, _ in parts)
+
+
+def _winding_number(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(N,) generalised winding number of a closed mesh about each point (1 inside, 0 outside):
+    the triangles' signed solid angles (Van Oosterom and Strackee) over 4 pi."""
+    a, b, c = (tri[None, :, k] - points[:, None] for k in range(3))  # (N, F, 3)
+    la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+    det = np.einsum("nfi,nfi->nf", a, np.cross(b, c))
+    den = (la * lb * lc + np.einsum("nfi,nfi->nf", a, b) * lc + np.einsum("nfi,nfi->nf", b, c) * la
+           + np.einsum("nfi,nfi->nf", c, a) * lb)
+    return np.arctan2(det, den).sum(axis=1) / (2 * np.pi)
+
+
+def _triangle_distance(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(N,) distance from each point to the nearest of the (F, 3, 3) triangles: to the plane
+    where the point projects inside a triangle, else to the nearest of its edges."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]  # (F, 3)
+    n = np.cross(b - a, c - a)
+    n2 = np.maximum((n * n).sum(-1), 1e-300)
+    p = points[:, None] - a[None]  # (N, F, 3)
+    # Barycentric coordinates of the projection onto each triangle's plane.
+    e1, e2 = b - a, c - a
+    d11, d12, d22 = (e1 * e1).sum(-1), (e1 * e2).sum(-1), (e2 * e2).sum(-1)
+    p1, p2 = np.einsum("nfi,fi->nf", p, e1), np.einsum("nfi,fi->nf", p, e2)
+    v = (d22 * p1 - d12 * p2) / n2
+    w = (d11 * p2 - d12 * p1) / n2
+    inside = (v >= 0) & (w >= 0) & (v + w <= 1)
+    plane = np.abs(np.einsum("nfi,fi->nf", p, n)) / np.sqrt(n2)
+    edges = np.minimum(np.minimum(_edge_distance(points, a, b), _edge_distance(points, b, c)),
+                       _edge_distance(points, c, a))
+    return np.where(inside, plane, edges).min(axis=1)
+
+
+def _edge_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, F) distance from each point to each segment a[f]-b[f]."""
+    ab = b - a
+    ap = points[:, None] - a[None]
+    t = np.clip(np.einsum("nfi,fi->nf", ap, ab) / np.maximum((ab * ab).sum(-1), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(ap - t[..., None] * ab, axis=-1)
+
+
+SHAPE_TYPES = {cls.type: cls for cls in (Cylinder, Sphere, Capsule, Hoop, Mesh)}
+Shape = Cylinder | Sphere | Capsule | Hoop | Mesh
+
+
+def is_closed(mesh: trimesh.Trimesh) -> bool:
+    """Watertight with consistent winding: what the inside test and the decomposition need."""
+    return bool(mesh.is_watertight and mesh.is_winding_consistent)
