@@ -24,7 +24,7 @@ _SECTIONS = 48
 # Segments of the capsule ring a hoop collides as in MuJoCo: the chords sag R (1 - cos(pi/n))
 # inside the tube's centre circle, 0.2 % of R at 48.
 HOOP_SEGMENTS = 48
-COACD_THRESHOLD = 0.05  # coacd's concavity tolerance, a fraction of the mesh's size
+COACD_THRESHOLD = 0.03  # CoACD's concavity tolerance, a fraction of the mesh's size
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -162,14 +162,18 @@ class Hoop:
 
 @dataclass(frozen=True, eq=False)
 class Mesh:
-    """A closed triangle mesh: vertices (V, 3) world-frame metres (the file's, scaled, rotated
-    and moved), faces (F, 3) int, outward-wound. file: the path it was read from."""
+    """A closed triangle mesh. vertices: (V, 3) world-frame metres, `local @ rotation.T +
+    position`; local: (V, 3) the file's vertices scaled, m; rotation: (3, 3); position: (3,) m;
+    faces: (F, 3) int, wound outward. file: the path it was read from."""
 
     name: str
     color: np.ndarray
     file: str
     vertices: np.ndarray
     faces: np.ndarray
+    local: np.ndarray
+    rotation: np.ndarray
+    position: np.ndarray
     type: ClassVar[str] = "mesh"
 
     def distance(self, points: np.ndarray) -> np.ndarray:
@@ -190,17 +194,17 @@ class Mesh:
     def surface(self) -> trimesh.Trimesh:
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
-    @property
-    def is_convex(self) -> bool:
-        return bool(self.surface().is_convex)
-
     def convex_pieces(self) -> list[np.ndarray]:
-        """Vertex sets ((k, 3) m) whose convex hulls make up the mesh, for MuJoCo, which collides
-        with the hull of each mesh geom. A convex mesh is its own piece; any other is decomposed
-        with coacd (the optional extra `quadsim[meshes]`), once a process per mesh."""
-        if self.is_convex:
+        """World-frame vertex sets ((k, 3) m) whose convex hulls make up the mesh, for MuJoCo,
+        which collides with the hull of each mesh geom. A convex mesh is its own piece; any
+        other is decomposed with CoACD (the optional extra `quadsim[meshes]`) at COACD_THRESHOLD,
+        once a process per mesh file and scale (the pieces then move with the mesh). The hulls
+        stand out of the mesh by up to about that fraction of its size (3.8 cm on the shipped
+        3.9 m arch), which the planner's margin covers."""
+        if self.surface().is_convex:
             return [self.vertices]
-        return list(_decompose(self.vertices.tobytes(), self.faces.tobytes(), self.name, self.file))
+        pieces = _decompose(self.local.tobytes(), self.faces.tobytes(), self.name, self.file)
+        return [p @ self.rotation.T + self.position for p in pieces]
 
 
 @functools.lru_cache(maxsize=32)
@@ -213,47 +217,55 @@ def _decompose(vertices: bytes, faces: bytes, name: str, file: str) -> tuple[np.
     coacd.set_log_level("error")
     v = np.frombuffer(vertices).reshape(-1, 3)
     f = np.frombuffer(faces, dtype=np.int64).reshape(-1, 3)
-    parts = coacd.run_coacd(coacd.Mesh(v, f), threshold=COACD_THRESHOLD, seed=0)
+    # The input is a validated closed manifold, so no remeshing; a shallower search than the
+    # defaults (a third of the time on the arch, same pieces).
+    parts = coacd.run_coacd(coacd.Mesh(v, f), threshold=COACD_THRESHOLD, preprocess_mode="off",
+                            resolution=1000, mcts_iterations=60, mcts_max_depth=2, seed=0)
     return tuple(np.asarray(pv, dtype=float) for pv, _ in parts)
 
 
 def _winding_number(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
     """(N,) generalised winding number of a closed mesh about each point (1 inside, 0 outside):
     the triangles' signed solid angles (Van Oosterom and Strackee) over 4 pi."""
-    a, b, c = (tri[None, :, k] - points[:, None] for k in range(3))  # (N, F, 3)
-    la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
-    det = np.einsum("nfi,nfi->nf", a, np.cross(b, c))
-    den = (la * lb * lc + np.einsum("nfi,nfi->nf", a, b) * lc + np.einsum("nfi,nfi->nf", b, c) * la
-           + np.einsum("nfi,nfi->nf", c, a) * lb)
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (
+        [tri[None, :, k, i] - points[:, None, i] for i in range(3)] for k in range(3))  # (N, F) each
+    la, lb, lc = np.sqrt(ax * ax + ay * ay + az * az), np.sqrt(bx * bx + by * by + bz * bz), \
+        np.sqrt(cx * cx + cy * cy + cz * cz)
+    det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
+    den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (bx * cx + by * cy + bz * cz) * la \
+        + (cx * ax + cy * ay + cz * az) * lb
     return np.arctan2(det, den).sum(axis=1) / (2 * np.pi)
 
 
 def _triangle_distance(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
     """(N,) distance from each point to the nearest of the (F, 3, 3) triangles: to the plane
     where the point projects inside a triangle, else to the nearest of its edges."""
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]  # (F, 3)
-    n = np.cross(b - a, c - a)
-    n2 = np.maximum((n * n).sum(-1), 1e-300)
-    p = points[:, None] - a[None]  # (N, F, 3)
-    # Barycentric coordinates of the projection onto each triangle's plane.
-    e1, e2 = b - a, c - a
+    a, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]  # (F, 3)
+    n = np.cross(e1, e2)
+    n2 = np.maximum((n * n).sum(-1), 1e-300)  # = d11 d22 - d12^2
     d11, d12, d22 = (e1 * e1).sum(-1), (e1 * e2).sum(-1), (e2 * e2).sum(-1)
-    p1, p2 = np.einsum("nfi,fi->nf", p, e1), np.einsum("nfi,fi->nf", p, e2)
-    v = (d22 * p1 - d12 * p2) / n2
+    p = points @ np.column_stack([e1.T, e2.T, n.T])  # (N, 3F): p . e1, p . e2, p . n
+    off = np.concatenate([(a * e1).sum(-1), (a * e2).sum(-1), (a * n).sum(-1)])
+    f = len(tri)
+    p1, p2, pn = np.split(p - off, [f, 2 * f], axis=1)  # (N, F) each: (point - a) . e1, e2, n
+    v = (d22 * p1 - d12 * p2) / n2  # barycentric coordinates of the projection on the plane
     w = (d11 * p2 - d12 * p1) / n2
     inside = (v >= 0) & (w >= 0) & (v + w <= 1)
-    plane = np.abs(np.einsum("nfi,fi->nf", p, n)) / np.sqrt(n2)
-    edges = np.minimum(np.minimum(_edge_distance(points, a, b), _edge_distance(points, b, c)),
-                       _edge_distance(points, c, a))
-    return np.where(inside, plane, edges).min(axis=1)
+    edges = np.minimum(np.minimum(_edge_distance(points, tri[:, 0], tri[:, 1]),
+                                  _edge_distance(points, tri[:, 1], tri[:, 2])),
+                       _edge_distance(points, tri[:, 2], tri[:, 0]))
+    return np.where(inside, np.abs(pn) / np.sqrt(n2), edges).min(axis=1)
 
 
 def _edge_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, F) distance from each point to each segment a[f]-b[f]."""
+    """(N, F) distance from each point to each segment a[f]-b[f], through
+    |p - (a + t ab)|^2 = |p - a|^2 - 2 t (p - a) . ab + t^2 |ab|^2 with t clipped to [0, 1]."""
     ab = b - a
-    ap = points[:, None] - a[None]
-    t = np.clip(np.einsum("nfi,fi->nf", ap, ab) / np.maximum((ab * ab).sum(-1), 1e-300), 0.0, 1.0)
-    return np.linalg.norm(ap - t[..., None] * ab, axis=-1)
+    ab2 = np.maximum((ab * ab).sum(-1), 1e-300)
+    along = points @ ab.T - (a * ab).sum(-1)  # (p - a) . ab
+    t = np.clip(along / ab2, 0.0, 1.0)
+    pa2 = (points * points).sum(-1)[:, None] - 2 * points @ a.T + (a * a).sum(-1)
+    return np.sqrt(np.maximum(pa2 - 2 * t * along + t * t * ab2, 0.0))
 
 
 SHAPE_TYPES = {cls.type: cls for cls in (Cylinder, Sphere, Capsule, Hoop, Mesh)}

@@ -431,11 +431,12 @@ def _mesh(k: dict, name, color, where, source):
         raise MapError(f"{source}: field '{where}.orientation' must be a non-zero quaternion [w, x, y, z], got {k['orientation']}")
     rotation = Rotation.from_quat(q, scalar_first=True).as_matrix()
     position = _point(k["position"], f"{where}.position", source)
-    vertices = (np.asarray(mesh.vertices) * scale) @ rotation.T + position
+    local = np.asarray(mesh.vertices) * scale
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if mesh.volume * np.prod(scale) < 0:  # inward-wound: flip so the winding number is +1 inside
         faces = faces[:, ::-1]
-    return sh.Mesh(name, color, str(path), _frozen(vertices), _frozen_int(faces))
+    return sh.Mesh(name, color, str(path), _frozen(local @ rotation.T + position), _frozen_int(faces),
+                   _frozen(local), _frozen(rotation), position)
 
 
 _SHAPE_PARSERS = {"cylinder": _cylinder, "sphere": _sphere, "capsule": _capsule, "hoop": _hoop, "mesh": _mesh}

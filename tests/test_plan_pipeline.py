@@ -64,9 +64,9 @@ def test_default_plan_keeps_the_margin_on_every_shipped_map(path, speed):
     p = plan(world, speed=speed)
     assert p.safety.clear
     pos = dense_positions(p)
-    clearance = world.distance_to_blocks(pos).min()
+    clearance = world.distance_to_obstacles(pos).min()
     assert clearance >= world.margin - half_diagonal(world), (
-        f"{path.stem} at {speed} m/s comes {clearance:.4f} m from a block")
+        f"{path.stem} at {speed} m/s comes {clearance:.4f} m from an obstacle")
     assert np.all(pos >= world.lower) and np.all(pos <= world.upper)
 
 

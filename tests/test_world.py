@@ -122,7 +122,7 @@ def test_grid_refused_before_allocation():
 @pytest.mark.parametrize("path", shipped_maps(), ids=lambda p: p.stem)
 def test_shipped_maps_validate(path):
     world = load_world(path)
-    assert world.start is not None and world.goal is not None and len(world.blocks) > 0
+    assert world.start is not None and world.goal is not None and len(world.blocks) + len(world.shapes) > 0
     assert "description" in world.extras
 
 

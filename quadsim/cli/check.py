@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections import Counter
 
 from quadsim.planning.occupancy import build_occupancy
 from quadsim.world import load_world
@@ -11,7 +12,7 @@ from quadsim.world import load_world
 def add_parser(sub) -> None:
     p = sub.add_parser("check", help="validate a map file and print a summary",
                        description="Validate a JSON map (flightsim/RotorPy schema) and print its bounds, "
-                                   "blocks, start, goal, resolution, margin and the free-space fraction "
+                                   "blocks, shapes, start, goal, resolution, margin and the free-space fraction "
                                    "after inflating the blocks by the margin. Exit 2 on any error.")
     p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
     p.set_defaults(run=run)
@@ -21,6 +22,11 @@ def _fmt(v) -> str:
     return "none" if v is None else "[" + ", ".join(f"{x:g}" for x in v) + "]"
 
 
+def _shape_counts(world) -> str:
+    counts = Counter(s.type for s in world.shapes)
+    return ", ".join(f"{n} {kind}" for kind, n in counts.items()) or "0"
+
+
 def run(args) -> int:
     world = load_world(args.map)
     grid = build_occupancy(world)
@@ -28,6 +34,7 @@ def run(args) -> int:
     print(f"map         {args.map}")
     print(f"bounds      {_fmt(world.bounds)} m")
     print(f"blocks      {len(world.blocks)}")
+    print(f"shapes      {_shape_counts(world)}")
     print(f"start       {_fmt(world.start)}")
     print(f"goal        {_fmt(world.goal)}")
     print(f"resolution  {_fmt(world.resolution)} m ({nx} x {ny} x {nz} voxels)")

@@ -23,5 +23,5 @@ def run(args) -> int:
     world = load_world(args.map)
     xml = scene_xml(world, timestep=args.timestep)
     write_atomically(args.output, xml.encode())
-    print(f"wrote {args.output}: {len(world.blocks)} blocks, vehicle at {world.start.tolist() if world.start is not None else 'default start'}")
+    print(f"wrote {args.output}: {len(world.blocks)} blocks, {len(world.shapes)} shapes, vehicle at {world.start.tolist() if world.start is not None else 'default start'}")
     return 0

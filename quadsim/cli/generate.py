@@ -1,0 +1,69 @@
+"""`quadsim generate KIND --seed N -o map.json [options]`: write a generated, solvable map."""
+
+from __future__ import annotations
+
+import json
+
+from quadsim.atomic import write_atomically
+from quadsim.cli.common import positive_float
+from quadsim.errors import QuadsimError
+from quadsim.world import DEFAULT_MARGIN, DEFAULT_RESOLUTION
+
+
+def add_parser(sub) -> None:
+    from quadsim.generate import GENERATORS, MAX_ATTEMPTS
+
+    p = sub.add_parser("generate", help="write a generated map (forest, maze, windows, hoops, city)",
+                       description="Generate a map from a seed (the same seed gives the same map) and write it "
+                                   "as JSON. Every map written has a start and a goal in free space and a path "
+                                   f"between them on the planner's grid (checked with A*; up to {MAX_ATTEMPTS} "
+                                   "draws). Run 'quadsim generate KIND --help' for a kind's options.")
+    kinds = p.add_subparsers(dest="kind", metavar="KIND", required=True)
+    for kind, module in GENERATORS.items():
+        k = kinds.add_parser(kind, help=module.DESCRIPTION, description=module.DESCRIPTION)
+        k.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+        k.add_argument("-o", "--output", required=True, metavar="MAP.json", help="where to write the map")
+        k.add_argument("--size", type=positive_float, nargs=3, metavar=("X", "Y", "Z"),
+                       default=module.DEFAULT_SIZE, help="bounds in m (default %(default)s)")
+        k.add_argument("--resolution", type=positive_float, default=DEFAULT_RESOLUTION, metavar="M",
+                       help="voxel size of the map, m (default %(default)s)")
+        k.add_argument("--margin", type=positive_float, default=DEFAULT_MARGIN, metavar="M",
+                       help="safety margin of the map, m (default %(default)s)")
+        for name, (default, text) in module.OPTIONS.items():
+            flag = f"--{name}"
+            if isinstance(default, tuple):
+                k.add_argument(flag, type=positive_float, nargs=len(default), default=default,
+                               metavar=("MIN", "MAX") if len(default) == 2 else None,
+                               help=f"{text} (default {' '.join(map(str, default))})")
+            elif isinstance(default, int):
+                k.add_argument(flag, type=_count, default=default, metavar="N", help=f"{text} (default {default})")
+            else:
+                k.add_argument(flag, type=positive_float, default=default, metavar="X",
+                               help=f"{text} (default {default})")
+        k.set_defaults(run=run, options=list(module.OPTIONS))
+
+
+def _count(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
+    return value
+
+
+def run(args) -> int:
+    from quadsim.generate import generate
+
+    options = {name: getattr(args, name) for name in args.options}
+    data = generate(args.kind, args.seed, size=args.size, resolution=args.resolution,
+                    margin=args.margin, **options)
+    if args.output.endswith("/"):
+        raise QuadsimError(f"--output {args.output}: give a file name, not a directory")
+    write_atomically(args.output, (json.dumps(data, indent=1) + "\n").encode())
+    print(f"wrote {args.output}: {args.kind} seed {args.seed}, {len(data.get('blocks', []))} blocks, "
+          f"{len(data.get('shapes', []))} shapes, start {data['start']}, goal {data['goal']}")
+    return 0

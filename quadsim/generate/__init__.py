@@ -1,0 +1,95 @@
+"""Map generators: `generate(kind, seed, **options)` -> a map dict in the map format.
+
+Every generator is a function `(rng, size, **options) -> dict` of bounds, blocks, shapes, start
+and goal. `generate` draws it from `numpy.random.default_rng(seed)` (the same seed gives the same
+map), validates it as a World, and keeps it only if A* finds a path on the planner's own grid
+(the default planner's connectivity, at the map's resolution and margin); otherwise it draws
+again from the same stream, up to MAX_ATTEMPTS times. Start and goal sit at voxel centres, so a
+free start or goal point is a free voxel.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from quadsim.errors import MapError, PlanningError, QuadsimError
+from quadsim.generate import city, forest, hoops, maze, windows
+from quadsim.planning.astar import astar
+from quadsim.planning.occupancy import build_occupancy
+from quadsim.planning.pipeline import PLANNERS
+from quadsim.world import DEFAULT_MARGIN, DEFAULT_RESOLUTION, World, world_from_dict
+
+MAX_ATTEMPTS = 25
+DECIMALS = 4  # coordinates are written to 0.1 mm
+
+# kind -> its module: KIND, DESCRIPTION, DEFAULT_SIZE (m), OPTIONS {name: (default, help)} and
+# build(rng, size, margin, **options) -> map dict (its bounds may trim `size` to whole cells).
+GENERATORS = {m.KIND: m for m in (forest, maze, windows, hoops, city)}
+
+
+def generate(kind: str, seed: int, size=None, resolution: float = DEFAULT_RESOLUTION,
+             margin: float = DEFAULT_MARGIN, **options) -> dict:
+    """A solvable map of `kind` from `seed`. size: (3,) m of the bounds (default the kind's);
+    options: the kind's (see its OPTIONS). Raises QuadsimError if MAX_ATTEMPTS draws all fail."""
+    if kind not in GENERATORS:
+        raise QuadsimError(f"unknown map kind '{kind}'; choose one of {', '.join(GENERATORS)}")
+    module = GENERATORS[kind]
+    size = np.asarray(module.DEFAULT_SIZE if size is None else size, dtype=float)
+    rng = np.random.default_rng(seed)
+    last = ""
+    for _ in range(MAX_ATTEMPTS):
+        data = _rounded(module.build(rng, size, margin=margin, **options))
+        data.update(resolution=resolution, margin=margin)
+        upper = np.asarray(data["bounds"]["extents"][1::2])
+        data["start"], data["goal"] = (_voxel_centre(data[k], upper, resolution).tolist() for k in ("start", "goal"))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")
+                world = world_from_dict(data, f"generated {kind} map", name=f"{kind}_{seed}")
+            if has_path(world):
+                return {"name": f"{kind}_{seed}", "description": _command(kind, seed, size, resolution, margin, options),
+                        **data}
+            last = "no path from start to goal"
+        except (MapError, PlanningError) as e:
+            last = str(e)
+    raise QuadsimError(f"generate {kind} --seed {seed}: no solvable map in {MAX_ATTEMPTS} draws "
+                       f"(last: {last}); use fewer or smaller obstacles")
+
+
+def has_path(world: World) -> bool:
+    """A* with the default planner's connectivity finds a path on the world's own grid."""
+    config = PLANNERS["default"]
+    try:
+        astar(build_occupancy(world), world.start, world.goal, config.heuristic, config.corner_cutting)
+    except PlanningError:
+        return False
+    return True
+
+
+def _command(kind: str, seed: int, size, resolution: float, margin: float, options: dict) -> str:
+    """The `quadsim generate` command line that writes this map again."""
+    def text(v):
+        return " ".join(f"{x:g}" for x in v) if isinstance(v, (list, tuple, np.ndarray)) else f"{v:g}"
+    flags = {"size": size, "resolution": resolution, "margin": margin, **options}
+    return f"quadsim generate {kind} --seed {seed} " + " ".join(f"--{k} {text(v)}" for k, v in flags.items())
+
+
+def _voxel_centre(p, upper: np.ndarray, resolution: float) -> np.ndarray:
+    """The centre of the voxel holding `p` (generated bounds run from the origin to `upper`)."""
+    idx = np.clip(np.floor(np.asarray(p) / resolution), 0, np.ceil(upper / resolution - 1e-9) - 1)
+    return np.round((idx + 0.5) * resolution, DECIMALS)
+
+
+def _rounded(obj):
+    if isinstance(obj, dict):
+        return {k: _rounded(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, np.ndarray)):
+        return [_rounded(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return round(float(obj), DECIMALS)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
