@@ -7,7 +7,9 @@ Prints, with targets:
   1. the whole pipeline (plan()) on every shipped map, default and report planners;
   2. A* alone on a 200 x 200 x 60 random forest (2.4 M voxels);
   3. minimum snap alone with 200 segments;
-  4. planning time against voxel count, 1e4 to 1e7 voxels (the forest at finer resolutions).
+  4. planning time against voxel count, 1e4 to 1e7 voxels (the forest at finer resolutions);
+  5. the same for every generated kind (quadsim generate) scaled up at 0.2 m, with a flight of
+     each 1e7 voxel plan (`--generated` runs this part alone).
 Wall times depend on the machine and its load; the numbers are medians, the first (cold)
 run is shown separately where it differs (page faults on the first large allocation).
 """
@@ -119,14 +121,63 @@ def bench_scaling(repeats: int) -> None:
               + " ".join(f"{med[s]:9.1f}" for s in STAGES) + f" {len(runs[0].waypoints):9d}")
 
 
+def scaled_map(kind: str, voxels: float, seed: int = 0) -> dict:
+    """A generated map of `kind` at 0.2 m with about `voxels` voxels: the kind's default map
+    scaled by k in every direction, its obstacle count growing with it (density, lots and cells
+    stay; walls and hoops grow k-fold, hoops k times as large)."""
+    from quadsim.generate import GENERATORS, generate
+
+    module = GENERATORS[kind]
+    size = np.asarray(module.DEFAULT_SIZE)
+    k = (voxels / (np.prod(size) / 0.2**3)) ** (1 / 3)
+    options = {name: default for name, (default, _) in module.OPTIONS.items()}
+    if kind == "windows":
+        options["walls"] = max(1, round(options["walls"] * k))
+    if kind == "hoops":
+        options.update(hoops=max(1, round(options["hoops"] * k)), radius=options["radius"] * k,
+                       bend=options["bend"] * k)
+    return generate(kind, seed, size=size * k, **options)
+
+
+def bench_generated(repeats: int) -> None:
+    from quadsim.generate import GENERATORS
+    from quadsim.sim import Simulator
+
+    print(f"\n5. generated maps at 0.2 m, default planner at 1.5 m/s: generation (with its A* check), "
+          f"planning (median of {repeats}, 1 run from 3e6 voxels) and, at 1e7, one flight")
+    print(f"   {'kind':8s} {'voxels':>9s} {'obstacles':>9s} {'generate':>9s} {'plan':>8s} {'occupancy':>9s} "
+          f"{'astar':>8s} {'flight':>32s}")
+    for kind in GENERATORS:
+        for target in (1e5, 1e6, 1e7):
+            t0 = time.perf_counter()
+            world = world_from_dict(scaled_map(kind, target), name=kind)
+            gen = time.perf_counter() - t0
+            n = 1 if target >= 3e6 else repeats
+            runs = [plan(world, 1.5) for _ in range(n)]
+            med = {k: statistics.median(r.timings_ms[k] for r in runs) for k in runs[0].timings_ms}
+            flown = ""
+            if target == 1e7:
+                t0 = time.perf_counter()
+                flight = Simulator(world).run(runs[0].trajectory)
+                flown = f"{flight.status} {flight.end_time:.0f} s in {time.perf_counter() - t0:.1f} s"
+            print(f"   {kind:8s} {np.prod(world.grid_shape()):9d} {len(world.blocks) + len(world.shapes):9d} "
+                  f"{gen:8.2f}s {med['total'] / 1e3:7.2f}s {med['occupancy'] / 1e3:8.2f}s "
+                  f"{med['astar'] / 1e3:7.2f}s {flown:>32s}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=7, help="timed runs per case (median)")
+    parser.add_argument("--generated", action="store_true", help="only part 5, the generated maps")
     args = parser.parse_args()
+    if args.generated:
+        bench_generated(max(1, args.repeats // 2))
+        return
     bench_pipeline(args.repeats)
     bench_astar(args.repeats)
     bench_minsnap(args.repeats)
     bench_scaling(max(1, args.repeats // 2))
+    bench_generated(max(1, args.repeats // 2))
 
 
 if __name__ == "__main__":
