@@ -120,8 +120,8 @@ class World:
             return np.full(len(points), np.inf)
         return self.obstacle_distances(points).min(axis=1)
 
-    def obstacle_name(self, index: int) -> str:
-        """The name of column `index` of `obstacle_distances`: block_<i> or the shape's name."""
+    def obstacle_label(self, index: int) -> str:
+        """Column `index` of `obstacle_distances` in words, for messages: "block 3", "hoop 'h'"."""
         n = len(self.blocks)
         return f"block {index}" if index < n else f"{self.shapes[index - n].type} '{self.shapes[index - n].name}'"
 
@@ -303,7 +303,7 @@ def _check_free(world: World, p: np.ndarray, where: str, source: str) -> None:
     i = int(np.argmin(d))
     if d[i] <= world.margin:
         raise MapError(
-            f"{source}: field '{where}' {p.tolist()} is inside {world.obstacle_name(i)} inflated by the "
+            f"{source}: field '{where}' {p.tolist()} is inside {world.obstacle_label(i)} inflated by the "
             f"margin {world.margin:g} m (clearance {d[i]:.3f} m); move it into free space")
 
 

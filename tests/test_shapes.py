@@ -203,3 +203,20 @@ def test_a_start_inside_an_inflated_shape_names_it():
     with pytest.raises(MapError, match="'start' .* inside hoop 'h' inflated by the margin"):
         world_from_dict({"bounds": {"extents": BOUNDS}, "start": [2, 2.5, 2], "shapes": [
             {"type": "hoop", "name": "h", "center": [2, 2, 2], "radius": 0.5, "thickness": 0.05, "normal": [1, 0, 0]}]})
+
+
+def test_a_non_convex_mesh_without_coacd_is_one_line_naming_the_extra(tmp_path, run_cli, monkeypatch):
+    from quadsim import shapes
+
+    l_prism().export(tmp_path / "l.stl")
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps({"bounds": {"extents": BOUNDS}, "shapes": [{"type": "mesh", "file": "l.stl"}]}))
+    monkeypatch.setitem(__import__("sys").modules, "coacd", None)  # import coacd raises ImportError
+    shapes._decompose.cache_clear()
+    code, out, err = run_cli("compile", path, "-o", tmp_path / "scene.xml")
+    shapes._decompose.cache_clear()
+    assert code == 2 and err.count("\n") == 1
+    assert "mesh shape 'mesh_0' is not convex" in err and "pip install 'quadsim[meshes]'" in err
+    assert not (tmp_path / "scene.xml").exists()
+    code, _, err = run_cli("plan", path, "--start", 3, 3, 3, "--goal", 3.5, 3.5, 1)  # planning needs no coacd
+    assert code == 0, err
