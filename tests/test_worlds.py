@@ -178,3 +178,13 @@ def test_shapes_are_drawn_in_the_recording(tmp_path):
     meshes = {c.entity_path for c in RrdReader(path).stream().to_chunks()
               if any("Mesh3D" in f.name for f in c.to_record_batch().schema)}
     assert meshes == {"/world/shapes/big_hoop", "/world/shapes/sphere_1"}
+
+
+def test_the_shipped_hoop_tunnel_is_written_again_by_its_command(tmp_path, run_cli):
+    shipped = json.loads((MAPS_DIR / "hoops.json").read_text())
+    command = shipped["description"].split("Written by: ", 1)[1].rstrip(".").split()
+    assert command[:3] == ["quadsim", "generate", "hoops"]
+    code, _, err = run_cli(*command[1:], "-o", tmp_path / "again.json")
+    assert code == 0, err
+    again = json.loads((tmp_path / "again.json").read_text())
+    assert all(again[k] == shipped[k] for k in ("bounds", "blocks", "shapes", "start", "goal"))

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 from quadsim.atomic import write_atomically
 from quadsim.cli.common import positive_float
+from quadsim.cli.sweep import whole_number
 from quadsim.errors import QuadsimError
 from quadsim.world import DEFAULT_MARGIN, DEFAULT_RESOLUTION
 
@@ -35,24 +37,15 @@ def add_parser(sub) -> None:
                 k.add_argument(flag, type=positive_float, nargs=len(default), default=default,
                                metavar=("MIN", "MAX") if len(default) == 2 else None,
                                help=f"{text} (default {' '.join(map(str, default))})")
+            elif isinstance(default, bool):
+                k.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
+                               help=f"{text} (default {'on' if default else 'off'})")
             elif isinstance(default, int):
-                k.add_argument(flag, type=_count, default=default, metavar="N", help=f"{text} (default {default})")
+                k.add_argument(flag, type=whole_number, default=default, metavar="N", help=f"{text} (default {default})")
             else:
                 k.add_argument(flag, type=positive_float, default=default, metavar="X",
                                help=f"{text} (default {default})")
         k.set_defaults(run=run, options=list(module.OPTIONS))
-
-
-def _count(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
-    return value
 
 
 def run(args) -> int:

@@ -73,7 +73,8 @@ def _command(kind: str, seed: int, size, resolution: float, margin: float, optio
     def text(v):
         return " ".join(f"{x:g}" for x in v) if isinstance(v, (list, tuple, np.ndarray)) else f"{v:g}"
     flags = {"size": size, "resolution": resolution, "margin": margin, **options}
-    return f"quadsim generate {kind} --seed {seed} " + " ".join(f"--{k} {text(v)}" for k, v in flags.items())
+    return f"quadsim generate {kind} --seed {seed} " + " ".join(
+        (f"--{k}" if v else f"--no-{k}") if isinstance(v, bool) else f"--{k} {text(v)}" for k, v in flags.items())
 
 
 def _voxel_centre(p, upper: np.ndarray, resolution: float) -> np.ndarray:

@@ -17,7 +17,7 @@ OPTIONS = {"hoops": (6, "number of hoops"),
            "radius": (0.5, "hoop radius to the tube's centre line, m"),
            "thickness": (0.05, "tube diameter, m"),
            "bend": (0.6, "largest sideways offset of the tunnel from straight, m (half that vertically)"),
-           "walls": (1, "1: hold each hoop in a wall so the path must pass through it; 0: free-standing")}
+           "walls": (True, "hold each hoop in a wall so the path must pass through it (else free-standing)")}
 HOOP = [1.0, 0.45, 0.1]
 PANEL = [0.75, 0.78, 0.82]
 PANEL_THICKNESS = 0.04  # m
@@ -25,7 +25,7 @@ _HOLE_GAP = 0.01  # m between a hoop and its wall's hole
 
 
 def build(rng: np.random.Generator, size: np.ndarray, margin: float, hoops: int, radius: float,
-          thickness: float, bend: float, walls: int) -> dict:
+          thickness: float, bend: float, walls: bool) -> dict:
     lx, ly, lz = size
     outer = radius + thickness / 2 + _HOLE_GAP
     amp = np.array([min(bend, ly / 2 - outer), min(bend / 2, lz / 2 - outer)]) * rng.uniform(-1, 1, 2)
