@@ -4,21 +4,24 @@ Every shape answers what the stages downstream ask of an obstacle, in world-fram
 `distance(points)` to the solid (0 inside; the planner's voxels, the start/goal check and the
 clearance metric), `bounding_box()` (where to look) and `surface()` (triangles to draw).
 Compiling them to MuJoCo geoms is scene.py's job; validating map input is world.py's.
+trimesh (for the drawn surfaces) is imported on first use, so loading a map stays fast.
 """
 
 from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
-import trimesh
 
 from quadsim.errors import MapError
 
+if TYPE_CHECKING:
+    import trimesh
+
 # Points x triangles evaluated at once by the mesh distance (about 100 MB of temporaries).
-_MESH_CHUNK = 1_000_000
+_MESH_CHUNK = 500_000
 # Tessellation of the drawn surfaces (the planner and MuJoCo use the exact shapes).
 _SECTIONS = 48
 # Segments of the capsule ring a hoop collides as in MuJoCo: the chords sag R (1 - cos(pi/n))
@@ -41,6 +44,8 @@ def _axial_radial(points: np.ndarray, center: np.ndarray, axis: np.ndarray):
 
 def _align_z(axis: np.ndarray, center: np.ndarray) -> np.ndarray:
     """4 x 4 transform taking the z axis to `axis` and the origin to `center`."""
+    import trimesh
+
     t = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], axis)
     t[:3, 3] = center
     return t
@@ -73,7 +78,9 @@ class Cylinder:
         half = np.abs(self.axis) * self.height / 2 + _circle_extent(self.axis, self.radius)
         return self.center - half, self.center + half
 
-    def surface(self) -> trimesh.Trimesh:
+    def surface(self) -> "trimesh.Trimesh":
+        import trimesh
+
         return trimesh.creation.cylinder(radius=self.radius, height=self.height, sections=_SECTIONS,
                                          transform=_align_z(self.axis, self.center))
 
@@ -94,7 +101,9 @@ class Sphere:
     def bounding_box(self):
         return self.center - self.radius, self.center + self.radius
 
-    def surface(self) -> trimesh.Trimesh:
+    def surface(self) -> "trimesh.Trimesh":
+        import trimesh
+
         return trimesh.creation.icosphere(subdivisions=3, radius=self.radius).apply_translation(self.center)
 
 
@@ -116,7 +125,9 @@ class Capsule:
     def bounding_box(self):
         return np.minimum(self.start, self.end) - self.radius, np.maximum(self.start, self.end) + self.radius
 
-    def surface(self) -> trimesh.Trimesh:
+    def surface(self) -> "trimesh.Trimesh":
+        import trimesh
+
         axis = self.end - self.start
         length = float(np.linalg.norm(axis))
         direction = _unit(axis) if length > 0 else np.array([0.0, 0.0, 1.0])
@@ -146,7 +157,9 @@ class Hoop:
         half = _circle_extent(self.normal, self.radius) + self.thickness / 2
         return self.center - half, self.center + half
 
-    def surface(self) -> trimesh.Trimesh:
+    def surface(self) -> "trimesh.Trimesh":
+        import trimesh
+
         return trimesh.creation.torus(self.radius, self.thickness / 2, major_sections=2 * _SECTIONS,
                                       minor_sections=_SECTIONS // 3,
                                       transform=_align_z(self.normal, self.center))
@@ -191,7 +204,9 @@ class Mesh:
     def bounding_box(self):
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
-    def surface(self) -> trimesh.Trimesh:
+    def surface(self) -> "trimesh.Trimesh":
+        import trimesh
+
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
     def convex_pieces(self) -> list[np.ndarray]:
@@ -268,10 +283,9 @@ def _edge_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     return np.sqrt(np.maximum(pa2 - 2 * t * along + t * t * ab2, 0.0))
 
 
-SHAPE_TYPES = {cls.type: cls for cls in (Cylinder, Sphere, Capsule, Hoop, Mesh)}
 Shape = Cylinder | Sphere | Capsule | Hoop | Mesh
 
 
-def is_closed(mesh: trimesh.Trimesh) -> bool:
+def is_closed(mesh: "trimesh.Trimesh") -> bool:
     """Watertight with consistent winding: what the inside test and the decomposition need."""
     return bool(mesh.is_watertight and mesh.is_winding_consistent)
