@@ -30,6 +30,33 @@ HOOP_SEGMENTS = 48
 COACD_THRESHOLD = 0.03  # CoACD's concavity tolerance, a fraction of the mesh's size
 
 
+_VOXEL_CHUNK = 1 << 20  # voxel centres tested against a primitive at once
+
+
+def grid_window(axes: list[np.ndarray], lo: np.ndarray, hi: np.ndarray) -> tuple[slice, ...] | None:
+    """Slices of the sorted voxel-centre coordinates `axes` (3 arrays, m) that lie in the box
+    lo..hi (m), or None if none do."""
+    sl = tuple(slice(int(np.searchsorted(ax, lo[a], side="left")), int(np.searchsorted(ax, hi[a], side="right")))
+               for a, ax in enumerate(axes))
+    return None if any(s.stop <= s.start for s in sl) else sl
+
+
+def _centres(xs, ys, zs) -> np.ndarray:
+    return np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def _within_by_distance(shape, axes: list[np.ndarray], margin: float) -> np.ndarray:
+    """(len(axes[0]), len(axes[1]), len(axes[2])) bool: which voxel centres of the grid `axes`
+    (m) lie within `margin` (m) of the shape, tested in x slabs of a bounded number of voxels."""
+    xs, ys, zs = axes
+    out = np.empty((len(xs), len(ys), len(zs)), dtype=bool)
+    step = max(1, _VOXEL_CHUNK // (len(ys) * len(zs)))
+    for i in range(0, len(xs), step):
+        near = shape.distance(_centres(xs[i:i + step], ys, zs)) <= margin
+        out[i:i + step] = near.reshape(-1, len(ys), len(zs))
+    return out
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
@@ -67,6 +94,7 @@ class Cylinder:
     height: float
     axis: np.ndarray
     type: ClassVar[str] = "cylinder"
+    voxels_within = _within_by_distance
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         a, rho = _axial_radial(points, self.center, self.axis)
@@ -94,6 +122,7 @@ class Sphere:
     center: np.ndarray
     radius: float
     type: ClassVar[str] = "sphere"
+    voxels_within = _within_by_distance
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         return np.maximum(np.linalg.norm(np.atleast_2d(points) - self.center, axis=1) - self.radius, 0.0)
@@ -117,6 +146,7 @@ class Capsule:
     end: np.ndarray
     radius: float
     type: ClassVar[str] = "capsule"
+    voxels_within = _within_by_distance
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         d = _edge_distance(np.atleast_2d(points), self.start[None], self.end[None])[:, 0]
@@ -148,6 +178,7 @@ class Hoop:
     thickness: float
     normal: np.ndarray
     type: ClassVar[str] = "hoop"
+    voxels_within = _within_by_distance
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         a, rho = _axial_radial(points, self.center, self.normal)
@@ -203,6 +234,39 @@ class Mesh:
 
     def bounding_box(self):
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+    def voxels_within(self, axes: list[np.ndarray], margin: float) -> np.ndarray:
+        """As `_within_by_distance`, faster: the band of centres within margin of the surface,
+        triangle by triangle over each one's own box, then the inside. With margin at least half
+        the voxel edge, no voxel-to-voxel step outside the band crosses the surface, so each
+        6-connected region outside the band is inside or outside as a whole: one winding number
+        a region decides it. Otherwise every centre outside the band gets its own."""
+        from scipy import ndimage
+
+        shape = tuple(len(a) for a in axes)
+        band = np.zeros(shape, dtype=bool)
+        for t in self.vertices[self.faces]:
+            sl = grid_window(axes, t.min(axis=0) - margin, t.max(axis=0) + margin)
+            if sl is not None:
+                centres = _centres(*(axes[a][sl[a]] for a in range(3)))
+                band[sl] |= (_triangle_distance(centres, t[None]) <= margin).reshape(band[sl].shape)
+        step = [float(a[1] - a[0]) if len(a) > 1 else 0.0 for a in axes]
+        tri = self.vertices[self.faces]
+        if margin >= max(step) / 2:
+            labels, n = ndimage.label(~band)
+            inside = np.zeros(n + 1, dtype=bool)
+            if n:
+                first = ndimage.minimum_position(np.arange(labels.size).reshape(shape), labels, range(1, n + 1))
+                pts = np.array([[axes[a][ijk[a]] for a in range(3)] for ijk in first])
+                inside[1:] = _winding_number(pts, tri) > 0.5
+            return band | inside[labels]
+        out = band.copy()
+        rest = np.flatnonzero(~band.ravel())
+        chunk = max(1, _MESH_CHUNK // len(tri))
+        for i in range(0, len(rest), chunk):
+            idx = np.unravel_index(rest[i:i + chunk], shape)
+            out[idx] = _winding_number(np.column_stack([axes[a][idx[a]] for a in range(3)]), tri) > 0.5
+        return out
 
     def surface(self) -> "trimesh.Trimesh":
         import trimesh

@@ -8,9 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim.errors import MapError
+from quadsim.shapes import grid_window as _window
 from quadsim.world import MAX_VOXELS, World
-
-_SHAPE_CHUNK = 1 << 20  # voxel centres tested against a shape at once
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,20 +78,6 @@ def build_occupancy(world: World, resolution=None, margin: float | None = None) 
     for shape in world.shapes:
         lo, hi = shape.bounding_box()
         sl = _window(axes, lo - margin, hi + margin)
-        if sl is None:
-            continue
-        ys, zs = axes[1][sl[1]], axes[2][sl[2]]
-        step = max(1, _SHAPE_CHUNK // (len(ys) * len(zs)))  # x slabs of a bounded number of voxels
-        for i in range(sl[0].start, sl[0].stop, step):
-            xs = axes[0][i:min(i + step, sl[0].stop)]
-            centres = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1)
-            near = shape.distance(centres.reshape(-1, 3)) <= margin
-            occupied[i:i + len(xs), sl[1], sl[2]] |= near.reshape(centres.shape[:3])
+        if sl is not None:
+            occupied[sl] |= shape.voxels_within([axes[a][sl[a]] for a in range(3)], margin)
     return OccupancyGrid(occupied=occupied, origin=origin, resolution=res, margin=margin)
-
-
-def _window(axes: list[np.ndarray], lo: np.ndarray, hi: np.ndarray) -> tuple[slice, ...] | None:
-    """Slices of the voxel centres `axes` that lie in the box lo..hi (m), or None if none do."""
-    sl = tuple(slice(int(np.searchsorted(ax, lo[a], side="left")), int(np.searchsorted(ax, hi[a], side="right")))
-               for a, ax in enumerate(axes))
-    return None if any(s.stop <= s.start for s in sl) else sl
