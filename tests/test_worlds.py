@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from quadsim import Simulator, Status, fly, fly_batch, load_world, world_from_dict
+from quadsim import QuadsimError, Simulator, Status, fly, fly_batch, load_world, world_from_dict
 from quadsim.generate import GENERATORS, generate
 from quadsim.planning.minsnap import minimum_snap
 from quadsim.planning.occupancy import build_occupancy
@@ -137,8 +137,10 @@ def test_generated_maps_are_deterministic_and_solvable(kind, seed):
     assert len(world.blocks) + len(world.shapes) > 0
 
 
-def test_different_seeds_give_different_maps():
-    assert generate("forest", 1, density=0.3, radius=(0.1, 0.2)) != generate("forest", 2, density=0.3, radius=(0.1, 0.2))
+def test_different_seeds_give_different_maps_and_options_default():
+    assert generate("forest", 1, density=0.3) != generate("forest", 2, density=0.3)
+    with pytest.raises(QuadsimError, match="unknown option densty; a forest takes density, radius"):
+        generate("forest", 1, densty=0.3)
 
 
 def test_generate_cli_writes_the_same_file_for_the_same_seed(tmp_path, run_cli):

@@ -32,10 +32,16 @@ GENERATORS = {m.KIND: m for m in (forest, maze, windows, hoops, city)}
 def generate(kind: str, seed: int, size=None, resolution: float = DEFAULT_RESOLUTION,
              margin: float = DEFAULT_MARGIN, **options) -> dict:
     """A solvable map of `kind` from `seed`. size: (3,) m of the bounds (default the kind's);
-    options: the kind's (see its OPTIONS). Raises QuadsimError if MAX_ATTEMPTS draws all fail."""
+    options: the kind's (see its OPTIONS; the rest take their defaults). Raises QuadsimError
+    for an unknown kind or option, or when MAX_ATTEMPTS draws all fail."""
     if kind not in GENERATORS:
         raise QuadsimError(f"unknown map kind '{kind}'; choose one of {', '.join(GENERATORS)}")
     module = GENERATORS[kind]
+    unknown = sorted(set(options) - set(module.OPTIONS))
+    if unknown:
+        raise QuadsimError(f"generate {kind}: unknown option {', '.join(unknown)}; "
+                           f"a {kind} takes {', '.join(module.OPTIONS)}")
+    options = {**{name: default for name, (default, _) in module.OPTIONS.items()}, **options}
     size = np.asarray(module.DEFAULT_SIZE if size is None else size, dtype=float)
     rng = np.random.default_rng(seed)
     last = ""
