@@ -43,11 +43,11 @@ class ClearanceCertificate:
 
 
 def distance_to_map(world: World, points: np.ndarray) -> np.ndarray:
-    """(N,) m from each of the (N, 3) points to the nearest block (0 inside one) or face of the
-    bounds (negative outside them)."""
+    """(N,) m from each of the (N, 3) points to the nearest block or shape (0 inside one) or face
+    of the bounds (negative outside them)."""
     points = np.atleast_2d(points)
     walls = np.min(np.minimum(points - world.lower, world.upper - points), axis=1)
-    return np.minimum(walls, world.distance_to_blocks(points))
+    return np.minimum(walls, world.distance_to_obstacles(points))
 
 
 def speed_bounds(trajectory: PiecewisePolynomial) -> np.ndarray:
@@ -60,7 +60,7 @@ def speed_bounds(trajectory: PiecewisePolynomial) -> np.ndarray:
 
 def certify(trajectory: PiecewisePolynomial, world: World, required: float | None = None,
             tolerance: float = DEFAULT_TOLERANCE) -> ClearanceCertificate:
-    """The certified clearance of `trajectory` from `world`'s blocks and bounds, against
+    """The certified clearance of `trajectory` from `world`'s obstacles and bounds, against
     `required` (m). Default: the map's margin, or, when the trajectory's own first or last point
     lies within margin + tolerance of the map (a start validated to be just outside the margin),
     that point's distance less the tolerance, which is the most a bound can certify there."""

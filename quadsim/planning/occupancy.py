@@ -1,4 +1,4 @@
-"""Voxel occupancy of a World: blocks inflated by the margin, bounds shrunk by it."""
+"""Voxel occupancy of a World: obstacles (blocks and shapes) inflated by the margin, bounds shrunk by it."""
 
 from __future__ import annotations
 
@@ -8,13 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim.errors import MapError
+from quadsim.shapes import grid_window as _window
 from quadsim.world import MAX_VOXELS, World
 
 
 @dataclass(frozen=True, eq=False)
 class OccupancyGrid:
-    """occupied: (nx, ny, nz) bool, True where a voxel centre lies within `margin` of a block
-    or to the bounds. Voxel (i, j, k) has its centre at origin + (index + 0.5) * resolution."""
+    """occupied: (nx, ny, nz) bool, True where a voxel centre lies within `margin` of an obstacle
+    (a block or a shape) or to the bounds. Voxel (i, j, k) has its centre at origin + (index + 0.5) * resolution."""
 
     occupied: np.ndarray
     origin: np.ndarray  # (3,) metres, the bounds' lower corner
@@ -64,17 +65,19 @@ def build_occupancy(world: World, resolution=None, margin: float | None = None) 
     inside = [(ax >= world.lower[a] + margin) & (ax <= world.upper[a] - margin) for a, ax in enumerate(axes)]
     occupied = ~(inside[0][:, None, None] & inside[1][None, :, None] & inside[2][None, None, :])
     for block in world.blocks:
-        lo, hi = block[0::2] - margin, block[1::2] + margin
-        sl, d2 = [], []
+        sl = _window(axes, block[0::2] - margin, block[1::2] + margin)
+        if sl is None:
+            continue
+        d2 = []
         for a in range(3):
-            i0 = int(np.searchsorted(axes[a], lo[a], side="left"))
-            i1 = int(np.searchsorted(axes[a], hi[a], side="right"))
-            sl.append(slice(i0, i1))
-            c = axes[a][i0:i1]
+            c = axes[a][sl[a]]
             d = np.maximum(np.maximum(block[2 * a] - c, c - block[2 * a + 1]), 0.0)
             d2.append(d * d)
-        if any(s.stop <= s.start for s in sl):
-            continue
         dist2 = d2[0][:, None, None] + d2[1][None, :, None] + d2[2][None, None, :]
         occupied[sl[0], sl[1], sl[2]] |= dist2 <= margin * margin
+    for shape in world.shapes:
+        lo, hi = shape.bounding_box()
+        sl = _window(axes, lo - margin, hi + margin)
+        if sl is not None:
+            occupied[sl] |= shape.voxels_within([axes[a][sl[a]] for a in range(3)], margin)
     return OccupancyGrid(occupied=occupied, origin=origin, resolution=res, margin=margin)

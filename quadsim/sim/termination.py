@@ -14,6 +14,7 @@ import mujoco
 
 from quadsim.flightlog import RAN_TO_END, Status, end_message
 from quadsim.layout import LIMITS, pack
+from quadsim.scene import geom_obstacle
 
 FLYING, COLLISION, OUT_OF_BOUNDS, NOT_FINITE, TOO_FAST, AT_GOAL, TIMED_OUT = range(7)
 
@@ -74,10 +75,10 @@ def outcome(code: int, k: int, config, qpos, qvel, collided: str | None, stop_at
 
 
 class Contacts:
-    """The vehicle's geoms of a model, to name what a contact touched."""
+    """The vehicle's geoms of a model, to name the obstacle a contact touched."""
 
     def __init__(self, model: mujoco.MjModel, body_id: int):
-        self.names = [model.geom(i).name for i in range(model.ngeom)]
+        self.names = [geom_obstacle(model.geom(i).name) for i in range(model.ngeom)]
         self.vehicle = frozenset(i for i in range(model.ngeom) if model.geom_bodyid[i] == body_id)
 
     def collided_with(self, data: mujoco.MjData) -> str:
