@@ -19,3 +19,13 @@ class RecordingError(QuadsimError, ValueError):
 
 class SweepError(QuadsimError, ValueError):
     """A sweep's settings or its results file are unusable; the message says which and the fix."""
+
+
+class WriteError(QuadsimError):
+    """A file could not be written in full (a full disk, a file-size limit, an I/O error);
+    nothing was left under its final name (exit 4)."""
+
+
+class LimitError(QuadsimError, ValueError):
+    """A number is outside what one flight may cost (quadsim.limits); the message names the
+    input and the limit (exit 2)."""

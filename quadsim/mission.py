@@ -9,7 +9,7 @@ from quadsim.flightlog import Flight
 from quadsim.metrics import FlightMetrics, flight_metrics
 from quadsim.planning.pipeline import Plan, plan
 from quadsim.sim import FlightError, FlightInterrupted, SimConfig, Simulator
-from quadsim.world import World
+from quadsim.world import World, require_world
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,6 +50,7 @@ def fly(world: World, speed: float = 1.5, planner: str = "default", start=None, 
         config: SimConfig = SimConfig()) -> FlightResult:
     """Plan `world` at average `speed` (m/s) with `planner`, fly it, and measure the flight.
     A failed flight is a result (see `result.flight.status`); no path raises PlanningError."""
+    require_world(world, "fly")
     flown_world = world.with_endpoints(start, goal)  # validated once, planned and flown
     t0 = time.perf_counter()
     the_plan = plan(flown_world, speed=speed, planner=planner)

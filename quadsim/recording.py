@@ -37,14 +37,16 @@ from __future__ import annotations
 import functools
 import math
 import operator
+import os
 import uuid
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from quadsim.atomic import replaced_atomically
-from quadsim.errors import QuadsimError, RecordingError
+from quadsim.errors import QuadsimError, RecordingError, WriteError
 from quadsim.flightlog import Flight, FlightLog, Status
 from quadsim.world import World
 
@@ -116,8 +118,10 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
     application_id: the rerun application the recording belongs to (viewers group by it).
 
     The file appears whole under `path` or not at all: it is written beside `path` under a
-    temporary name and renamed into place; on any error (KeyboardInterrupt too) the temporary
-    file is removed. Raises RecordingError when the folder does not exist or rerun is disabled.
+    temporary name, read back and renamed into place; on any error (KeyboardInterrupt too) the
+    temporary file is removed. Raises RecordingError when `path` cannot be a recording (see
+    quadsim.atomic.check_target) or rerun is disabled, WriteError when the disk is full or a
+    file-size limit is reached (rerun only logs those; the file is read back to find them).
     """
     import rerun as rr
     from rerun.error_utils import catch_and_log_exceptions
@@ -131,16 +135,60 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
                              "unset RERUN to record flights")
     with replaced_atomically(path, RecordingError) as tmp:
         try:
-            # strict: any misuse of the rerun API raises here instead of warning and writing less.
-            with catch_and_log_exceptions("record_flight", strict=True):
-                rec.save(tmp)
-                _log_recording(rec, world, flight, plan, vehicle_mesh, every)
-                # The blueprint goes last (as the default one): building it is Python work that
-                # overlaps with rerun encoding the columns in its own threads.
-                rec.send_blueprint(default_blueprint(world), make_active=True, make_default=True)
-        finally:
-            rec.disconnect()  # flushes, writes the footer and closes the file
+            try:
+                # strict: any misuse of the rerun API raises here instead of warning and writing less.
+                with catch_and_log_exceptions("record_flight", strict=True):
+                    rec.save(tmp)
+                    _log_recording(rec, world, flight, plan, vehicle_mesh, every)
+                    # The blueprint goes last (as the default one): building it is Python work that
+                    # overlaps with rerun encoding the columns in its own threads.
+                    rec.send_blueprint(default_blueprint(world), make_active=True, make_default=True)
+            finally:
+                rec.disconnect()  # flushes, writes the footer and closes the file
+        except Exception:
+            failure = _write_failure(tmp)
+            if failure is None:
+                raise  # not the disk: a bug
+            raise _incomplete(path, failure) from None
+        _check_complete(tmp, path)
     return path
+
+
+def _check_complete(tmp: Path, path: Path) -> None:
+    """Raise WriteError unless `tmp` reads back as a whole recording (its footer, the
+    recording and the blueprint): rerun reports its write errors only as log lines."""
+    from rerun.chunk import RrdReader
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # rerun warns, and reads on, when the footer is missing
+            reader = RrdReader(tmp)
+            stores = reader.recordings() + reader.blueprints()
+            for store in stores:
+                reader.store(store=store)
+        if len(stores) == 2:
+            return
+    except Exception:  # noqa: BLE001 - whatever rerun raises, the file is not whole
+        pass
+    raise _incomplete(path, _write_failure(tmp) or "rerun stopped writing it")
+
+
+def _incomplete(path: Path, reason: str) -> WriteError:
+    return WriteError(f"{path}: the recording could not be written in full ({reason}); "
+                      "nothing was left under this name")
+
+
+def _write_failure(tmp: Path) -> str | None:
+    """Why writes to `tmp` fail, found by trying one more byte (rerun logs the reason and
+    raises nothing); None when they do not."""
+    try:
+        with open(tmp, "ab") as f:
+            f.write(b"\0")
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        return e.strerror or str(e)
+    return None
 
 
 def _log_recording(rec, world: World, flight: Flight, plan: Any, vehicle_mesh: bool, every: int) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import difflib
 import json
 import math
+import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,9 @@ DEFAULT_MARGIN = 0.175  # m, the report's safety margin
 DEFAULT_COLOR = [0.55, 0.55, 0.6]
 # A* needs about 34 bytes a voxel (occupancy, costs, parents, open set); 1e8 voxels is ~3.4 GB.
 MAX_VOXELS = 100_000_000
+
+MAX_MAP_BYTES = 64 * 2**20  # what load_world reads of a file; a 100,000-block map is ~7 MB
+MAX_INT_DIGITS = 308  # a JSON integer longer than this is past what a float holds
 
 KNOWN_KEYS = {"bounds", "blocks", "start", "goal", "resolution", "margin"}
 # Keys that peers (flightsim, RotorPy, our own maps) carry; accepted and kept, never used.
@@ -92,11 +96,21 @@ class World:
         return self.block_distances(points).min(axis=1)
 
 
+def require_world(world, caller: str) -> None:
+    """TypeError unless `world` is a World, saying how to get one (`fly("map1")` is a slip)."""
+    if not isinstance(world, World):
+        hint = f"load_world({world!r})" if isinstance(world, (str, Path)) else "load_world(path) or world_from_dict(data)"
+        raise TypeError(f"{caller}() takes a World; got {type(world).__name__}: pass {hint}")
+
+
 def resolve_map_path(name: str | Path) -> Path:
     """A path as given, or the name of a shipped map (`map1`, `map1.json`)."""
     path = Path(name)
-    if path.exists():
-        return path
+    try:
+        if path.exists():
+            return path
+    except OSError as e:  # a folder on the way that may not be searched
+        raise MapError(f"{name}: cannot look at it ({e.strerror}); check the permissions of its folders") from None
     shipped = MAPS_DIR / (path.name if path.suffix == ".json" else f"{path.name}.json")
     if path.parent == Path(".") and shipped.exists():
         return shipped
@@ -109,21 +123,48 @@ def shipped_maps() -> list[Path]:
 
 
 def load_world(path: str | Path) -> World:
-    """Read and validate a map file; raises MapError naming the file, the field and the fix."""
+    """Read and validate a map file; raises MapError naming the file, the field and the fix.
+    At most MAX_MAP_BYTES are read (a device such as /dev/zero is refused, not read forever)."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"load_world() takes a map file or a shipped map's name; got {type(path).__name__}"
+                        + (": for a decoded map, use world_from_dict(data)" if isinstance(path, dict) else ""))
     path = resolve_map_path(path)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise MapError(f"{path}: cannot read the file ({e})") from None
+    text = _read_map_text(path)
     if not text.strip():
         raise MapError(f"{path}: the file is empty; a map needs at least {{\"bounds\": {{\"extents\": [...]}}}}")
     try:
-        data = json.loads(text, parse_constant=_reject_constant)
+        data = json.loads(text, parse_constant=_reject_constant, parse_int=_parse_int)
     except json.JSONDecodeError as e:
         raise MapError(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
     except ValueError as e:
         raise MapError(f"{path}: {e}") from None
+    except RecursionError:
+        raise MapError(f"{path}: the JSON nests too deeply to read (a map nests 4 levels)") from None
     return world_from_dict(data, str(path), name=path.stem)
+
+
+def _read_map_text(path: Path) -> str:
+    """The file's UTF-8 text, read up to MAX_MAP_BYTES; every failure a one-line MapError."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_MAP_BYTES + 1)
+    except OSError as e:
+        raise MapError(f"{path}: cannot read the file ({e.strerror or e})") from None
+    if len(data) > MAX_MAP_BYTES:
+        raise MapError(f"{path}: more than {MAX_MAP_BYTES / 2**20:g} MiB (quadsim.world.MAX_MAP_BYTES); "
+                       "a map is a small JSON file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise MapError(f"{path}: not UTF-8 text ({e.reason} at byte {e.start}); a map is a JSON file") from None
+
+
+def _parse_int(text: str) -> int:
+    """A JSON integer, refused when no float holds it (a 400-digit number)."""
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise ValueError(f"the integer {text[:12]}... has {len(text.lstrip('-'))} digits; a number in a map "
+                         f"has at most {MAX_INT_DIGITS}")
+    return int(text)
 
 
 def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:

@@ -63,7 +63,7 @@ def test_speed_specs(spec, speeds):
     ("1:8:0", "the step must be positive"),
     ("8:1:1", "the stop 1 is below the start 8"),
     ("1,fast", "'fast' is not a number"),
-    ("0,1", "speeds must be positive"),
+    ("0,1", "speed must be a positive finite number"),
     ("1,inf", "not a finite number"),
     ("1:8:1e-9", "more than 10000"),
 ])
@@ -303,7 +303,7 @@ class _CountingBackend:
         self.in_air -= 1
         return sweep.failed_row(handle, ERROR, "not flown", None)
 
-    def close(self, pending):
+    def close(self, pending, abort=False):
         pass
 
 
@@ -410,11 +410,23 @@ def _synthetic_row(speed: float) -> dict:
     return sweep.failed_row(SweepTask("m", "m.json", "{}", "default", speed), ERROR, "not flown", 0.0)
 
 
+def _write_and_die(out: Path, *speeds: float) -> None:
+    """A real sweep process that writes rows at `speeds` to `out` and is killed (SIGKILL)."""
+    code = ("import os, signal, sys\n"
+            "from quadsim import sweep\n"
+            "table = sweep.RowTable(sys.argv[1], resume=True)\n"
+            "for v in sys.argv[2:]:\n"
+            "    table.write(sweep.failed_row(sweep.SweepTask('m', 'm.json', '{}', 'default', float(v)),\n"
+            "                                 sweep.ERROR, 'not flown', 0.0))\n"
+            "os.kill(os.getpid(), signal.SIGKILL)\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(out), *map(str, speeds)], cwd=Path(__file__).parents[1])
+    assert proc.returncode == -signal.SIGKILL
+
+
 def test_a_killed_parquet_sweep_keeps_its_journal_and_resume_folds_it_in(tmp_path):
     pytest.importorskip("pyarrow", reason="parquet files need the parquet extra")
     out = tmp_path / "rows.parquet"
-    killed = RowTable(out)
-    killed.write(_synthetic_row(1.0))  # and never closed, as when the process is killed
+    _write_and_die(out, 1.0)
     journal = tmp_path / "rows.parquet.partial.csv"
     assert journal.exists() and not out.exists()
     with pytest.raises(sweep.SweepError, match="already holds 1 rows; resume"):

@@ -1,7 +1,8 @@
 """The `quadsim` command: a thin shell over the library; the only place errors become exit codes.
 
 Each subcommand lives in its own module with `add_parser(subparsers)` and `run(args) -> int`.
-Exit codes: 0 success, 1 the flight failed, 2 bad input or usage, 3 no path.
+Exit codes: 0 success, 1 the flight failed, 2 bad input or usage, 3 no path, 4 a file (or
+stdout) could not be written in full, 130 interrupted (Ctrl-C or SIGTERM).
 """
 
 from __future__ import annotations
@@ -9,15 +10,18 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 import warnings
 
 from quadsim import __version__
-from quadsim.errors import MapError, PlanningError, QuadsimError
+from quadsim.errors import MapError, PlanningError, QuadsimError, WriteError
 
 COMMANDS = ["check", "compile", "fly", "plan", "replay", "step", "sweep", "waypoints"]
 
 EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT, EXIT_NO_PATH, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_WRITE_FAILED = 4  # a file or stdout could not be written in full; nothing half-written was left
 
 
 class _Parser(argparse.ArgumentParser):
@@ -33,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="MuJoCo testbed for quadrotor planning and control: load a maze map, plan "
                     "(A* + minimum snap), fly a Crazyflie 2.0 with a geometric SE(3) controller, "
                     "record to rerun.",
-        epilog="Exit codes: 0 success, 1 flight failed, 2 bad input, 3 no path. "
+        epilog=f"Exit codes: 0 success, 1 flight failed, 2 bad input, 3 no path, {EXIT_WRITE_FAILED} a write "
+               f"failed (disk full...), {EXIT_INTERRUPTED} interrupted. "
                "Run 'quadsim COMMAND --help' for a command's options.")
     parser.add_argument("--version", action="version", version=f"quadsim {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -48,13 +53,66 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    with warnings.catch_warnings():
-        warnings.simplefilter("default")
-        warnings.showwarning = _show_warning
-        return _dispatch(args)
+    main_thread = threading.current_thread() is threading.main_thread()  # signals go to it alone
+    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("default")
+            warnings.showwarning = _show_warning
+            output = sys.stdout = _Output(sys.stdout)
+            code = _dispatch(args, output)
+            try:
+                output.flush()  # here, so a full disk is an exit code, not a message at exit
+            except OSError as e:
+                return _stdout_failed(e)
+            return code
+    finally:
+        if isinstance(sys.stdout, _Output):
+            sys.stdout = sys.stdout.stream
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
-def _dispatch(args) -> int:
+def _interrupt(signum, frame):
+    """SIGTERM (kill, a job scheduler) stops a command as Ctrl-C does: what is done is kept."""
+    raise KeyboardInterrupt
+
+
+def _stdout_failed(e: OSError) -> int:
+    print(f"error: cannot write the output to stdout ({e.strerror or e})", file=sys.stderr)
+    try:  # what is still buffered goes nowhere, silently, when Python flushes it at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.__stdout__.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass  # no file descriptor behind it (captured output)
+    return EXIT_WRITE_FAILED
+
+
+class _Output:
+    """sys.stdout, remembering whether a write to it failed: that OSError is the output's
+    (`fly --json > /dev/full`), any other is a bug."""
+
+    def __init__(self, stream):
+        self.stream, self.failed = stream, False
+
+    def write(self, text: str) -> int:
+        try:
+            return self.stream.write(text)
+        except OSError:
+            self.failed = True
+            raise
+
+    def flush(self) -> None:
+        try:
+            self.stream.flush()
+        except OSError:
+            self.failed = True
+            raise
+
+    def __getattr__(self, name):
+        return getattr(self.stream, name)
+
+
+def _dispatch(args, output: _Output) -> int:
     try:
         return args.run(args)
     except MapError as e:
@@ -63,6 +121,9 @@ def _dispatch(args) -> int:
     except PlanningError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_NO_PATH
+    except WriteError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_WRITE_FAILED
     except QuadsimError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -72,3 +133,7 @@ def _dispatch(args) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as e:
+        if not output.failed:
+            raise  # not the output: a bug, the traceback helps
+        return _stdout_failed(e)

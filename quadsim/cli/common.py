@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 
+from quadsim.atomic import check_writable
 from quadsim.control.se3 import Gains
 from quadsim.errors import QuadsimError
 from quadsim.jit import ENGINES, resolve_engine
@@ -36,6 +37,15 @@ def point(text: str) -> tuple[float, float, float]:
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(f"expected X,Y,Z (three comma-separated metres), got '{text}'")
     return tuple(finite_float(p) for p in parts)
+
+
+def writable_arg(path, flag: str, inputs=()) -> None:
+    """Refuse, before any work, an output `flag` PATH that cannot be written (see
+    quadsim.atomic.check_writable): found after a long flight or sweep it would cost the result."""
+    try:
+        check_writable(path, inputs=inputs)
+    except QuadsimError as e:
+        raise QuadsimError(f"{flag} {e}") from None
 
 
 def add_plan_args(p: argparse.ArgumentParser) -> None:
@@ -104,16 +114,16 @@ def sim_config_from_args(args) -> SimConfig:
                      engine=args.engine)
 
 
-def _json_safe(obj):
+def json_safe(obj):
     """NaN and infinities become null: JSON has no spelling for them."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
+        return [json_safe(v) for v in obj]
     return obj
 
 
 def print_json(obj) -> None:
-    print(json.dumps(_json_safe(obj), indent=2, allow_nan=False))
+    print(json.dumps(json_safe(obj), indent=2, allow_nan=False))

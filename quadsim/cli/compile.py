@@ -5,7 +5,7 @@ from __future__ import annotations
 from quadsim.atomic import write_atomically
 from quadsim.cli.common import positive_float
 from quadsim.scene import scene_xml
-from quadsim.world import load_world
+from quadsim.world import load_world, resolve_map_path
 
 
 def add_parser(sub) -> None:
@@ -22,6 +22,6 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     world = load_world(args.map)
     xml = scene_xml(world, timestep=args.timestep)
-    write_atomically(args.output, xml.encode())
+    write_atomically(args.output, xml.encode(), inputs=[resolve_map_path(args.map)])
     print(f"wrote {args.output}: {len(world.blocks)} blocks, vehicle at {world.start.tolist() if world.start is not None else 'default start'}")
     return 0

@@ -6,9 +6,9 @@ import sys
 from pathlib import Path
 
 from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, print_json,
-                                record_every_from_args, sim_config_from_args)
-from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
-from quadsim.errors import QuadsimError
+                                record_every_from_args, sim_config_from_args, writable_arg)
+from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_WRITE_FAILED
+from quadsim.errors import QuadsimError, WriteError
 from quadsim.mission import FlightResult, fly
 from quadsim.sim import FlightError, FlightInterrupted
 from quadsim.world import load_world
@@ -55,11 +55,9 @@ def _record(path, result_world, flight, the_plan, every: int) -> None:
 
 def run(args) -> int:
     if args.record is not None:
-        record = Path(args.record)
-        if record.suffix != ".rrd":
-            raise QuadsimError(f"--record {record}: the recording file must end in .rrd")
-        if not record.parent.is_dir():
-            raise QuadsimError(f"--record {record}: directory {record.parent} does not exist")
+        if Path(args.record).suffix != ".rrd":
+            raise QuadsimError(f"--record {args.record}: the recording file must end in .rrd")
+        writable_arg(args.record, "--record")  # now, not after the flight
     every = record_every_from_args(args, args.record is not None, needs="--record")
     world = load_world(args.map)
     try:
@@ -74,12 +72,22 @@ def run(args) -> int:
         if not args.record:
             print(e.flight.message, file=sys.stderr)
         return EXIT_INTERRUPTED
+    record, failed = None, None  # a recording that fails keeps the flight's result: printed below
     if args.record:
-        _record(args.record, result.world, result.flight, result.plan, every)
+        try:
+            _record(args.record, result.world, result.flight, result.plan, every)
+            record = args.record
+        except WriteError as e:
+            failed = (f"error: {e}", EXIT_WRITE_FAILED)
+        except KeyboardInterrupt:
+            failed = (f"interrupted while recording: {args.record} was not written", EXIT_INTERRUPTED)
     if args.json:
-        print_json({**result.as_dict(), "record": args.record})
+        print_json({**result.as_dict(), "record": record})
     elif not args.quiet:
         print_result(result)
-        if args.record:
-            print(f"recording         {args.record} (quadsim replay {args.record})")
+        if record:
+            print(f"recording         {record} (quadsim replay {record})")
+    if failed:
+        print(failed[0], file=sys.stderr)
+        return failed[1]
     return EXIT_OK if result.ok else EXIT_FLIGHT_FAILED

@@ -6,10 +6,10 @@ import json
 import warnings
 
 from quadsim.atomic import write_atomically
-from quadsim.cli.common import add_plan_args
+from quadsim.cli.common import add_plan_args, json_safe, writable_arg
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
 from quadsim.planning.pipeline import STAGES, plan
-from quadsim.world import load_world
+from quadsim.world import load_world, resolve_map_path
 
 
 def add_parser(sub) -> None:
@@ -29,15 +29,17 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     world = load_world(args.map)
+    if args.export:
+        writable_arg(args.export, "--export", inputs=[resolve_map_path(args.map)])
     result = plan(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal)
     if args.export:
         if result.trajectory.pieces > CRAZYFLIE_MAX_PIECES:
             warnings.warn(f"{args.export}: {result.trajectory.pieces} pieces exceed the "
                           f"{CRAZYFLIE_MAX_PIECES} a Crazyflie's trajectory memory holds",
                           stacklevel=1)
-        write_atomically(args.export, crazyflie_csv(result.trajectory).encode())
+        write_atomically(args.export, crazyflie_csv(result.trajectory).encode(), inputs=[resolve_map_path(args.map)])
     if args.json:
-        print(json.dumps(_as_dict(result, args)))
+        print(json.dumps(json_safe(_as_dict(result, args)), allow_nan=False))
     else:
         _print_text(result, args)
     return 0

@@ -6,6 +6,7 @@ from quadsim.cli.common import add_controller_args, finite_float, print_json, si
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.experiments import AXES, HOVER_POINT, step_response
+from quadsim.limits import check_flight_time
 
 MIN_HEIGHT = 0.2  # m above the floor for any setpoint
 MIN_DWELL = 0.1  # s: a step needs time to respond before it can be measured
@@ -40,6 +41,7 @@ def run(args) -> int:
         raise QuadsimError("--size: a step needs a non-zero size in metres")
     if args.duration < MIN_DWELL:
         raise QuadsimError(f"--duration {args.duration:g}: hold the step at least {MIN_DWELL:g} s to measure it")
+    check_flight_time(args.duration, f"--duration {args.duration:g}")
     if abs(args.size) > MAX_STEP:
         raise QuadsimError(f"--size {args.size:g}: steps beyond {MAX_STEP:g} m saturate the rotors; "
                            "use a smaller step")

@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from tqdm import tqdm
 
 from quadsim import sweep
+from quadsim.cli import EXIT_WRITE_FAILED
 from quadsim.cli.common import (add_controller_args, add_record_rate_arg, positive_float, record_every_from_args,
-                                sim_config_from_args)
-from quadsim.errors import QuadsimError
+                                sim_config_from_args, writable_arg)
+from quadsim.errors import QuadsimError, WriteError
 from quadsim.jit import numba_available
 from quadsim.planning.pipeline import PLANNERS
 
@@ -99,6 +101,22 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
+def _check_outputs(args, inputs: list[str]) -> None:
+    """Every file the sweep will write can be written, and none is one of its maps."""
+    writable_arg(args.out, "--out", inputs)
+    if args.plot is not None:
+        writable_arg(args.plot, "--plot", inputs)
+    if args.record_dir is not None:
+        folder = Path(args.record_dir)
+        if folder.exists() and not folder.is_dir():
+            raise QuadsimError(f"--record-dir {folder}: is a file, not a folder; give a folder for the recordings")
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise QuadsimError(f"--record-dir {folder}: cannot create the folder ({e.strerror})") from None
+        writable_arg(folder / "recording.rrd", "--record-dir")
+
+
 class _Progress:
     """The live bar on stderr: flights done, ETA, and running counts of the outcomes."""
 
@@ -129,21 +147,32 @@ def run(args) -> int:
     every = record_every_from_args(args, args.record_dir is not None, needs="--record-dir")
     tasks = sweep.make_tasks(args.maps, args.speeds, args.planner, args.repeat, sim_config_from_args(args),
                              args.record_dir, every)
-    with sweep.RowTable(args.out, resume=args.resume) as table:
+    inputs = sorted({t.map_source for t in tasks})
+    _check_outputs(args, inputs)  # now, not after the sweep
+    with sweep.RowTable(args.out, resume=args.resume, inputs=inputs) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not
                                   batch=args.batch)
         progress = _Progress(len(todo), len(tasks) - len(todo), args.quiet)
+
+        def kept() -> str:
+            return f"{len(table.done)} rows kept in {args.out}; run the same command with --resume to finish"
+
         try:
             for row in flights:
                 table.write(row)
                 progress.update(row)
         except KeyboardInterrupt:
             progress.bar.close()
-            print(f"interrupted: {len(table.done)} rows kept in {args.out}; run the same command with "
-                  "--resume to finish", file=sys.stderr)
+            print(f"interrupted: {kept()}", file=sys.stderr)
             return EXIT_INTERRUPTED
+        except WriteError as e:
+            progress.bar.close()
+            print(f"error: {e}; the sweep stopped: {kept()} once there is room",
+                  file=sys.stderr)
+            return EXIT_WRITE_FAILED
         finally:
+            flights.close()  # the workers stop now, not when the generator is collected
             progress.bar.close()
     rows = list(sweep.read_table(args.out))
     if not args.quiet:

@@ -7,6 +7,7 @@ from quadsim.cli.step import MAX_STEP, MIN_DWELL, MIN_HEIGHT, print_metrics
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.experiments import waypoint_response
+from quadsim.limits import check_flight_time
 
 
 def add_parser(sub) -> None:
@@ -36,6 +37,7 @@ def run(args) -> int:
                                "steps that large saturate the rotors")
     if args.dwell < MIN_DWELL:
         raise QuadsimError(f"--dwell {args.dwell:g}: hold each setpoint at least {MIN_DWELL:g} s to measure it")
+    check_flight_time(args.dwell * (len(args.points) - 1), f"--dwell {args.dwell:g} for {len(args.points) - 1} steps")
     flight, metrics = waypoint_response(args.points, args.dwell, sim_config_from_args(args))
     if args.json:
         print_json([{"from": list(a), "to": list(b), **m.as_dict()}

@@ -17,13 +17,14 @@ from functools import cached_property
 import numpy as np
 
 from quadsim.errors import MapError, QuadsimError
+from quadsim.limits import check_flight_time, check_speed
 from quadsim.planning import waypoints as prune
 from quadsim.planning.astar import HEURISTICS, astar
 from quadsim.planning.minsnap import MinSnapTrajectory, minimum_snap
 from quadsim.planning.occupancy import OccupancyGrid, build_occupancy
 from quadsim.planning.safety import MAX_REPAIR_ROUNDS, SafetyReport, check, repair
 from quadsim.planning.timing import METHODS, REPORT_ALPHA, descent_stretch, segment_durations
-from quadsim.world import World
+from quadsim.world import World, require_world
 
 PRUNERS = ("colinear+proximity", "line_of_sight")
 STAGES = ("occupancy", "astar", "prune", "timing", "minsnap", "safety", "feasibility")
@@ -141,16 +142,17 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig = "defau
     """Plan a collision-free minimum-snap trajectory from start to goal.
 
     speed: m/s, the report's v_avg: naive durations are L_i / speed, before any Eqn. 7 scaling
-        (which slows short segments and speeds up long ones, so the flown mean speed differs).
+        (which slows short segments and speeds up long ones, so the flown mean speed differs);
+        at most quadsim.limits.MAX_SPEED, and slow enough that the trajectory lasts at most
+        MAX_FLIGHT_TIME (LimitError, before anything is sampled).
     planner: a name in PLANNERS or a PlannerConfig.
     start, goal: (3,) m overriding the world's (validated like the map's own).
     Raises MapError for bad input and PlanningError when no path or no clear trajectory exists.
     """
     t_begin = time.perf_counter()
     config = _config(planner)
-    if isinstance(speed, bool) or not isinstance(speed, (int, float)) \
-            or not math.isfinite(speed) or speed <= 0:
-        raise QuadsimError(f"speed must be a positive finite number of m/s (--speed), got {speed!r}")
+    speed = check_speed(speed)
+    require_world(world, "plan")
     if start is not None or goal is not None:
         world = world.with_endpoints(start, goal)
     for name, p in (("start", world.start), ("goal", world.goal)):
@@ -196,6 +198,7 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig = "defau
         if stretch > 1.0:
             trajectory = minimum_snap(trajectory.waypoints, trajectory.durations * stretch)
     clock.lap("feasibility")
+    check_flight_time(trajectory.duration, f"speed {speed:g} m/s")  # before anything samples it in time
     timings["total"] = (time.perf_counter() - t_begin) * 1e3
     return Plan(path=path, waypoints=trajectory.waypoints,
                 segment_durations=trajectory.durations, trajectory=trajectory, safety=report,

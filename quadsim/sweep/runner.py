@@ -13,13 +13,13 @@ import socket
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterable, Iterator, Sized
 
-from quadsim.errors import SweepError
+from quadsim.errors import SweepError, WriteError
 from quadsim.jit import numba_available
 from quadsim.sweep.extras import require_extra
 from quadsim.sweep.rows import ERROR, failed_row
 from quadsim.sweep.table import RowTable
 from quadsim.sweep.tasks import SweepTask
-from quadsim.sweep.worker import DEFAULT_FLIGHT_TIMEOUT, fly_task, run_work
+from quadsim.sweep.worker import DEFAULT_FLIGHT_TIMEOUT, die_with_parent, fly_task, run_work
 
 RAY_CONNECT_TIMEOUT = 5.0  # s to wait for a Ray head at HOST:PORT to answer
 # Flights a chunk flies together, per fly_batch engine. Measured on planned flights of the
@@ -80,7 +80,8 @@ class _PoolBackend:
         self.pool = self._start()
 
     def _start(self) -> concurrent.futures.ProcessPoolExecutor:
-        return concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        return concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                                      initializer=die_with_parent, initargs=(os.getpid(),))
 
     def submit(self, work, flight_timeout: float, flight):
         try:
@@ -97,7 +98,11 @@ class _PoolBackend:
     def result(self, handle) -> dict:
         return handle.result()
 
-    def close(self, pending) -> None:
+    def close(self, pending, abort: bool = False) -> None:
+        """Stop the pool; `abort` (Ctrl-C, SIGTERM, a failed write): kill the flights in the air."""
+        if abort:
+            for process in list(self.pool._processes.values()):  # no public way to stop running work
+                process.kill()
         self.pool.shutdown(wait=True, cancel_futures=True)
 
 
@@ -133,7 +138,7 @@ class _RayBackend:
     def result(self, handle) -> dict:
         return self.ray.get(handle)
 
-    def close(self, pending) -> None:
+    def close(self, pending, abort: bool = False) -> None:
         for handle in pending:
             self.ray.cancel(handle, force=True)
         if self.owns:
@@ -192,6 +197,8 @@ def _stream(backend, tasks: Iterator[SweepTask], flight_timeout: float, flight, 
                 chunk = item if isinstance(item, tuple) else (item,)
                 try:
                     rows = backend.result(handle)
+                except WriteError:
+                    raise  # a full disk: the sweep stops (see run_task)
                 except BrokenProcessPool:
                     if not alone:
                         suspects.extend(reversed(chunk))  # popped from the end: flown in order
@@ -202,8 +209,8 @@ def _stream(backend, tasks: Iterator[SweepTask], flight_timeout: float, flight, 
                     rows = [failed_row(t, ERROR, f"the worker failed: {type(e).__name__}: {e}", None)
                             for t in chunk]
                 yield from [rows] if isinstance(rows, dict) else rows
-    finally:
-        backend.close(pending)
+    finally:  # pending is left only when interrupted, a write failed, or the caller stopped reading
+        backend.close(pending, abort=bool(pending))
 
 
 def run_sweep(tasks: Iterable[SweepTask], table: RowTable, *, workers: int | None = None,

@@ -4,16 +4,18 @@ and resumes a killed sweep; `read_table` reads any of them back."""
 from __future__ import annotations
 
 import csv
+import fcntl
 import importlib
 import io
 import itertools
 import json
 import math
+import os
 from pathlib import Path
-from typing import Callable, Iterable, Iterator
+from typing import Callable, Iterable, Iterator, Sequence
 
-from quadsim.atomic import replaced_atomically
-from quadsim.errors import SweepError
+from quadsim.atomic import check_target, replaced_atomically
+from quadsim.errors import SweepError, WriteError
 from quadsim.sweep.extras import require_extra
 from quadsim.sweep.rows import COLUMNS, INT_COLUMNS, KEY_COLUMNS, TEXT_COLUMNS
 from quadsim.sweep.tasks import SweepTask
@@ -52,27 +54,42 @@ class _LineFile:
         return self.encode(dict(zip(COLUMNS, COLUMNS))) if self.csv else ""
 
     def read(self) -> Iterator[dict]:
-        """The complete rows; a line still being written (no newline yet) is not one."""
-        with self.path.open(newline="") as f:
+        """The complete rows; a line still being written (no newline yet) is not one. A file
+        that is not a sweep's, or a torn row inside it, is a SweepError naming the line."""
+        foreign = f"{self.path}: not a quadsim sweep's results; choose another file"
+        with self.path.open(newline="", encoding="utf-8") as f:
             lines = (line for line in f if line.endswith("\n"))
             if self.csv:
                 reader = csv.DictReader(lines)
                 if tuple(reader.fieldnames or ()) != COLUMNS:
                     raise SweepError(f"{self.path}: its columns are not a quadsim sweep's; choose another file")
-                yield from map(_decode_csv, reader)
+                for record in reader:
+                    if None in record or None in record.values():  # more or fewer cells than columns
+                        raise SweepError(f"{self.path}: the row on line {reader.line_num} is torn (not "
+                                         f"{len(COLUMNS)} cells); delete that line and resume, its flight "
+                                         "is flown again")
+                    yield _decode_csv(record)
             else:
                 for n, line in enumerate(lines, 1):
-                    row = json.loads(line)
-                    if tuple(row) != COLUMNS:
+                    try:
+                        row = json.loads(line)
+                    except ValueError:
+                        raise SweepError(f"{foreign} (line {n} is not JSON)") from None
+                    if not isinstance(row, dict) or tuple(row) != COLUMNS:
                         raise SweepError(f"{self.path}: line {n} is not a quadsim sweep row; choose another file")
                     yield row
 
     def drop_partial_tail(self) -> None:
-        """A sweep killed mid-write may leave half a line: cut it off, its flight will rerun."""
+        """A sweep killed mid-write may leave half a line: cut it off, its flight will rerun.
+        Only a sweep's own file (read first: `read_table` refuses a foreign one) is cut."""
         data = self.path.read_bytes()
         if data and not data.endswith(b"\n"):
+            keep = data.rfind(b"\n") + 1
+            first = (self.header() if self.csv else '{"%s": ' % COLUMNS[0]).encode()
+            if keep == 0 and not (first.startswith(data) or data.startswith(first)):
+                raise SweepError(f"{self.path}: not a quadsim sweep's results; choose another file")
             with self.path.open("r+b") as f:
-                f.truncate(data.rfind(b"\n") + 1)
+                f.truncate(keep)
 
     def write_all(self, rows: Iterable[dict]) -> None:
         _replace_atomically(self.path, lambda f: f.write("".join(
@@ -102,9 +119,16 @@ def _pyarrow():
 
 
 def _read_parquet(path: Path) -> Iterator[dict]:
-    _, pq = _pyarrow()
-    for batch in pq.ParquetFile(path).iter_batches():
-        yield from batch.to_pylist()
+    pa, pq = _pyarrow()
+    try:
+        parquet = pq.ParquetFile(path)
+        if tuple(parquet.schema_arrow.names) != COLUMNS:
+            raise SweepError(f"{path}: its columns are not a quadsim sweep's; choose another file")
+        for batch in parquet.iter_batches():
+            yield from batch.to_pylist()
+    except pa.ArrowException as e:
+        raise SweepError(f"{path}: not a readable parquet file ({str(e).splitlines()[0]}); "
+                         "choose another file") from None
 
 
 def _write_parquet(path: Path, rows: list[dict]) -> None:
@@ -126,7 +150,7 @@ class RowTable:
     done: keys (map, planner, speed, repeat) of the rows already in the file.
     """
 
-    def __init__(self, path: str | Path, resume: bool = False):
+    def __init__(self, path: str | Path, resume: bool = False, inputs: Sequence[str | Path] = ()):
         self.path = Path(path)
         if self.path.suffix not in FORMATS:
             raise SweepError(f"{self.path}: a results file ends in {', '.join(FORMATS)}")
@@ -136,10 +160,18 @@ class RowTable:
         if self.parquet:
             _pyarrow()
         self.lines = _LineFile(Path(f"{self.path}{JOURNAL_SUFFIX}") if self.parquet else self.path)
-        if self.lines.path.exists():
-            self.lines.drop_partial_tail()
-        self.done = {_sort_key(r) for r in read_table(self.path)}
+        for target in {self.path, self.lines.path}:
+            check_target(target, SweepError, inputs)
+        self._lock = _Lock(self.path)
+        try:
+            self.done = {_sort_key(r) for r in read_table(self.path)}  # refuses a foreign file, cuts nothing
+            if self.lines.path.exists():
+                self.lines.drop_partial_tail()
+        except BaseException:
+            self._lock.release()
+            raise
         if self.done and not resume:
+            self._lock.release()
             raise SweepError(f"{self.path} already holds {len(self.done)} rows; resume the sweep (--resume) "
                              "to skip them, or remove the file")
         self._file = None  # opened at the first row, so a sweep that never starts leaves no file
@@ -150,13 +182,17 @@ class RowTable:
         return [t for t in tasks if t.key not in self.done]
 
     def write(self, row: dict) -> None:
-        if self._file is None:
-            fresh = not _has_rows(self.lines.path)
-            self._file = self.lines.path.open("w" if fresh else "a", newline="")
-            if fresh:
-                self._file.write(self.lines.header())
-        self._file.write(self.lines.encode(row))
-        self._file.flush()
+        """Append `row`; a failed write (a full disk) is a WriteError, the rows before it kept."""
+        try:
+            if self._file is None:
+                fresh = not _has_rows(self.lines.path)
+                self._file = self.lines.path.open("w" if fresh else "a", newline="", encoding="utf-8")
+                if fresh:
+                    self._file.write(self.lines.header())
+            self._file.write(self.lines.encode(row))
+            self._file.flush()
+        except OSError as e:
+            raise WriteError(f"{self.lines.path}: cannot add a row ({e.strerror or e})") from None
         self.done.add(_sort_key(row))
 
     def close(self) -> None:
@@ -164,16 +200,22 @@ class RowTable:
         if self._closed:
             return
         self._closed = True
-        if self._file is not None:
-            self._file.close()
-        if not self.done:
-            return
-        rows = sorted(read_table(self.path), key=_sort_key)
-        if self.parquet:
-            _write_parquet(self.path, rows)
-            self.lines.path.unlink()
-        else:
-            self.lines.write_all(rows)
+        try:
+            if self._file is not None:
+                try:
+                    self._file.close()
+                except OSError:
+                    pass  # the row it failed on was reported by `write`; the file keeps the ones before
+            if not self.done:
+                return
+            rows = sorted(read_table(self.path), key=_sort_key)
+            if self.parquet:
+                _write_parquet(self.path, rows)
+                self.lines.path.unlink()
+            else:
+                self.lines.write_all(rows)
+        finally:
+            self._lock.release()
 
     def __enter__(self) -> "RowTable":
         return self
@@ -182,17 +224,63 @@ class RowTable:
         self.close()
 
 
+class _Lock:
+    """One sweep at a time on a results file: an exclusive lock on a hidden file beside it
+    (.NAME.lock, holding the sweep's pid), released, and the file removed, when the sweep
+    ends; the kernel releases it when the process dies, so a killed sweep never blocks one."""
+
+    def __init__(self, path: Path):
+        self.path = path.with_name(f".{path.name}.lock")
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
+                os.close(fd)
+                raise SweepError(f"{path}: another sweep (pid {holder}) is writing it; wait for it to "
+                                 "finish, or give this one another --out") from None
+            try:  # the file we locked may have been removed by the sweep that just finished
+                current = os.stat(self.path).st_ino
+            except FileNotFoundError:
+                current = None
+            if current == os.fstat(fd).st_ino:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self.fd: int | None = fd
+
+    def release(self) -> None:
+        if self.fd is not None:
+            self.path.unlink(missing_ok=True)  # before unlocking: a newcomer then locks a new file
+            os.close(self.fd)
+            self.fd = None
+
+
 def _has_rows(path: Path) -> bool:
     return next(iter(read_table(path)), None) is not None
 
 
 def read_table(path: str | Path) -> Iterator[dict]:
     """The rows of a sweep's results file (any format in FORMATS), with a parquet file's
-    journal of a sweep still running or killed, as dicts keyed by COLUMNS."""
+    journal of a sweep still running or killed, as dicts keyed by COLUMNS. A journal row that
+    the parquet file holds too (a sweep killed after writing it, before removing the journal)
+    is read once. A file that cannot be read, or is not a sweep's, is a one-line SweepError."""
     path = Path(path)
-    if path.suffix == ".parquet":
-        if path.exists():
-            yield from _read_parquet(path)
-        path = Path(f"{path}{JOURNAL_SUFFIX}")
-    if path.exists() and path.stat().st_size > 0:
-        yield from _LineFile(path).read()
+    try:
+        in_parquet: set = set()
+        if path.suffix == ".parquet":
+            if path.exists():
+                for row in _read_parquet(path):
+                    in_parquet.add(_sort_key(row))
+                    yield row
+            path = Path(f"{path}{JOURNAL_SUFFIX}")
+        if path.exists() and path.stat().st_size > 0:
+            yield from (r for r in _LineFile(path).read() if _sort_key(r) not in in_parquet)
+    except UnicodeDecodeError:
+        raise SweepError(f"{path}: not text (a quadsim sweep's results are UTF-8); choose another file") from None
+    except OSError as e:
+        raise SweepError(f"{path}: cannot read it ({e.strerror or e})") from None
+    except ValueError as e:  # a cell that is not a number
+        raise SweepError(f"{path}: not a quadsim sweep's results ({e}); choose another file") from None

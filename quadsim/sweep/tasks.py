@@ -8,7 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-from quadsim.errors import SweepError
+from quadsim.errors import LimitError, SweepError
+from quadsim.limits import check_speed
 from quadsim.planning.pipeline import PLANNERS
 from quadsim.sim import SimConfig
 from quadsim.world import load_world, resolve_map_path
@@ -38,8 +39,10 @@ def parse_speeds(spec: str) -> tuple[float, ...]:
     else:
         speeds = [_number(p, spec) for p in text.split(",")]
     for v in speeds:
-        if v <= 0:
-            raise SweepError(f"speeds '{spec}': speeds must be positive m/s, got {v:g}")
+        try:
+            check_speed(v)
+        except LimitError as e:
+            raise SweepError(f"speeds '{spec}': {e}") from None
     return tuple(dict.fromkeys(speeds))
 
 
@@ -96,9 +99,11 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
         raise SweepError(f"planner '{','.join(unknown)}' is not known; choose from {', '.join(sorted(PLANNERS))}")
     if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
         raise SweepError(f"repeat must be a whole number of flights >= 1, got {repeat!r}")
-    for v in speeds:
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise SweepError(f"speeds must be positive finite m/s, got {v!r}")
+    for what, value in (("maps", maps), ("speeds", speeds), ("planners", planners)):
+        if isinstance(value, (str, Path)):
+            raise TypeError(f"make_tasks() takes a list of {what}, got the single {value!r}: pass [{value!r}]"
+                            + (" or parse_speeds(spec)" if what == "speeds" else ""))
+    speeds = [check_speed(v, "a sweep's speed") for v in speeds]
     if not maps or not speeds or not planners:
         raise SweepError("a sweep needs at least one map, one planner and one speed")
     loaded: dict[str, tuple[str, str]] = {}

@@ -7,8 +7,12 @@ qualified name, so they stay top-level functions.
 
 from __future__ import annotations
 
+import ctypes
 import json
+import os
 import signal
+import sys
+import threading
 import time
 import traceback
 import warnings
@@ -17,7 +21,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from quadsim.batch import fly_batch
-from quadsim.errors import PlanningError
+from quadsim.errors import PlanningError, WriteError
 from quadsim.metrics import flight_metrics
 from quadsim.mission import FlightResult, fly
 from quadsim.planning.pipeline import Plan, plan
@@ -27,6 +31,25 @@ from quadsim.sweep.tasks import SweepTask
 from quadsim.world import World, world_from_dict
 
 DEFAULT_FLIGHT_TIMEOUT = 120.0  # s of wall time; flights take ~0.1-1 s, planning included
+
+
+PARENT_POLL = 1.0  # s between a worker's looks at whether the sweep that started it still runs
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent: int) -> None:
+    """Pool worker initializer: end this worker when the sweep process `parent` dies (kill -9
+    included), so no orphan flies on for minutes holding the sweep's stdout open. Linux kills
+    it at once (PR_SET_PDEATHSIG); elsewhere a thread notices the new parent within PARENT_POLL."""
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="watch-parent").start()
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:  # checked first: the parent may have died before prctl
+        time.sleep(PARENT_POLL)
+    os._exit(1)
 
 
 def _task_world(task: SweepTask):
@@ -66,7 +89,8 @@ def run_task(task: SweepTask, flight_timeout: float = DEFAULT_FLIGHT_TIMEOUT,
              flight: Callable[[SweepTask], dict] = fly_task) -> dict:
     """Fly `task` with `flight` within `flight_timeout` seconds of wall time and return its row,
     whatever happens: no path, an exception and an overrun become rows with status no_path,
-    error and wall_timeout. Ctrl-C (KeyboardInterrupt) passes through.
+    error and wall_timeout. Ctrl-C (KeyboardInterrupt) and a recording that could not be
+    written (WriteError: no row may point at a file that is not there) pass through.
 
     Must run in a process's main thread (pool and Ray workers do): the limit is a SIGALRM
     timer, which interrupts Python code between bytecodes, so a single long C call ends first.
@@ -82,6 +106,8 @@ def run_task(task: SweepTask, flight_timeout: float = DEFAULT_FLIGHT_TIMEOUT,
                                               "of wall time", time.perf_counter() - t0)
     except PlanningError as e:
         return failed_row(task, NO_PATH, str(e), time.perf_counter() - t0)
+    except WriteError:
+        raise  # a full disk stops the sweep: the flight gets no row, so --resume flies it again
     except Exception as e:
         return failed_row(task, ERROR, _describe(e), time.perf_counter() - t0)
     finally:
@@ -121,6 +147,8 @@ def run_chunk(tasks: Sequence[SweepTask], flight_timeout: float = DEFAULT_FLIGHT
         signal.setitimer(signal.ITIMER_REAL, flight_timeout * len(tasks))
         try:
             rows = _fly_chunk(tasks)
+        except WriteError:
+            raise
         except (_WallTimeout, Exception):
             rows = [None] * len(tasks)
         finally:
@@ -183,6 +211,8 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
             share = simulation_time * len(flown.log.time) / steps if steps else simulation_time / len(flights)
             result = FlightResult(p.world, p.plan, flown, metrics, task.speed, p.planning_time, share)
             rows[p.index] = _result_row(task, result)
+        except WriteError:
+            raise
         except Exception as e:
             rows[p.index] = failed_row(task, ERROR, _describe(e), time.perf_counter() - p.started)
     return rows
