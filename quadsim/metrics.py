@@ -10,7 +10,9 @@ from quadsim.flightlog import Flight
 from quadsim.vehicle import Vehicle
 from quadsim.world import World
 
-CLEARANCE_CHUNK = 4096  # rows of the (rows, blocks) distance matrix computed at once
+# Point-block pairs of the distance matrix computed at once: its temporaries, (pairs, 3)
+# floats, stay under ~100 MB however many blocks (a 100k-block map: 10 positions a chunk).
+CLEARANCE_PAIRS = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -34,11 +36,13 @@ class FlightMetrics:
 
 
 def min_clearance(world: World, positions: np.ndarray) -> float:
-    """Smallest distance (m) from any of (N, 3) positions to any block (inf with no blocks)."""
+    """Smallest distance (m) from any of (N, 3) positions to any block (inf with no blocks),
+    in chunks of positions so that chunk x blocks stays within CLEARANCE_PAIRS."""
     if len(world.blocks) == 0 or len(positions) == 0:
         return float("inf")
-    return float(min(world.distance_to_blocks(positions[i:i + CLEARANCE_CHUNK]).min()
-                     for i in range(0, len(positions), CLEARANCE_CHUNK)))
+    rows = max(CLEARANCE_PAIRS // len(world.blocks), 1)
+    return float(min(world.distance_to_blocks(positions[i:i + rows]).min()
+                     for i in range(0, len(positions), rows)))
 
 
 def flight_metrics(flight: Flight, world: World, vehicle: Vehicle) -> FlightMetrics:

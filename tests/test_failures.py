@@ -26,7 +26,7 @@ from quadsim.metrics import min_clearance
 from quadsim.recording import record_flight
 from quadsim.sim import Simulator
 from quadsim.sweep import RowTable, read_table
-from quadsim.world import MAX_MAP_BYTES, load_world, world_from_dict
+from quadsim.world import MAX_MAP_BYTES, World, load_world, world_from_dict
 
 from conftest import TINY_MAP
 
@@ -236,3 +236,321 @@ def test_output_to_a_full_device_is_one_line_and_exit_4(tmp_path, tiny_map, comm
     assert done.returncode == EXIT_WRITE_FAILED
     assert one_error_line(done.stderr) == "error: cannot write the output to stdout (No space left on device)"
     assert len(done.stderr.strip().splitlines()) == 1
+
+
+# --- 3. concurrent and killed sweeps ----------------------------------------------------------
+
+SLOW_SWEEP = ["sweep", "map1", "--speeds", "0.6:1.2:0.1", "--repeat", "20", "--workers", "2", "--batch", "1",
+              "--quiet"]  # 140 flights: a minute or so on two workers
+
+
+@pytest.fixture
+def running_sweep(tmp_path):
+    """start() -> a sweep in a process group of its own (so the test can always end all of it),
+    its stdout a pipe as in `quadsim sweep ... | tail`, once it has written its first row."""
+    started = []
+
+    def start() -> subprocess.Popen:
+        out = tmp_path / "rows.csv"
+        proc = subprocess.Popen([sys.executable, "-m", "quadsim", *SLOW_SWEEP, "--out", str(out)], cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        started.append(proc)
+        deadline = time.monotonic() + 120
+        while not (out.exists() and len(out.read_text().splitlines()) >= 2):
+            assert proc.poll() is None and time.monotonic() < deadline, "the sweep ended before its first row"
+            time.sleep(0.02)
+        return proc
+
+    yield start
+    for proc in started:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.communicate()
+
+
+def test_a_second_sweep_on_one_out_is_refused_and_sigterm_stops_the_first_like_ctrl_c(tmp_path, running_sweep):
+    out = tmp_path / "rows.csv"
+    first = running_sweep()
+    second = quadsim(*SLOW_SWEEP, "--out", out)
+    assert second.returncode == EXIT_BAD_INPUT
+    assert f"another sweep (pid {first.pid}) is writing it" in one_error_line(second.stderr)
+    first.send_signal(signal.SIGTERM)  # the sweep alone, not its workers
+    _, err = first.communicate(timeout=30)  # EOF: no worker is left holding its output
+    assert first.returncode == EXIT_INTERRUPTED
+    assert "interrupted: " in err and "rows kept in" in err and "--resume" in err and "Traceback" not in err
+    rows = list(read_table(out))
+    assert len(rows) == len({(r["map"], r["planner"], r["speed"], r["repeat"]) for r in rows}) >= 1
+    assert not (tmp_path / ".rows.csv.lock").exists()
+
+
+def test_kill_9_of_a_sweep_leaves_no_worker_holding_its_stdout(running_sweep):
+    proc = running_sweep()
+    os.kill(proc.pid, signal.SIGKILL)  # the sweep alone: its workers must notice and go
+    proc.communicate(timeout=30)  # `| tail` would hang until the workers die
+    assert proc.returncode == -signal.SIGKILL
+
+
+def test_a_crash_between_the_parquet_file_and_its_journal_does_not_duplicate_rows(tmp_path):
+    pytest.importorskip("pyarrow", reason="parquet files need the parquet extra")
+    from test_sweep import _write_and_die
+
+    out = tmp_path / "rows.parquet"
+    journal = Path(f"{out}{sweep.JOURNAL_SUFFIX}")
+    _write_and_die(out, 1.0, 2.0)  # a killed sweep: its journal holds two rows
+    kept = journal.read_bytes()
+    with RowTable(out, resume=True):
+        pass  # resumed and closed: the parquet file written, the journal removed...
+    journal.write_bytes(kept)  # ...but as if killed between the two
+    assert [r["speed"] for r in read_table(out)] == [1.0, 2.0]
+    with RowTable(out, resume=True) as table:
+        assert len(table.done) == 2
+    assert [r["speed"] for r in read_table(out)] == [1.0, 2.0] and not journal.exists()
+
+
+# --- 4. unreadable or foreign result files ----------------------------------------------------
+
+@pytest.mark.parametrize("name, content, says", [
+    ("r.jsonl", b"garbage\n", "not a quadsim sweep's results"),
+    ("r.csv", ",".join(sweep.COLUMNS).encode() + b"\n\xff\xfe\xfa\n", "not text"),
+    ("r.parquet", b"PAR1 this is no parquet file PAR1", "not a readable parquet file"),
+    ("r.csv", None, "is a directory"),
+    ("r.csv", ",".join(sweep.COLUMNS).encode() + b"\nmap1,default,2.0\n", "torn"),
+    ("r.csv", ",".join(sweep.COLUMNS).encode() + b"\n" + b"x," * (len(sweep.COLUMNS) - 1) + b"x\n",
+     "not a quadsim sweep's results"),
+])
+def test_a_results_file_that_cannot_be_read_is_one_line(tmp_path, run_cli, name, content, says):
+    out = tmp_path / name
+    if content is None:
+        out.mkdir()
+    else:
+        out.write_bytes(content)
+    code, _, err = run_cli("sweep", "map1", "--speeds", "2", "--out", out, "--resume")
+    assert code == EXIT_BAD_INPUT and says in one_error_line(err)
+    assert content is None or out.read_bytes() == content
+
+
+def cli_as_nobody(*args) -> tuple[int, str]:
+    """`quadsim ARGS` in a forked child that runs as the user nobody (root ignores permissions,
+    so an unreadable file needs another user): (exit code, stderr)."""
+    if os.geteuid() != 0:
+        pytest.skip("needs root to run a command as another user")
+    import quadsim.cli.check  # noqa: F401 - imported while root, who may read the installed packages
+    import quadsim.cli.sweep  # noqa: F401
+    from quadsim.cli import build_parser, main
+
+    build_parser()
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into pytest
+        code = 99
+        try:
+            os.close(read)
+            sys.stderr = os.fdopen(write, "w")
+            os.setgroups([])
+            os.setgid(65534)
+            os.setuid(65534)
+            code = main([str(a) for a in args])
+        except BaseException:
+            import traceback
+
+            traceback.print_exc()  # the test shows it
+        finally:
+            sys.stderr.flush()
+            os._exit(code)
+    os.close(write)
+    with os.fdopen(read) as f:
+        err = f.read()
+    return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]), err
+
+
+@pytest.fixture
+def shared_dir(tmp_path):
+    """A folder the user nobody may enter (pytest's tmp_path is root's alone)."""
+    folder = Path(os.environ.get("TMPDIR", "/tmp")) / f"quadsim-{os.getpid()}-{tmp_path.name}"
+    folder.mkdir()
+    folder.chmod(0o777)
+    (folder / "tiny.json").write_text(json.dumps(TINY_MAP))
+    (folder / "tiny.json").chmod(0o644)
+    yield folder
+    for p in folder.rglob("*"):
+        p.chmod(0o777)
+    shutil.rmtree(folder)
+
+
+def test_an_unreadable_results_file_is_one_line(shared_dir):
+    out = shared_dir / "r.csv"
+    out.write_text(",".join(sweep.COLUMNS) + "\n")
+    out.chmod(0o000)
+    code, err = cli_as_nobody("sweep", shared_dir / "tiny.json", "--speeds", "2", "--out", out, "--resume")
+    assert code == EXIT_BAD_INPUT and "Permission denied" in one_error_line(err)
+
+
+# --- 5. absurd numbers ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("args, says", [
+    (["fly", "map1", "--speed", "1e308"], f"at most {MAX_SPEED:g}"),
+    (["plan", "map1", "--planner", "report", "--speed", "1e100", "--json"], f"at most {MAX_SPEED:g}"),
+    (["fly", "map1", "--speed", "1e-9"], f"more than the {MAX_FLIGHT_TIME:g} s one flight may"),
+    (["step", "--duration", "1e7"], f"more than the {MAX_FLIGHT_TIME:g} s"),
+    (["step", "--duration", "1e300"], f"more than the {MAX_FLIGHT_TIME:g} s"),
+    (["waypoints", "0,0,1", "0,0,2", "--dwell", "1e300"], f"more than the {MAX_FLIGHT_TIME:g} s"),
+])
+def test_absurd_numbers_are_one_line_before_any_flight(run_cli, args, says):
+    t0 = time.perf_counter()
+    code, out, err = run_cli(*args)
+    assert code == EXIT_BAD_INPUT and says in one_error_line(err) and out == ""
+    assert time.perf_counter() - t0 < 20  # refused, not flown (a shared CI machine is slow)
+
+
+def test_plan_json_at_the_fastest_speed_is_valid_json(run_cli):
+    code, out, _ = run_cli("plan", "map1", "--planner", "report", "--speed", f"{MAX_SPEED:g}", "--json")
+    assert code == 0
+    plan = json.loads(out, parse_constant=lambda token: pytest.fail(f"{token} in --json output"))
+    assert np.isfinite(plan["waypoints"]).all() and plan["total_time"] > 0
+
+
+# --- 6. hostile map files ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, says", [
+    ('{"bounds": {"extents": [0, 1%s, 0, 5, 0, 3]}}' % ("0" * 400), "has 401 digits"),
+    ("[" * 100_000 + "]" * 100_000, "nests too deeply"),
+    (b"\xff\xfe{}", "not UTF-8 text"),
+])
+def test_hostile_map_files_are_one_line(tmp_path, run_cli, text, says):
+    path = tmp_path / "hostile.json"
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    with pytest.raises(MapError, match=says):
+        load_world(path)
+    code, _, err = run_cli("check", path)
+    assert code == EXIT_BAD_INPUT and says in one_error_line(err)
+
+
+def test_a_device_that_never_ends_is_read_no_further_than_the_limit(tmp_path):
+    zero = char_device(tmp_path / "zero", 1, 5)
+    with pytest.raises(MapError, match=f"more than {MAX_MAP_BYTES / 2**20:g} MiB"):
+        load_world(zero)
+
+
+def test_a_map_in_a_folder_that_may_not_be_searched_is_one_line(shared_dir):
+    (shared_dir / "locked").mkdir()
+    (shared_dir / "locked" / "m.json").write_text(json.dumps(TINY_MAP))
+    (shared_dir / "locked").chmod(0o000)
+    code, err = cli_as_nobody("check", shared_dir / "locked" / "m.json")
+    assert code == EXIT_BAD_INPUT and "Permission denied" in one_error_line(err)
+
+
+# --- 7. memory that grows with blocks x steps -------------------------------------------------
+
+def _random_world(blocks: int, seed: int) -> World:
+    """`blocks` random boxes up to 1 m a side in a 50 m cube (built directly: validating 100k
+    blocks one by one would take longer than the test)."""
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(0, 49, size=(blocks, 3))
+    hi = lo + rng.uniform(0.01, 1, size=(blocks, 3))
+    extents = np.empty((blocks, 6))
+    extents[:, 0::2], extents[:, 1::2] = lo, hi
+    return World(bounds=np.array([0, 50, 0, 50, 0, 50.0]), blocks=extents, colors=np.zeros((blocks, 3)),
+                 start=None, goal=None, resolution=np.ones(3), margin=0.0, name="random")
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_min_clearance_equals_the_whole_distance_matrix_on_small_maps(seed):
+    world = _random_world(30, seed)
+    positions = np.random.default_rng(100 + seed).uniform(0, 50, size=(5000, 3))
+    lo, hi = world.blocks[:, 0::2], world.blocks[:, 1::2]  # the formula, written out once more
+    d = np.maximum(np.maximum(lo[None] - positions[:, None], positions[:, None] - hi[None]), 0.0)
+    assert min_clearance(world, positions) == float(np.sqrt((d * d).sum(-1)).min())
+
+
+def test_min_clearance_on_a_100k_block_map_stays_in_bounded_memory():
+    import tracemalloc
+
+    world = _random_world(100_000, 7)
+    positions = np.random.default_rng(8).uniform(0, 50, size=(100, 3))  # 1e7 pairs: 720 MB at once
+    tracemalloc.start()
+    try:
+        clearance = min_clearance(world, positions)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 150e6, f"{peak / 1e6:.0f} MB"
+    assert clearance == min(float(world.distance_to_blocks(p).min()) for p in positions)
+
+
+# --- 8. late validation -----------------------------------------------------------------------
+
+@pytest.mark.parametrize("args, says", [
+    (["fly", "{map}", "--record", "{tmp}/folder.rrd"], "is a directory"),
+    (["sweep", "{map}", "--speeds", "2", "--out", "{tmp}/r.csv", "--record-dir", "{tmp}/file"], "is a file"),
+    (["sweep", "{map}", "--speeds", "2", "--out", "{tmp}/r.csv", "--plot", "{tmp}/missing/p.png"],
+     "does not exist"),
+])
+def test_outputs_are_checked_before_the_work(tmp_path, tiny_map, run_cli, args, says):
+    (tmp_path / "folder.rrd").mkdir()
+    (tmp_path / "file").write_text("not a folder")
+    code, out, err = run_cli(*(a.format(map=tiny_map, tmp=tmp_path) for a in args))
+    assert code == EXIT_BAD_INPUT and says in one_error_line(err)
+    assert out == "" and not (tmp_path / "r.csv").exists()  # nothing flown
+
+
+def test_a_recording_on_a_read_only_disk_is_refused_before_flying(disk, tiny_map, run_cli):
+    folder = disk("1m")
+    subprocess.run(["mount", "-o", "remount,ro", str(folder)], check=True)
+    code, out, err = run_cli("fly", tiny_map, "--record", folder / "x.rrd")
+    assert code == EXIT_BAD_INPUT and "Read-only file system" in one_error_line(err) and out == ""
+
+
+def test_ctrl_c_while_the_recording_is_written_keeps_the_flights_result(tmp_path, tiny_map):
+    out = tmp_path / "out"
+    out.mkdir()
+    for _ in range(5):  # the signal must land while the file is written: a few tries at most
+        proc = subprocess.Popen([sys.executable, "-m", "quadsim", "fly", tiny_map, "--speed", "0.5", "--json",
+                                 "--record", str(out / "x.rrd")], cwd=ROOT, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        seen = set()
+        while proc.poll() is None:
+            parts = set(out.glob(".x.rrd.*.part"))
+            if parts & seen:  # the same temporary twice: the recording, not the probe before the flight
+                proc.send_signal(signal.SIGINT)
+                break
+            seen = parts
+            time.sleep(0.002)
+        stdout, stderr = proc.communicate(timeout=120)
+        if proc.returncode == EXIT_INTERRUPTED:
+            break
+        (out / "x.rrd").unlink(missing_ok=True)
+    else:
+        pytest.skip("the signal never landed while the recording was written")
+    result = json.loads(stdout)
+    assert result["status"] == "reached_goal" and result["record"] is None
+    assert f"interrupted while recording: {out / 'x.rrd'} was not written" in stderr
+    assert os.listdir(out) == []
+
+
+# --- 9. API misuse ----------------------------------------------------------------------------
+
+def test_api_misuse_says_what_to_pass():
+    from quadsim import fly, plan
+
+    with pytest.raises(TypeError, match=r"fly\(\) takes a World; got str: pass load_world\('map1'\)"):
+        fly("map1")
+    with pytest.raises(TypeError, match=r"for a decoded map, use world_from_dict\(data\)"):
+        load_world(dict(TINY_MAP))
+    with pytest.raises(TypeError, match=r"make_tasks\(\) takes a list of maps, got the single 'map1'"):
+        sweep.make_tasks("map1", [2.0])
+    with pytest.raises(TypeError, match="speed must be a number of m/s, got str"):
+        plan(load_world("map1"), speed="2")
+    with pytest.raises(LimitError, match="at most"):
+        plan(load_world("map1"), speed=MAX_SPEED * 2)
+
+
+@pytest.mark.parametrize("speed", [np.float32(2), np.int64(2), np.float64(2)])
+def test_numpy_scalar_speeds_plan_as_their_float(speed):
+    from quadsim import plan
+
+    world = load_world("map1")
+    assert plan(world, speed=speed).total_time == plan(world, speed=2.0).total_time
+    (task,) = sweep.make_tasks(["map1"], [speed])
+    assert type(task.speed) is float and task.speed == 2.0
