@@ -20,7 +20,8 @@ def add_parser(sub) -> None:
                                    "the SE(3) controller against MuJoCo physics, and print the result: status, "
                                    "flight time, path length, speeds, clearance, rotor saturation, wall times "
                                    "and the report's Table I tracking errors. Exit 0 at the goal, 1 when the "
-                                   "flight fails, 2 on bad input, 3 when there is no path.")
+                                   "flight fails, 2 on bad input, 3 when there is no path, 4 when the "
+                                   "recording cannot be written (the result is printed all the same).")
     add_plan_args(p)
     p.add_argument("--record", metavar="FILE.rrd", help="record the flight for the rerun viewer")
     add_record_rate_arg(p, needs="--record")

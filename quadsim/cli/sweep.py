@@ -57,7 +57,8 @@ def add_parser(sub) -> None:
                     f"{sweep.NO_PATH}, {sweep.ERROR} (the flight raised) and {sweep.WALL_TIMEOUT} (past "
                     "--flight-timeout). At the end: a summary per map and planner. Exit 0 when the sweep "
                     f"finished, 1 when some flight ended as {sweep.ERROR} or {sweep.WALL_TIMEOUT}, 2 on bad "
-                    "input, 130 when interrupted.")
+                    f"input, {EXIT_WRITE_FAILED} when a row or recording cannot be written, 130 when "
+                    "interrupted (Ctrl-C or SIGTERM).")
     p.add_argument("maps", nargs="+", metavar="MAP", help="map files or shipped map names (e.g. map1 maps/*.json)")
     p.add_argument("--speeds", type=speeds_arg, required=True, metavar="SPEC",
                    help="requested average speeds, m/s: a list (1,2,4) or START:STOP:STEP (1:8:0.5, "
