@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 output.flush()  # here, so a full disk is an exit code, not a message at exit
             except OSError as e:
-                return _stdout_failed(e)
+                return _stdout_failed(e, output)
             return code
     finally:
         if isinstance(sys.stdout, _Output):
@@ -78,11 +78,11 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def _stdout_failed(e: OSError) -> int:
+def _stdout_failed(e: OSError, output: "_Output") -> int:
     print(f"error: cannot write the output to stdout ({e.strerror or e})", file=sys.stderr)
     try:  # what is still buffered goes nowhere, silently, when Python flushes it at exit
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.__stdout__.fileno())
-    except (OSError, ValueError, AttributeError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), output.stream.fileno())
+    except (OSError, ValueError):
         pass  # no file descriptor behind it (captured output)
     return EXIT_WRITE_FAILED
 
@@ -136,4 +136,4 @@ def _dispatch(args, output: _Output) -> int:
     except OSError as e:
         if not output.failed:
             raise  # not the output: a bug, the traceback helps
-        return _stdout_failed(e)
+        return _stdout_failed(e, output)

@@ -101,7 +101,7 @@ class _PoolBackend:
     def close(self, pending, abort: bool = False) -> None:
         """Stop the pool; `abort` (Ctrl-C, SIGTERM, a failed write): kill the flights in the air."""
         if abort:
-            for process in list(self.pool._processes.values()):  # no public way to stop running work
+            for process in list((self.pool._processes or {}).values()):  # no public way to stop running work
                 process.kill()
         self.pool.shutdown(wait=True, cancel_futures=True)
 

@@ -232,7 +232,11 @@ class _Lock:
     def __init__(self, path: Path):
         self.path = path.with_name(f".{path.name}.lock")
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            except OSError as e:
+                raise SweepError(f"{path}: cannot create its lock file {self.path.name} beside it "
+                                 f"({e.strerror})") from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
