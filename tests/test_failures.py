@@ -240,8 +240,8 @@ def test_output_to_a_full_device_is_one_line_and_exit_4(tmp_path, tiny_map, comm
 
 # --- 3. concurrent and killed sweeps ----------------------------------------------------------
 
-SLOW_SWEEP = ["sweep", "map1", "--speeds", "0.6:1.2:0.1", "--repeat", "20", "--workers", "2", "--batch", "1",
-              "--quiet"]  # 140 flights: a minute or so on two workers
+SLOW_SWEEP = ["sweep", "map1", "--speeds", "0.6:1.2:0.1", "--repeat", "50", "--workers", "2", "--batch", "1",
+              "--quiet"]  # 350 flights: minutes on two workers; the tests stop it long before
 
 
 @pytest.fixture
