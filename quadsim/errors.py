@@ -29,3 +29,13 @@ class SimConfigError(QuadsimError, ValueError):
 class ControllerError(QuadsimError, ValueError):
     """A controller plug-in cannot be loaded or built, or its first command is unusable; the
     message names the plug-in and the fix (exit 2)."""
+
+
+class WriteError(QuadsimError):
+    """A file could not be written in full (a full disk, a file-size limit, an I/O error);
+    nothing was left under its final name (exit 4)."""
+
+
+class LimitError(QuadsimError, ValueError):
+    """A number is outside what one flight may cost (quadsim.limits); the message names the
+    input and the limit (exit 2)."""

@@ -10,7 +10,9 @@ from quadsim.flightlog import Flight
 from quadsim.vehicle import Vehicle
 from quadsim.world import World
 
-CLEARANCE_CHUNK = 4096  # rows of the (rows, obstacles) distance matrix computed at once
+# Point-obstacle pairs of the distance matrix computed at once: its temporaries, (pairs, 3)
+# floats, stay under ~100 MB however many obstacles (a 100k-block map: 10 positions a chunk).
+CLEARANCE_PAIRS = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -34,11 +36,14 @@ class FlightMetrics:
 
 
 def min_clearance(world: World, positions: np.ndarray) -> float:
-    """Smallest distance (m) from any of (N, 3) positions to any obstacle, block or shape (inf with none)."""
-    if len(world.blocks) + len(world.shapes) == 0 or len(positions) == 0:
+    """Smallest distance (m) from any of (N, 3) positions to any obstacle, block or shape (inf
+    with none), in chunks of positions so that chunk x obstacles stays within CLEARANCE_PAIRS."""
+    obstacles = len(world.blocks) + len(world.shapes)
+    if obstacles == 0 or len(positions) == 0:
         return float("inf")
-    return float(min(world.distance_to_obstacles(positions[i:i + CLEARANCE_CHUNK]).min()
-                     for i in range(0, len(positions), CLEARANCE_CHUNK)))
+    rows = max(CLEARANCE_PAIRS // obstacles, 1)
+    return float(min(world.distance_to_obstacles(positions[i:i + rows]).min()
+                     for i in range(0, len(positions), rows)))
 
 
 def flight_metrics(flight: Flight, world: World, vehicle: Vehicle) -> FlightMetrics:

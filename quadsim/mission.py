@@ -9,8 +9,9 @@ from quadsim.flightlog import Flight
 from quadsim.metrics import FlightMetrics, flight_metrics
 from quadsim.control.plugins import controller_label
 from quadsim.planning.pipeline import Plan, plan
+from quadsim.limits import check_speed
 from quadsim.sim import FlightStopped, SimConfig, Simulator
-from quadsim.world import World
+from quadsim.world import World, require_world
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +59,8 @@ def fly(world: World, speed: float = 1.5, planner: str = "default", start=None, 
     instance: see Simulator), and measure the flight. A failed flight is a result (see
     `result.flight.status`); no path raises PlanningError, a bad controller ControllerError,
     Ctrl-C FlightInterrupted (with the partial flight, the world and the plan)."""
+    require_world(world, "fly")
+    speed = check_speed(speed)  # a float from here on: numpy scalars too print as JSON
     flown_world = world.with_endpoints(start, goal)  # validated once, planned and flown
     t0 = time.perf_counter()
     the_plan = plan(flown_world, speed=speed, planner=planner)

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 
+from quadsim.atomic import check_writable
 from quadsim.control.se3 import Gains
 from quadsim.errors import QuadsimError
 from quadsim.jit import ENGINES, resolve_engine
@@ -74,6 +75,15 @@ def planner_arg(text: str) -> str:
         raise argparse.ArgumentTypeError(f"unknown planner '{text}'; choose one of {', '.join(sorted(PLANNERS))}, "
                                          "or give FILE.py:function or module:function")
     return text
+
+
+def writable_arg(path, flag: str, inputs=()) -> None:
+    """Refuse, before any work, an output `flag` PATH that cannot be written (see
+    quadsim.atomic.check_writable): found after a long flight or sweep it would cost the result."""
+    try:
+        check_writable(path, inputs=inputs)
+    except QuadsimError as e:
+        raise QuadsimError(f"{flag} {e}") from None
 
 
 def add_plan_args(p: argparse.ArgumentParser) -> None:

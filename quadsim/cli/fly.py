@@ -6,10 +6,11 @@ import sys
 from pathlib import Path
 
 from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, controller_from_args,
-                                planner_from_args, print_json, record_every_from_args, sim_config_from_args)
-from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+                                planner_from_args, print_json, record_every_from_args, sim_config_from_args,
+                                writable_arg)
+from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_WRITE_FAILED
 from quadsim.cli.plan import warn_if_capped
-from quadsim.errors import QuadsimError
+from quadsim.errors import QuadsimError, WriteError
 from quadsim.mission import FlightResult, fly
 from quadsim.sim import FlightError, FlightInterrupted
 from quadsim.world import load_world
@@ -21,7 +22,8 @@ def add_parser(sub) -> None:
                                    "the SE(3) controller (or --controller) against MuJoCo physics, and print the result: status, "
                                    "flight time, path length, speeds, clearance, rotor saturation, wall times "
                                    "and the report's Table I tracking errors. Exit 0 at the goal, 1 when the "
-                                   "flight fails, 2 on bad input, 3 when there is no path.")
+                                   "flight fails, 2 on bad input, 3 when there is no path, 4 when the "
+                                   "recording cannot be written (the result is printed all the same).")
     add_plan_args(p)
     p.add_argument("--record", metavar="FILE.rrd", help="record the flight for the rerun viewer")
     add_record_rate_arg(p, needs="--record")
@@ -56,11 +58,9 @@ def _record(path, result_world, flight, the_plan, every: int) -> None:
 
 def run(args) -> int:
     if args.record is not None:
-        record = Path(args.record)
-        if record.suffix != ".rrd":
-            raise QuadsimError(f"--record {record}: the recording file must end in .rrd")
-        if not record.parent.is_dir():
-            raise QuadsimError(f"--record {record}: directory {record.parent} does not exist")
+        if Path(args.record).suffix != ".rrd":
+            raise QuadsimError(f"--record {args.record}: the recording file must end in .rrd")
+        writable_arg(args.record, "--record")  # now, not after the flight
     every = record_every_from_args(args, args.record is not None, needs="--record")
     config, controller = sim_config_from_args(args), controller_from_args(args)
     world = load_world(args.map)
@@ -78,12 +78,22 @@ def run(args) -> int:
         return EXIT_INTERRUPTED
     if not args.quiet:
         warn_if_capped(result.plan)
+    record, failed = None, None  # a recording that fails keeps the flight's result: printed below
     if args.record:
-        _record(args.record, result.world, result.flight, result.plan, every)
+        try:
+            _record(args.record, result.world, result.flight, result.plan, every)
+            record = args.record
+        except WriteError as e:
+            failed = (f"error: {e}", EXIT_WRITE_FAILED)
+        except KeyboardInterrupt:
+            failed = (f"interrupted while recording: {args.record} was not written", EXIT_INTERRUPTED)
     if args.json:
-        print_json({**result.as_dict(), "record": args.record})
+        print_json({**result.as_dict(), "record": record})
     elif not args.quiet:
         print_result(result)
-        if args.record:
-            print(f"recording         {args.record} (quadsim replay {args.record})")
+        if record:
+            print(f"recording         {record} (quadsim replay {record})")
+    if failed:
+        print(failed[0], file=sys.stderr)
+        return failed[1]
     return EXIT_OK if result.ok else EXIT_FLIGHT_FAILED

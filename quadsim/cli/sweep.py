@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from tqdm import tqdm
 
 from quadsim import sweep
+from quadsim.cli import EXIT_WRITE_FAILED
 from quadsim.cli.common import (add_controller_args, add_record_rate_arg, controllers_from_args, planner_arg,
-                                positive_float,
-                                record_every_from_args, sim_config_from_args)
-from quadsim.errors import QuadsimError
+                                positive_float, record_every_from_args, sim_config_from_args, writable_arg)
+from quadsim.errors import QuadsimError, WriteError
 from quadsim.jit import resolve_engine
 from quadsim.planning.pipeline import PLANNERS
 from quadsim.planning.plugin import is_spec
@@ -61,7 +62,8 @@ def add_parser(sub) -> None:
                     f"{sweep.NO_PATH}, {sweep.ERROR} (the flight raised) and {sweep.WALL_TIMEOUT} (past "
                     "--flight-timeout). At the end: a summary per map, planner and controller. Exit 0 when the sweep "
                     f"finished, 1 when some flight ended as {sweep.ERROR} or {sweep.WALL_TIMEOUT}, 2 on bad "
-                    "input, 130 when interrupted.")
+                    f"input, {EXIT_WRITE_FAILED} when a row or recording cannot be written, 130 when "
+                    "interrupted (Ctrl-C or SIGTERM).")
     p.add_argument("maps", nargs="+", metavar="MAP", help="map files or shipped map names (e.g. map1 maps/*.json)")
     p.add_argument("--speeds", type=speeds_arg, required=True, metavar="SPEC",
                    help="requested average speeds, m/s: a list (1,2,4) or START:STOP:STEP (1:8:0.5, "
@@ -105,6 +107,22 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
+def _check_outputs(args, inputs: list[str]) -> None:
+    """Every file the sweep will write can be written, and none is one of its maps."""
+    writable_arg(args.out, "--out", inputs)
+    if args.plot is not None:
+        writable_arg(args.plot, "--plot", inputs)
+    if args.record_dir is not None:
+        folder = Path(args.record_dir)
+        if folder.exists() and not folder.is_dir():
+            raise QuadsimError(f"--record-dir {folder}: is a file, not a folder; give a folder for the recordings")
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise QuadsimError(f"--record-dir {folder}: cannot create the folder ({e.strerror})") from None
+        writable_arg(folder / "recording.rrd", "--record-dir")
+
+
 class _Progress:
     """The live bar on stderr: flights done, ETA, and running counts of the outcomes."""
 
@@ -135,21 +153,32 @@ def run(args) -> int:
     every = record_every_from_args(args, args.record_dir is not None, needs="--record-dir")
     tasks = sweep.make_tasks(args.maps, args.speeds, args.planner, args.repeat, sim_config_from_args(args),
                              args.record_dir, every, controllers_from_args(args))
-    with sweep.RowTable(args.out, resume=args.resume) as table:
+    inputs = sorted({t.map_source for t in tasks})
+    _check_outputs(args, inputs)  # now, not after the sweep
+    with sweep.RowTable(args.out, resume=args.resume, inputs=inputs) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not
                                   batch=args.batch)
         progress = _Progress(len(todo), len(tasks) - len(todo), args.quiet)
+
+        def kept() -> str:
+            return f"{len(table.done)} rows kept in {args.out}; run the same command with --resume to finish"
+
         try:
             for row in flights:
                 table.write(row)
                 progress.update(row)
         except KeyboardInterrupt:
             progress.bar.close()
-            print(f"interrupted: {len(table.done)} rows kept in {args.out}; run the same command with "
-                  "--resume to finish", file=sys.stderr)
+            print(f"interrupted: {kept()}", file=sys.stderr)
             return EXIT_INTERRUPTED
+        except WriteError as e:
+            progress.bar.close()
+            print(f"error: {e}; the sweep stopped: {kept()} once there is room",
+                  file=sys.stderr)
+            return EXIT_WRITE_FAILED
         finally:
+            flights.close()  # the workers stop now, not when the generator is collected
             progress.bar.close()
     rows = list(sweep.read_table(args.out))
     if not args.quiet:

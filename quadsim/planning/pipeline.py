@@ -24,6 +24,7 @@ import numpy as np
 from scipy import ndimage
 
 from quadsim.errors import MapError, PlanningError, QuadsimError
+from quadsim.limits import check_flight_time, check_speed
 from quadsim.planning import waypoints as prune
 from quadsim.planning.allocation import minimum_time, retimed, slow_to_feasible, split_durations
 from quadsim.planning.astar import HEURISTICS, astar
@@ -38,7 +39,7 @@ from quadsim.planning.robust import TrackingProfile
 from quadsim.planning.safety import MAX_REPAIR_ROUNDS, SafetyReport, check, repair
 from quadsim.planning.timing import METHODS, REPORT_ALPHA, segment_durations
 from quadsim.trajectory import Trajectory
-from quadsim.world import World
+from quadsim.world import World, require_world
 
 PRUNERS = ("colinear+proximity", "line_of_sight")
 ALLOCATIONS = ("request", "minimum_time")
@@ -202,10 +203,12 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
          start=None, goal=None) -> Plan:
     """Plan a collision-free minimum-snap trajectory from start to goal that the vehicle can fly.
 
-    speed: m/s. For "report" and "default", the report's v_avg: naive durations are L_i / speed,
-        before any Eqn. 7 scaling (which slows short segments and speeds up long ones, so the flown
-        mean speed differs). For "fast", the mean speed asked for. Either is capped (and the plan
-        says so) where the vehicle cannot fly it, except by "report".
+    speed: m/s, at most quadsim.limits.MAX_SPEED, and slow enough that the trajectory lasts at
+        most MAX_FLIGHT_TIME (LimitError, before anything is sampled). For "report" and
+        "default", the report's v_avg: naive durations are L_i / speed, before any Eqn. 7
+        scaling (which slows short segments and speeds up long ones, so the flown mean speed
+        differs). For "fast", the mean speed asked for. Either is capped (and the plan says so)
+        where the vehicle cannot fly it, except by "report".
     planner: a name in PLANNERS, a PlannerConfig, a user planner's spec ('FILE.py:function',
         'module:function') or the function itself (see quadsim.planning.plugin).
     start, goal: (3,) m overriding the world's (validated like the map's own).
@@ -216,9 +219,8 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     user = planner if callable(planner) and not isinstance(planner, PlannerConfig) else \
         load_planner(planner) if isinstance(planner, str) and is_spec(planner) else None
     config = PLANNERS["default"] if user is not None else _config(planner)
-    if isinstance(speed, bool) or not isinstance(speed, (int, float)) \
-            or not math.isfinite(speed) or speed <= 0:
-        raise QuadsimError(f"speed must be a positive finite number of m/s (--speed), got {speed!r}")
+    speed = check_speed(speed)
+    require_world(world, "plan")
     if start is not None or goal is not None:
         world = world.with_endpoints(start, goal)
     for name, p in (("start", world.start), ("goal", world.goal)):
@@ -260,6 +262,7 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     durations = timed(points)
     clock.lap("timing")
     trajectory = minimum_snap(points, durations)
+    check_flight_time(trajectory.duration, f"speed {speed:g} m/s")  # before anything samples it in time
     clock.lap("minsnap")
 
     def verify(t: MinSnapTrajectory):
@@ -314,6 +317,7 @@ def _fit_to_vehicle(trajectory: MinSnapTrajectory, speed: float, config: Planner
 
 def _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, speed, cost, timings,
           name, t_begin, certified: bool = True) -> Plan:
+    check_flight_time(trajectory.duration, f"speed {speed:g} m/s")  # as fitted to the vehicle, or the user's
     polynomial = isinstance(trajectory, PiecewisePolynomial)
     clearance = certify(trajectory, world) if polynomial else None
     safety = clearance if certified or not polynomial else check(trajectory, grid)
@@ -346,6 +350,7 @@ def _user_plan(world, speed, user, label, config, clock, t_begin) -> Plan:
     durations = segment_durations(points, speed, config.timing, config.alpha)
     clock.lap("timing")
     trajectory = minimum_snap(points, durations)
+    check_flight_time(trajectory.duration, f"speed {speed:g} m/s")  # before anything samples it in time
     clock.lap("minsnap")
     clock.lap("safety")
 
