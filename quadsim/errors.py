@@ -19,3 +19,7 @@ class RecordingError(QuadsimError, ValueError):
 
 class SweepError(QuadsimError, ValueError):
     """A sweep's settings or its results file are unusable; the message says which and the fix."""
+
+
+class ProfileError(QuadsimError, ValueError):
+    """A profile file or override is invalid; the message names the file, the key and the fix (exit 2)."""

@@ -132,9 +132,7 @@ def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
         raise MapError(f"{source}: the top level must be a JSON object, got {_kind(data)}")
     for key in data:
         if key not in KNOWN_KEYS and key not in PEER_KEYS:
-            close = difflib.get_close_matches(key, sorted(KNOWN_KEYS), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            warnings.warn(f"{source}: unknown key '{key}' ignored{hint}", stacklevel=2)
+            warnings.warn(f"{source}: unknown key '{key}' ignored{did_you_mean(key, KNOWN_KEYS)}", stacklevel=2)
     if "bounds" not in data:
         raise MapError(f"{source}: missing field 'bounds'; add \"bounds\": {{\"extents\": [xmin, xmax, ymin, ymax, zmin, zmax]}}")
     bounds_obj = data["bounds"]
@@ -187,6 +185,12 @@ def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
             _check_free(world, p, key, source)
     return World(world.bounds, world.blocks, world.colors, start, goal, world.resolution,
                  margin, name, extras)
+
+
+def did_you_mean(key: str, options) -> str:
+    """' (did you mean 'X'?)' for the known key closest to a misspelt one, else ''."""
+    close = difflib.get_close_matches(key, sorted(options), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 def _reject_constant(token: str):

@@ -70,6 +70,28 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
                    help="MuJoCo timestep in seconds; must divide the control period (default: the model's, 0.002)")
 
 
+def add_profile_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("profile (the world the flight meets; see 'quadsim profiles')")
+    g.add_argument("--profile", action="append", default=[], metavar="NAME",
+                   help="shipped profile name or JSON file; repeat to compose (later ones override): "
+                        "--profile lab --profile wind.json (default: ideal)")
+    g.add_argument("--seed", type=int, metavar="N", help="seed of the flight's random generator (default: the profile's)")
+
+
+def profile_from_args(args):
+    """The Profile of --profile (merged in order) and --seed."""
+    from dataclasses import replace
+
+    from quadsim.profiles import load_profile
+
+    profile = load_profile(*args.profile)
+    if args.seed is not None:
+        if args.seed < 0:
+            raise QuadsimError(f"--seed {args.seed}: use a non-negative whole number")
+        profile = replace(profile, seed=args.seed)
+    return profile
+
+
 def add_record_rate_arg(p: argparse.ArgumentParser, needs: str) -> None:
     p.add_argument("--record-rate", type=positive_float, metavar="HZ",
                    help=f"rows a second in the recording (with {needs}; default: every control step). It must "

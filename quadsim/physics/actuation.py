@@ -1,0 +1,86 @@
+"""What stands between a rotor command and the thrust it gives: payload, motors and battery.
+
+The static parts change the physics after the controller read its Vehicle, so the controller
+never knows: the payload is a point mass welded to the body, the motor time constant goes into
+the actuators' filter. The per-step part (`Motors`) maps each control step's rotor
+commands (N) to what the actuators are asked for: dead time, a noisy rotor speed, a weak rotor,
+and the battery's sag. The actuators then lag behind it, so `data.act` stays the thrust the
+rotors deliver.
+
+Battery: a brushed DC motor at a fixed duty cycle turns at a speed proportional to its voltage,
+and thrust goes with speed squared, so the thrust a command gives scales by (V / V_full)^2
+(the Crazyflie firmware's motors.c compensates exactly this when ENABLE_THRUST_BAT_COMPENSATED
+is set, by raising the duty cycle to V_full / V until it saturates). The voltage falls linearly
+over the flight, V(t) = V_start - sag_rate t: the plateau of a 1S LiPo's discharge curve.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from quadsim.profiles.schema import Battery, Motors as MotorsProfile, Payload
+from quadsim.scene import VEHICLE_BODY
+from quadsim.vehicle import Vehicle
+
+PAYLOAD_BODY = "payload"
+POINT_INERTIA = 1e-12  # kg m^2: a point mass (MuJoCo needs a positive inertia)
+
+
+def add_payload(spec: mujoco.MjSpec, payload: Payload, body: str = VEHICLE_BODY) -> None:
+    """Weld a point mass `payload.mass` (kg) at `payload.offset` (m, body frame) to `body` in
+    `spec`, as a child body without joints: MuJoCo then carries it exactly (mass, centre of mass,
+    inertia). The controller must read its Vehicle from a model compiled without it."""
+    if not payload.active:
+        return
+    child = spec.body(body).add_body(name=PAYLOAD_BODY, pos=list(payload.offset))
+    child.explicitinertial = True
+    child.ipos, child.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+    child.mass = payload.mass
+    child.inertia = [POINT_INERTIA] * 3
+
+
+def set_motor_time_constant(model: mujoco.MjModel, vehicle: Vehicle, motors: MotorsProfile) -> None:
+    """The actuators' first-order lag (s), when the profile sets one."""
+    if motors.time_constant is not None:
+        model.actuator_dynprm[vehicle.actuator_ids, 0] = motors.time_constant
+
+
+def battery_factor(battery: Battery, t: float) -> float:
+    """Thrust a command gives at time t (s), as a fraction of what it gives at full voltage."""
+    v = battery.voltage_start - battery.sag_rate * t
+    return (v / battery.voltage_full) ** 2 if v > 0 else 0.0
+
+
+class Motors:
+    """command(k, cmd) -> the four actuator commands (N) for control step k, given the rotor
+    commands `cmd` (N). `n_steps` bounds k; the rotor-speed noise is drawn up front from `rng`."""
+
+    def __init__(self, motors: MotorsProfile, battery: Battery, vehicle: Vehicle, control_dt: float,
+                 n_steps: int, rng: np.random.Generator):
+        self.scale = tuple(map(float, motors.thrust_scale))
+        self.k_f, self.dt = float(vehicle.k_thrust), control_dt
+        self.f_max = tuple(map(float, vehicle.thrust_max))
+        self.battery = battery if battery.active else None
+        self.delay = int(round(motors.delay / control_dt))
+        self.queue = [(vehicle.hover_thrust,) * 4] * self.delay  # the command flying before the start
+        self.noise = (motors.noise_std * rng.standard_normal((n_steps, 4))).tolist() if motors.noise_std > 0 else None
+
+    def command(self, k: int, cmd) -> tuple[float, float, float, float]:
+        if self.delay:
+            self.queue.append(tuple(cmd))
+            cmd = self.queue.pop(0)
+        if self.noise is not None:
+            n, kf = self.noise[k], self.k_f
+            cmd = [kf * max(math.sqrt(max(f, 0.0) / kf) + e, 0.0) ** 2 for f, e in zip(cmd, n)]
+        s = self.scale
+        out = [f * si for f, si in zip(cmd, s)]
+        if self.battery is not None:
+            b = battery_factor(self.battery, k * self.dt)
+            if self.battery.compensated:  # the command is delivered until the duty cycle saturates
+                out = [min(f, fm * si * b) for f, fm, si in zip(out, self.f_max, s)]
+            else:
+                out = [f * b for f in out]
+        return out[0], out[1], out[2], out[3]
