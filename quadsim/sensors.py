@@ -90,7 +90,7 @@ class KalmanFilter:
     """Position and velocity (world frame) from mocap positions, three independent axes.
 
     predict(dt, accel) moves the estimate on by dt seconds, with `accel` (world m/s^2, gravity
-    removed) as a known input or None (constant velocity); white acceleration of standard
+    removed) as a known input (zero: constant velocity); white acceleration of standard
     deviation `acceleration_std` is the process noise. update(position) folds in a measurement
     of standard deviation `position_std` (m). A control step folds in the frame that arrived,
     reads the estimate, then predicts to the next step."""
@@ -101,15 +101,19 @@ class KalmanFilter:
         self.p, self.v = list(position), list(velocity)
         self.cov = [[self.r, 0.0, self.r] for _ in range(3)]  # per axis [P_pp, P_pv, P_vv]
 
-    def predict(self, dt: float, accel=None) -> None:
-        q, p, v = self.q, self.p, self.v
+    def predict(self, dt: float, accel=(0.0, 0.0, 0.0)) -> None:
+        q, p, v, cov = self.q, self.p, self.v, self.cov
         q11, q12, q22 = 0.25 * q * dt ** 4, 0.5 * q * dt ** 3, q * dt * dt
+        h = 0.5 * dt * dt
         for i in range(3):
-            a = accel[i] if accel is not None else 0.0
-            p[i] += v[i] * dt + 0.5 * a * dt * dt
-            v[i] += a * dt
-            pp, pv, vv = self.cov[i]
-            self.cov[i] = [pp + 2 * dt * pv + dt * dt * vv + q11, pv + dt * vv + q12, vv + q22]
+            a, vi = accel[i], v[i]
+            p[i] += vi * dt + h * a
+            v[i] = vi + a * dt
+            c = cov[i]
+            pv, vv = c[1], c[2]
+            c[0] += 2 * dt * pv + dt * dt * vv + q11
+            c[1] = pv + dt * vv + q12
+            c[2] = vv + q22
 
     def update(self, position) -> None:
         p, v = self.p, self.v

@@ -72,7 +72,7 @@ def _fly_filter(kind: str, noise: float, seed: int = 3):
                 fd.append((np.subtract(frame[0], last[0]) / ((frame[2] - last[2]) * dt), k))
             last = frame
         est.append(list(kf.v))
-        kf.predict(dt, a[k].tolist() if kind == "kalman_imu" else None)
+        kf.predict(dt, a[k].tolist() if kind == "kalman_imu" else (0.0, 0.0, 0.0))
     return v, np.array(est), fd
 
 

@@ -23,28 +23,22 @@ from math import sqrt
 GROUND_EFFECT_MAX_GAIN = 4.0 / 15.0  # gym-pybullet-drones' cap, the gain at h_clip
 
 
-def rotor_air_velocities(rot, v, wind, w, rotor_positions):
-    """Per rotor, its air velocity in the body frame (m/s): R^T (v - wind) + w x r_i.
-
-    rot: R (body to world) row-major, 9 floats. v, wind: world m/s. w: body rad/s.
-    rotor_positions: body-frame rotor hubs relative to the centre of mass, m."""
+def aero_wrench(rot, v, wind, w, rotor_positions, rotor_speeds, k_d, k_z, body_drag):
+    """Body-frame force (N) and moment about the centre of mass (N m) of rotor drag, induced
+    inflow and parasitic drag: (fx, fy, fz, mx, my, mz). rot: R (body to world) row-major,
+    9 floats; v, wind: world m/s; w: body rad/s; rotor_positions: body-frame hubs relative to the
+    centre of mass, m;
+    rotor_speeds rad/s; k_d, k_z kg/rad; body_drag (c_x, c_y, c_z) N/(m/s)^2."""
     ax, ay, az = v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]
     bx = rot[0] * ax + rot[3] * ay + rot[6] * az
     by = rot[1] * ax + rot[4] * ay + rot[7] * az
     bz = rot[2] * ax + rot[5] * ay + rot[8] * az
     wx, wy, wz = w
-    return [(bx + wy * rz - wz * ry, by + wz * rx - wx * rz, bz + wx * ry - wy * rx)
-            for rx, ry, rz in rotor_positions], (bx, by, bz)
-
-
-def aero_wrench(rot, v, wind, w, rotor_positions, rotor_speeds, k_d, k_z, body_drag):
-    """Body-frame force (N) and moment about the centre of mass (N m) of rotor drag, induced
-    inflow and parasitic drag: (fx, fy, fz, mx, my, mz). Arguments as rotor_air_velocities;
-    rotor_speeds rad/s; k_d, k_z kg/rad; body_drag (c_x, c_y, c_z) N/(m/s)^2."""
-    local, (bx, by, bz) = rotor_air_velocities(rot, v, wind, w, rotor_positions)
     fx = fy = fz = mx = my = mz = 0.0
-    for (rx, ry, rz), (lx, ly, lz), om in zip(rotor_positions, local, rotor_speeds):
-        hx, hy, hz = -om * k_d * lx, -om * k_d * ly, -om * k_z * lz
+    for (rx, ry, rz), om in zip(rotor_positions, rotor_speeds):  # v_i = b + w x r_i, H_i = -om K v_i
+        hx = -om * k_d * (bx + wy * rz - wz * ry)
+        hy = -om * k_d * (by + wz * rx - wx * rz)
+        hz = -om * k_z * (bz + wx * ry - wy * rx)
         fx, fy, fz = fx + hx, fy + hy, fz + hz
         mx += ry * hz - rz * hy
         my += rz * hx - rx * hz

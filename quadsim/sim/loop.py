@@ -17,6 +17,7 @@ the end); the numba path writes rows of a preallocated array.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 import traceback
@@ -36,6 +37,7 @@ from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERA
 from quadsim.scene import compile_scene
 from quadsim.sim.config import SimConfig
 from quadsim.sim.kernels import kernel_constants, single_kernel
+from quadsim.sim.profiled import fly_profiled, profiled_model
 from quadsim.sim.termination import FLYING, Contacts, limits, outcome, termination
 from quadsim.trajectory import Trajectory
 from quadsim.vehicle import Vehicle, vehicle_from_model
@@ -120,7 +122,7 @@ class Simulator:
     fast path); else a plug-in (quadsim.control.plugins.build_controller: a name, a
     'FILE.py:Class' or 'module:Class' spec, a class built as Class(vehicle), or an instance)."""
 
-    def __init__(self, world: World, config: SimConfig = SimConfig(), controller=None):
+    def __init__(self, world: World, config: SimConfig = SimConfig(), controller=None, profile=None):
         from quadsim.control.plugins import build_controller
 
         if not isinstance(config, SimConfig):
@@ -128,6 +130,11 @@ class Simulator:
         self.world, self.config = world, config
         self.model = compile_scene(world, timestep=config.physics_timestep)
         self.vehicle: Vehicle = vehicle_from_model(self.model)
+        # A profile with an effect on (quadsim.profiles) flies its own path on its own model
+        # (payload, motor lag) that the controller's Vehicle does not see; ideal changes nothing.
+        self.profile = profile if profile is not None and not profile.is_ideal else None
+        if self.profile is not None:
+            self.model = profiled_model(world, config.physics_timestep, self.profile)
         if list(self.vehicle.actuator_ids) != list(range(self.model.nu)):
             raise ValueError("the vehicle's actuators must be the model's only actuators")
         self.mixer = Mixer(self.vehicle)
@@ -184,7 +191,9 @@ class Simulator:
         data = mujoco.MjData(model)
         self.start_hovering(model, data, table)
         lim = self.limits(table, trajectory, stop_at_goal)
-        if self.controller is not None:
+        if self.profile is not None:
+            fly = functools.partial(fly_profiled, self, self.profile)
+        elif self.controller is not None:
             fly = self._fly_plugin
         elif resolve_engine(cfg.engine, steps=len(table)) == "numba":
             fly = self._fly_numba

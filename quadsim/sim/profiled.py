@@ -1,0 +1,297 @@
+"""The loop with a profile's effects on (quadsim.profiles): the lab between physics and controller.
+
+Each control step, in this order (the same termination and log row as the other paths):
+
+    true state ─▶ termination, log
+               ─▶ mocap frame (rate, latency, noise, dropout), IMU sample
+               ─▶ estimator (truth, or a Kalman filter of the mocap positions)
+               ─▶ controller:  onboard  - the controller on the estimate, every control step
+                               offboard - the position loop on the estimate, once a mocap
+                                          frame, its thrust + attitude over the radio (latency)
+                                          to the onboard attitude loop (IMU rates, every step)
+               ─▶ motors (dead time, noise, weak rotor, battery) ─▶ MuJoCo's ctrl
+               ─▶ aerodynamics (rotor drag, body drag, ground effect in the wind) ─▶ xfrc_applied
+               ─▶ mj_step
+
+The aerodynamic wrench is computed once a control step and held over its physics substeps
+(one substep at the default rates). Every random draw comes from one numpy Generator seeded
+with the profile's seed, made at the start of each run: the same seed flies the same flight
+bit for bit. A profile whose effects are all off never comes here (Profile.is_ideal).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from math import sqrt
+
+import mujoco
+import numpy as np
+
+from quadsim.control.mixer import mix
+from quadsim.control.protocol import ThrustAttitude
+from quadsim.control.se3 import controller_constants, se3_wrench
+from quadsim.layout import REF_COLUMNS
+from quadsim.physics.actuation import Motors, add_payload
+from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, aero_wrench
+from quadsim.physics.wind import in_zones, wind_series
+from quadsim.profiles.schema import Profile
+from quadsim.scene import build_spec
+from quadsim.sensors import Imu, KalmanFilter, Mocap
+from quadsim.sim.termination import termination
+
+ZERO = (0.0, 0.0, 0.0)
+
+
+class EstimatedState:
+    """What the controller sees (quadsim.control.protocol.State), refilled each step."""
+
+    __slots__ = ("position", "velocity", "quaternion", "angular_velocity", "rotor_thrusts")
+
+    def __init__(self, data: mujoco.MjData):
+        self.position, self.velocity = np.zeros(3), np.zeros(3)
+        self.quaternion, self.angular_velocity = np.zeros(4), np.zeros(3)
+        self.rotor_thrusts = data.act
+
+    def set(self, qpos, qvel) -> None:
+        self.position[:] = qpos[0:3]
+        self.quaternion[:] = qpos[3:7]
+        self.velocity[:] = qvel[0:3]
+        self.angular_velocity[:] = qvel[3:6]
+
+
+def se3_thrust_attitude(c, integral, qpos, qvel, ref):
+    """The position half of the report's controller, as its lab split it: u1 = F_des . R e3
+    (N) and the desired attitude R_d = [b2 x b3, b2, b3] as a quaternion [w, x, y, z], from the
+    same constants and integral as se3_wrench (tests check the two agree)."""
+    m, grav = c[0], c[1]
+    kpx, kpy, kpz, kdx, kdy, kdz, kix, kiy, kiz = c[5:14]
+    f_max, dt, integral_on = c[20], c[21], c[22]
+    x, y, z, qw, qx, qy, qz = qpos
+    vx, vy, vz = qvel[0], qvel[1], qvel[2]
+    px, py, pz, rvx, rvy, rvz, ax, ay, az = ref[0:9]
+    psi = ref[15]
+    epx, epy, epz = x - px, y - py, z - pz
+    fx = ax - kdx * (vx - rvx) - kpx * epx
+    fy = ay - kdy * (vy - rvy) - kpy * epy
+    fz = az - kdz * (vz - rvz) - kpz * epz + grav
+    if integral_on:
+        for i, e in enumerate((epx, epy, epz)):
+            integral[i] = min(max(integral[i] + e * dt, -0.5), 0.5)
+        fx, fy, fz = fx - kix * integral[0], fy - kiy * integral[1], fz - kiz * integral[2]
+    fx, fy, fz = m * fx, m * fy, m * fz
+    norm = sqrt(fx * fx + fy * fy + fz * fz)
+    if norm > f_max:  # as se3_wrench: keep the vertical demand, cut the horizontal
+        if fz >= f_max or fz <= -f_max:
+            fx, fy, fz = 0.0, 0.0, min(max(fz, -f_max), f_max)
+        else:
+            h = sqrt((f_max * f_max - fz * fz) / (fx * fx + fy * fy))
+            fx, fy = fx * h, fy * h
+        norm = f_max
+    r13, r23, r33 = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+    u1 = fx * r13 + fy * r23 + fz * r33
+    if norm > 1e-9:
+        b3x, b3y, b3z = fx / norm, fy / norm, fz / norm
+    else:
+        b3x, b3y, b3z = 0.0, 0.0, 1.0
+    c_, s_ = math.cos(psi), math.sin(psi)
+    b2x, b2y, b2z = -b3z * s_, b3z * c_, b3x * s_ - b3y * c_
+    n2 = sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
+    if n2 > 1e-9:
+        b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
+    else:
+        b2x, b2y, b2z = -s_, c_, 0.0
+    b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
+    return u1, matrix_quaternion(b1x, b2x, b3x, b1y, b2y, b3y, b1z, b2z, b3z)
+
+
+def matrix_quaternion(r11, r12, r13, r21, r22, r23, r31, r32, r33):
+    """[w, x, y, z] of a rotation matrix given by rows (Shepperd's method, w >= 0)."""
+    trace = r11 + r22 + r33
+    if trace > 0:
+        s = 2.0 * sqrt(trace + 1.0)
+        q = (0.25 * s, (r32 - r23) / s, (r13 - r31) / s, (r21 - r12) / s)
+    elif r11 > r22 and r11 > r33:
+        s = 2.0 * sqrt(1.0 + r11 - r22 - r33)
+        q = ((r32 - r23) / s, 0.25 * s, (r12 + r21) / s, (r13 + r31) / s)
+    elif r22 > r33:
+        s = 2.0 * sqrt(1.0 + r22 - r11 - r33)
+        q = ((r13 - r31) / s, (r12 + r21) / s, 0.25 * s, (r23 + r32) / s)
+    else:
+        s = 2.0 * sqrt(1.0 + r33 - r11 - r22)
+        q = ((r21 - r12) / s, (r13 + r31) / s, (r23 + r32) / s, 0.25 * s)
+    return q if q[0] >= 0 else tuple(-v for v in q)
+
+
+def profiled_model(world, timestep, profile: Profile) -> mujoco.MjModel:
+    """The scene the profiled flight's physics runs: the payload welded on, the motors' lag.
+    The controller's Vehicle comes from the scene without them."""
+    spec = build_spec(world, timestep=timestep)
+    add_payload(spec, profile.payload)
+    model = spec.compile()
+    if profile.motors.time_constant is not None:
+        model.actuator_dynprm[:, 0] = profile.motors.time_constant
+    return model
+
+
+def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
+    """Fly `table` with `profile`'s effects; the contract of Simulator._fly_python (returns the
+    termination code, progress[0] the steps begun, progress[1] the log bytearray)."""
+    model, vehicle, cfg = sim.model, sim.vehicle, sim.config
+    step, nstep, dt = mujoco.mj_step, sim.substeps, cfg.control_dt
+    n = len(table) + 1
+    rng = np.random.default_rng(profile.seed)
+    wind = wind_series(profile.wind, n, dt, rng).tolist() if profile.wind.active else None
+    zones = profile.wind.zones
+    motors = Motors(profile.motors, profile.battery, vehicle, dt, n, rng)
+    mocap = Mocap(profile.mocap, cfg.control_rate, n, rng)
+    imu, imu_on = Imu(profile.imu, n, rng), profile.imu.active
+    aero, ground = profile.aero, profile.aero.ground_effect
+    drag_on = aero.rotor_drag or any(aero.body_drag)
+    k_d, k_z = (aero.k_d, aero.k_z) if aero.rotor_drag else (0.0, 0.0)
+    rotors = [tuple(map(float, r)) for r in vehicle.rotor_positions]
+    k_f, body, floor = float(vehicle.k_thrust), vehicle.body_id, float(sim.world.bounds[4])
+    ge_scale = aero.ground_effect_coeff * aero.prop_radius ** 2 / 16.0
+    h_clip = 0.25 * aero.prop_radius * sqrt(aero.ground_effect_coeff / GROUND_EFFECT_MAX_GAIN)
+    xfrc = data.xfrc_applied[body]
+    gyro_adr, accel_adr = int(model.sensor("gyro").adr[0]), int(model.sensor("accelerometer").adr[0])
+
+    kind = profile.estimator.type
+    offboard = profile.architecture == "offboard"
+    radio = int(round(profile.radio.latency / dt))
+    outer_dt = 1.0 / profile.mocap.rate if (offboard and profile.mocap.rate) else dt
+    c = controller_constants(vehicle, cfg.gains, outer_dt if offboard else dt)
+    mc, integral = sim.mixer.constants, [0.0, 0.0, 0.0]
+    plugin, actuate = sim.controller, sim.actuation
+    est = EstimatedState(data)
+    onboard_state = EstimatedState(data)
+    qpos0, qvel0 = data.qpos.tolist(), data.qvel.tolist()
+    kf = KalmanFilter(profile.estimator, profile.mocap.position_noise, qpos0[0:3], qvel0[0:3]) if kind != "truth" else None
+    seen = (qpos0[0:3], qpos0[3:7])  # the last mocap pose the lab has (the start, before any frame)
+    held = ThrustAttitude(vehicle.weight, tuple(qpos0[3:7]))  # what the vehicle flies before the first setpoint
+    rd = _rotation(*held.quaternion)
+    attitude_moments = actuate.inner._rate_moments
+    in_flight: list = []  # (arrival step, command) on the radio
+
+    qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
+    read_qpos, read_qvel, read_act = qpos_mv.tolist, qvel_mv.tolist, act_mv.tolist
+    read_sensors, ctrl = memoryview(data.sensordata).tolist, memoryview(data.ctrl)
+    pack_command = struct.Struct("8d").pack
+    next_ref = struct.Struct(f"{REF_COLUMNS}d").iter_unpack(table).__next__
+    rows = memoryview(table.reshape(-1))
+    width = REF_COLUMNS
+    ref_view = None
+    if plugin is not None:
+        from quadsim.sim.loop import ReferenceView
+        ref_view = ReferenceView()
+        plugin.reset()
+    log = progress[1] = bytearray()
+    for k in range(n):
+        progress[0] = k
+        qpos = read_qpos()
+        qvel = read_qvel()
+        code = termination(lim, k, data.ncon, qpos, qvel)
+        if code:
+            return code
+        log += qpos_mv
+        log += qvel_mv
+        log += act_mv
+        ref = next_ref()
+        rot = _rotation(qpos[3], qpos[4], qpos[5], qpos[6])
+
+        # Sensing and estimation.
+        frame = mocap.update(k, qpos)
+        sensed = read_sensors()
+        gyro, accel = sensed[gyro_adr:gyro_adr + 3], sensed[accel_adr:accel_adr + 3]
+        if imu_on:
+            gyro, accel = imu.read(k, gyro, accel)
+        if frame is not None:
+            seen = (frame[0], frame[1])
+            if kf is not None:
+                kf.update(frame[0])
+        if kind == "truth":
+            est_qpos, est_qvel = qpos, qvel
+        else:
+            est_qpos = [*kf.p, *seen[1]]
+            est_qvel = [*kf.v, *gyro]
+
+        # Control.
+        if offboard:
+            if frame is not None or profile.mocap.rate is None:
+                if plugin is None:
+                    u1, quat = se3_thrust_attitude(c, integral, est_qpos, est_qvel, ref)
+                    command = ThrustAttitude(u1, quat)
+                else:
+                    command = _plugin_update(plugin, est, est_qpos, est_qvel, ref_view, rows, k, width, dt)
+                in_flight.append((k + radio, command))
+            while in_flight and in_flight[0][0] <= k:
+                held = in_flight.pop(0)[1]
+                rd = _rotation(*held.quaternion) if type(held) is ThrustAttitude else None
+            wx, wy, wz = gyro  # onboard: its attitude estimate (the true attitude) and its gyro
+            if rd is not None:  # the built-in attitude loop (quadsim.control.inner), R_d kept per setpoint
+                r = rot
+                ex = 0.5 * (rd[2] * r[1] + rd[5] * r[4] + rd[8] * r[7] - rd[1] * r[2] - rd[4] * r[5] - rd[7] * r[8])
+                ey = 0.5 * (rd[0] * r[2] + rd[3] * r[5] + rd[6] * r[8] - rd[2] * r[0] - rd[5] * r[3] - rd[8] * r[6])
+                ez = 0.5 * (rd[1] * r[0] + rd[4] * r[3] + rd[7] * r[6] - rd[0] * r[1] - rd[3] * r[4] - rd[6] * r[7])
+                mx, my, mz = attitude_moments(wx, wy, wz, wx, wy, wz, ex, ey, ez)
+                u1 = held.thrust
+                out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
+            else:  # a plug-in's other command levels
+                onboard_state.set(qpos, [*qvel[0:3], wx, wy, wz])
+                out = actuate(held, onboard_state)
+        elif plugin is None:
+            u1, mx, my, mz = se3_wrench(c, integral, est_qpos, est_qvel, ref)
+            out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
+        else:
+            out = actuate(_plugin_update(plugin, est, est_qpos, est_qvel, ref_view, rows, k, width, dt), est)
+        log += pack_command(*out)
+        ctrl[0], ctrl[1], ctrl[2], ctrl[3] = motors.command(k, out[4:8])
+
+        # Aerodynamics, from the true state.
+        if drag_on or ground:
+            x, y, z = qpos[0], qpos[1], qpos[2]
+            act = read_act()
+            fx = fy = fz = mx = my = mz = 0.0
+            if drag_on:
+                w_k = wind[k] if wind is not None and in_zones(zones, x, y, z) else (0.0, 0.0, 0.0)
+                speeds = [sqrt(a / k_f) if a > 0 else 0.0 for a in act]
+                fx, fy, fz, mx, my, mz = aero_wrench(rot, qvel[0:3], w_k, qvel[3:6], rotors, speeds, k_d, k_z,
+                                                     aero.body_drag)
+            if ground:  # ground_effect_gain, inlined: C (r / 4h)^2 with h >= h_clip
+                for (rx, ry, rz), a in zip(rotors, act):
+                    h = z + rot[6] * rx + rot[7] * ry + rot[8] * rz - floor
+                    extra = a * ge_scale / (h * h if h > h_clip else h_clip * h_clip)
+                    fz += extra
+                    mx += ry * extra
+                    my -= rx * extra
+            xfrc[0] = rot[0] * fx + rot[1] * fy + rot[2] * fz
+            xfrc[1] = rot[3] * fx + rot[4] * fy + rot[5] * fz
+            xfrc[2] = rot[6] * fx + rot[7] * fy + rot[8] * fz
+            xfrc[3] = rot[0] * mx + rot[1] * my + rot[2] * mz
+            xfrc[4] = rot[3] * mx + rot[4] * my + rot[5] * mz
+            xfrc[5] = rot[6] * mx + rot[7] * my + rot[8] * mz
+
+        if kf is not None:
+            if kind == "kalman_imu":  # the accelerometer's specific force, to the world, plus gravity
+                r = _rotation(*seen[1])
+                ax_, ay_, az_ = accel
+                kf.predict(dt, (r[0] * ax_ + r[1] * ay_ + r[2] * az_,
+                                r[3] * ax_ + r[4] * ay_ + r[5] * az_,
+                                r[6] * ax_ + r[7] * ay_ + r[8] * az_ - vehicle.gravity))
+            else:
+                kf.predict(dt, ZERO)
+        step(model, data, nstep)
+    raise AssertionError("termination ends every flight at the end of its reference")
+
+
+def _plugin_update(plugin, est, qpos, qvel, ref_view, rows, k, width, dt):
+    est.set(qpos, qvel)
+    ref_view._mv[:] = rows[k * width:(k + 1) * width]
+    return plugin.update(k * dt, est, ref_view)
+
+
+def _rotation(w, x, y, z):
+    """Row-major R (body to world) of a unit quaternion [w, x, y, z], 9 floats."""
+    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
