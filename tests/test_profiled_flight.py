@@ -1,0 +1,107 @@
+"""Profiles in the loop: the physics against numbers computed independently, seeds, failures."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from quadsim.control.inner import InnerLoops
+from quadsim.control.protocol import ThrustAttitude
+from quadsim.control.se3 import Gains, controller_constants, se3_wrench
+from quadsim.flightlog import Status
+from quadsim.physics.aero import ground_effect_gain
+from quadsim.profiles import load_profile
+from quadsim.sim import SimConfig, Simulator, open_world
+from quadsim.sim.profiled import se3_thrust_attitude
+from quadsim.trajectory import Hover
+
+M, G, KP = 0.030, 9.81, 13.0
+K_D = 1.0251e-6
+HOVER_SPEED = math.sqrt(M * G / 4 / 2.3e-8)  # rad/s
+
+
+def hover(profile: dict, point=(0.0, 0.0, 1.5), seconds: float = 8.0, gains: Gains = Gains()):
+    sim = Simulator(open_world(), SimConfig(settle_time=0.0, gains=gains), profile=load_profile(profile))
+    return sim, sim.run(Hover(point, duration=seconds), stop_at_goal=False)
+
+
+def test_hover_in_a_steady_wind_is_pushed_downwind_by_rotor_drag():
+    wind = 2.0
+    profile = {"aero": {"rotor_drag": True}, "wind": {"steady": [wind, 0, 0]}}
+    _, flight = hover(profile)
+    offset = flight.log.position[-1, 0]
+    assert offset == pytest.approx(4 * K_D * HOVER_SPEED * wind / (M * KP), rel=0.10)
+    _, flight = hover(profile, seconds=20.0, gains=Gains(ki=(5.0, 5.0, 5.0)))
+    assert abs(flight.log.position[-1, 0]) < 0.1 * offset  # the integral term removes it
+
+
+def test_an_unknown_payload_sags_by_dm_g_over_m_kp():
+    dm = 0.003
+    sim, flight = hover({"payload": {"mass": dm}})
+    assert sim.vehicle.mass == pytest.approx(M)  # the controller does not know
+    assert 1.5 - flight.log.position[-1, 2] == pytest.approx(dm * G / (M * KP), rel=0.10)
+
+
+def test_ground_effect_raises_thrust_near_the_floor_by_the_models_factor():
+    r, c = 0.0231348, 11.36859
+    _, flight = hover({"aero": {"ground_effect": True}}, point=(0.0, 0.0, 0.05), seconds=6.0)
+    assert flight.status is Status.REACHED_GOAL
+    z = flight.log.position[-1, 2]
+    gain = c * (r / (4 * z)) ** 2  # gym-pybullet-drones' per-rotor term, rotors level at the body's height
+    assert ground_effect_gain(z, r, c) == pytest.approx(gain)
+    rotors = flight.log.rotor_thrusts[-1].sum()
+    assert rotors * (1 + gain) == pytest.approx(M * G, rel=1e-6)  # with the floor's help they hold the weight
+    assert rotors == pytest.approx(M * (G - KP * (z - 0.05)), rel=1e-3)  # what the controller's spring asks
+    assert rotors < 0.97 * M * G and z > 0.05  # measurably less work, pushed above the setpoint
+
+
+def test_a_battery_sagging_below_hover_thrust_ends_the_flight_as_a_failure():
+    # (V / 4.2)^2 falls below the hover fraction 0.51 at 3.0 V: after 1 s from 3.2 V.
+    _, flight = hover({"battery": {"voltage_start": 3.2, "sag_rate": 0.2}}, seconds=10.0)
+    assert flight.status in (Status.COLLISION, Status.OUT_OF_BOUNDS)
+    assert flight.collided_with in (None, "floor")
+    assert np.isfinite(flight.log.position).all() and flight.end_time < 10.0
+    assert flight.log.position[:, 2].min() < 0.1  # it came down
+
+
+def test_same_seed_same_flight_another_seed_another():
+    lab = load_profile("lab", {"motors": {"noise_std": 20.0}, "mocap": {"dropout": 0.1}})
+    sim = Simulator(open_world(), SimConfig(settle_time=0.0), profile=lab)
+    a = sim.run(Hover((0, 0, 1.5), duration=2.0), stop_at_goal=False).log
+    b = sim.run(Hover((0, 0, 1.5), duration=2.0), stop_at_goal=False).log
+    other = Simulator(open_world(), SimConfig(settle_time=0.0), profile=replace(lab, seed=1))
+    c = other.run(Hover((0, 0, 1.5), duration=2.0), stop_at_goal=False).log
+    assert np.array_equal(a.position, b.position) and np.array_equal(a.rotor_commands, b.rotor_commands)
+    assert not np.array_equal(a.position, c.position)
+
+
+def test_ideal_is_the_default_path():
+    sim = Simulator(open_world(), SimConfig(settle_time=0.0, engine="python"), profile=load_profile("ideal"))
+    assert sim.profile is None
+    plain = Simulator(open_world(), SimConfig(settle_time=0.0, engine="python"))
+    a = sim.run(Hover((0, 0, 1.5), duration=1.0), stop_at_goal=False).log
+    b = plain.run(Hover((0, 0, 1.5), duration=1.0), stop_at_goal=False).log
+    assert np.array_equal(a.position, b.position) and np.array_equal(a.rotor_commands, b.rotor_commands)
+
+
+def test_offboard_position_half_and_the_inner_loop_make_the_se3_law():
+    """With no jerk or yaw rate (w_d = 0) the lab's split is the report's controller exactly."""
+    sim = Simulator(open_world())
+    c = controller_constants(sim.vehicle, Gains(), 0.002)
+    inner = InnerLoops(sim.vehicle, Gains())
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        q = rng.normal(size=4) * [1, 0.2, 0.2, 0.5]
+        q /= np.linalg.norm(q)
+        qpos = [*rng.normal(0, 0.3, 3), *q]
+        qvel = [*rng.normal(0, 0.5, 3), *rng.normal(0, 1, 3)]
+        ref = [*rng.normal(0, 0.3, 3), *rng.normal(0, 0.5, 3), *rng.normal(0, 2, 3), 0, 0, 0, 0, 0, 0,
+               rng.uniform(-3, 3), 0.0]
+        u1, mx, my, mz = se3_wrench(c, [0.0] * 3, qpos, qvel, ref)
+        t, quat = se3_thrust_attitude(c, [0.0] * 3, qpos, qvel, ref)
+
+        class S:
+            quaternion, angular_velocity = np.array(q), np.array(qvel[3:6])
+        assert t == pytest.approx(u1, rel=1e-12)
+        np.testing.assert_allclose(inner.moments(ThrustAttitude(t, quat), S), (mx, my, mz), rtol=1e-9, atol=1e-12)
