@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 from scipy.optimize import least_squares
 
+from quadsim.profiles import as_profile
 from quadsim.sim import SimConfig, Simulator, open_world
 from quadsim.trajectory import Setpoints
 
@@ -71,15 +72,16 @@ def step_metrics(t: np.ndarray, positions: np.ndarray, start, target) -> StepMet
     )
 
 
-def waypoint_response(points, dwell: float = 5.0, config: SimConfig = SimConfig()):
+def waypoint_response(points, dwell: float = 5.0, config: SimConfig = SimConfig(), profile=None):
     """Hover at points[0], then hold each next point for `dwell` s. Returns the Flight (it
     reaches the goal only if settled at the last point when its dwell ends) and one
-    StepMetrics per step (len(points) - 1)."""
+    StepMetrics per step (len(points) - 1). `profile`: as quadsim.fly takes it."""
     config = replace(config, settle_time=0.0)  # measured within the dwells, judged at their end
     points = [tuple(float(c) for c in p) for p in points]
     world = open_world(center=np.mean(points, axis=0),
                        half_size=10.0 + float(np.ptp(np.asarray(points), axis=0).max()))
-    flight = Simulator(world, config).run(Setpoints(tuple(points), dwell), stop_at_goal=False)
+    flight = Simulator(world, config, profile=as_profile(profile)).run(Setpoints(tuple(points), dwell),
+                                                                        stop_at_goal=False)
     log, metrics = flight.log, []
     for i in range(1, len(points)):
         window = (log.time >= i * dwell) & (log.time < (i + 1) * dwell)
@@ -91,10 +93,10 @@ def waypoint_response(points, dwell: float = 5.0, config: SimConfig = SimConfig(
 
 
 def step_response(axis: str = "z", size: float = 0.5, duration: float = 5.0,
-                  config: SimConfig = SimConfig()):
+                  config: SimConfig = SimConfig(), profile=None):
     """A `size` (m) step along `axis` from hover at HOVER_POINT; returns (Flight, StepMetrics)."""
     start = np.array(HOVER_POINT)
     target = start.copy()
     target[AXES[axis]] += size
-    flight, metrics = waypoint_response([start, target], duration, config)
+    flight, metrics = waypoint_response([start, target], duration, config, profile)
     return flight, metrics[0]

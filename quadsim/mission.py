@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from quadsim.flightlog import Flight
 from quadsim.metrics import FlightMetrics, flight_metrics
 from quadsim.planning.pipeline import Plan, plan
+from quadsim.profiles import as_profile
 from quadsim.sim import FlightStopped, SimConfig, Simulator
 from quadsim.world import World
 
@@ -47,17 +48,19 @@ class FlightResult:
 
 
 def fly(world: World, speed: float = 1.5, planner: str = "default", start=None, goal=None,
-        config: SimConfig = SimConfig(), controller=None) -> FlightResult:
+        config: SimConfig = SimConfig(), controller=None, profile=None) -> FlightResult:
     """Plan `world` at average `speed` (m/s) with `planner`, fly it with `controller` (None or
     "se3": the built-in; a name, 'FILE.py:Class' or 'module:Class' spec, a class or an
     instance: see Simulator), and measure the flight. A failed flight is a result (see
     `result.flight.status`); no path raises PlanningError, a bad controller ControllerError,
-    Ctrl-C FlightInterrupted (with the partial flight, the world and the plan)."""
+    Ctrl-C FlightInterrupted (with the partial flight, the world and the plan). `profile`: the
+    world the flight meets (quadsim.profiles.as_profile: a name such as "lab", a file, a dict,
+    a list of them, or a Profile; None is ideal)."""
     flown_world = world.with_endpoints(start, goal)  # validated once, planned and flown
     t0 = time.perf_counter()
     the_plan = plan(flown_world, speed=speed, planner=planner)
     t1 = time.perf_counter()
-    simulator = Simulator(flown_world, config, controller)
+    simulator = Simulator(flown_world, config, controller, as_profile(profile))
     try:
         flight = simulator.run(the_plan.trajectory)
     except FlightStopped as e:  # hand the caller what it needs to save the partial flight

@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, print_json,
-                                record_every_from_args, sim_config_from_args)
+from quadsim.cli.common import (add_controller_args, add_profile_args, add_plan_args, add_record_rate_arg, print_json,
+                                record_every_from_args, profile_from_args, sim_config_from_args)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.mission import FlightResult, fly
@@ -27,6 +27,7 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; the exit code tells the outcome")
     add_controller_args(p)
+    add_profile_args(p)
     p.set_defaults(run=run)
 
 
@@ -64,7 +65,7 @@ def run(args) -> int:
     world = load_world(args.map)
     try:
         result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal,
-                     config=sim_config_from_args(args))
+                     config=sim_config_from_args(args), profile=profile_from_args(args))
     except (FlightInterrupted, FlightError) as e:
         if args.record:
             _record(args.record, e.world, e.flight, e.plan, every)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from quadsim.cli.common import add_controller_args, finite_float, print_json, sim_config_from_args
+from quadsim.cli.common import add_controller_args, add_profile_args, finite_float, print_json, profile_from_args, sim_config_from_args
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.experiments import AXES, HOVER_POINT, step_response
@@ -24,6 +24,7 @@ def add_parser(sub) -> None:
                    help="how long to hold the new setpoint, s (default 5)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     add_controller_args(p)
+    add_profile_args(p)
     p.set_defaults(run=run)
 
 
@@ -46,7 +47,8 @@ def run(args) -> int:
     if args.axis == "z" and HOVER_POINT[2] + args.size < MIN_HEIGHT:
         raise QuadsimError(f"--size: the target would be below {MIN_HEIGHT} m; "
                            f"use a size above {MIN_HEIGHT - HOVER_POINT[2]:g}")
-    flight, metrics = step_response(args.axis, args.size, args.duration, sim_config_from_args(args))
+    flight, metrics = step_response(args.axis, args.size, args.duration, sim_config_from_args(args),
+                                    profile_from_args(args))
     if args.json:
         print_json({**metrics.as_dict(), "axis": args.axis, "size": args.size, "status": str(flight.status)})
     else:

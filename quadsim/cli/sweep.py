@@ -9,8 +9,8 @@ import sys
 from tqdm import tqdm
 
 from quadsim import sweep
-from quadsim.cli.common import (add_controller_args, add_record_rate_arg, positive_float, record_every_from_args,
-                                sim_config_from_args)
+from quadsim.cli.common import (add_controller_args, add_profile_args, add_record_rate_arg, positive_float,
+                                profile_from_args, record_every_from_args, sim_config_from_args)
 from quadsim.errors import QuadsimError
 from quadsim.jit import resolve_engine
 from quadsim.planning.pipeline import PLANNERS
@@ -96,6 +96,7 @@ def add_parser(sub) -> None:
                         "'local' (a private Ray instance here); needs quadsim[ray]")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary; the exit code tells")
     add_controller_args(p)
+    add_profile_args(p)
     p.set_defaults(run=run)
 
 
@@ -128,7 +129,7 @@ def run(args) -> int:
         sweep.require_extra("ray", "--ray")
     every = record_every_from_args(args, args.record_dir is not None, needs="--record-dir")
     tasks = sweep.make_tasks(args.maps, args.speeds, args.planner, args.repeat, sim_config_from_args(args),
-                             args.record_dir, every)
+                             args.record_dir, every, profile_from_args(args))
     with sweep.RowTable(args.out, resume=args.resume) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not

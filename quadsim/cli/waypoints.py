@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from quadsim.cli.common import add_controller_args, point, positive_float, print_json, sim_config_from_args
+from quadsim.cli.common import add_controller_args, add_profile_args, point, positive_float, print_json, profile_from_args, sim_config_from_args
 from quadsim.cli.step import MAX_STEP, MIN_DWELL, MIN_HEIGHT, print_metrics
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
@@ -19,6 +19,7 @@ def add_parser(sub) -> None:
                    help="seconds to hold each setpoint (default 5)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON (a list, one entry per step)")
     add_controller_args(p)
+    add_profile_args(p)
     p.set_defaults(run=run)
 
 
@@ -36,7 +37,8 @@ def run(args) -> int:
                                "steps that large saturate the rotors")
     if args.dwell < MIN_DWELL:
         raise QuadsimError(f"--dwell {args.dwell:g}: hold each setpoint at least {MIN_DWELL:g} s to measure it")
-    flight, metrics = waypoint_response(args.points, args.dwell, sim_config_from_args(args))
+    flight, metrics = waypoint_response(args.points, args.dwell, sim_config_from_args(args),
+                                        profile_from_args(args))
     if args.json:
         print_json([{"from": list(a), "to": list(b), **m.as_dict()}
                     for a, b, m in zip(args.points, args.points[1:], metrics)])

@@ -26,7 +26,7 @@ from quadsim.world import _kind, did_you_mean
 PROFILES_DIR = Path(__file__).parent
 SPECIAL_KEYS = ("description", "seed", "sources", "comment")
 
-__all__ = ["Profile", "load_profile", "shipped_profiles", "profile_layer", "with_value", "PROFILES_DIR"]
+__all__ = ["Profile", "as_profile", "load_profile", "shipped_profiles", "profile_layer", "with_value", "PROFILES_DIR"]
 
 
 def shipped_profiles() -> list[Path]:
@@ -82,6 +82,16 @@ def load_profile(*specs) -> Profile:
         merged = _merge(merged, layer)
     profile = _build(Profile, merged)
     return replace(profile, names=tuple(names) or ("ideal",))
+
+
+def as_profile(spec) -> Profile | None:
+    """What `profile=` accepts in Python: None (ideal), a Profile, a shipped name, a path, a
+    dict, or a list of those (merged in order)."""
+    if spec is None or isinstance(spec, Profile):
+        return spec
+    if isinstance(spec, (list, tuple)):
+        return load_profile(*spec)
+    return load_profile(spec)
 
 
 def with_value(profile: Profile, key: str, value: float) -> Profile:

@@ -189,6 +189,8 @@ class Profile:
     architecture: str = choice("onboard", ARCHITECTURES, "onboard: the whole controller at the control rate; "
                                                          "offboard: position loop at the mocap rate over a radio")
     radio: Radio = section(Radio)
+    goal_tolerance: float | None = num(None, "m", 0.0, open_lo=True, optional=True,
+                                       doc="how near the goal a flight must settle to reach it (null: SimConfig's)")
     sources: dict = field(default_factory=dict, compare=False)
 
     @property

@@ -17,6 +17,7 @@ the end); the numba path writes rows of a preallocated array.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import struct
@@ -135,6 +136,8 @@ class Simulator:
         self.profile = profile if profile is not None and not profile.is_ideal else None
         if self.profile is not None:
             self.model = profiled_model(world, config.physics_timestep, self.profile)
+        if profile is not None and profile.goal_tolerance is not None:
+            self.config = config = dataclasses.replace(config, goal_tolerance=profile.goal_tolerance)
         if list(self.vehicle.actuator_ids) != list(range(self.model.nu)):
             raise ValueError("the vehicle's actuators must be the model's only actuators")
         self.mixer = Mixer(self.vehicle)

@@ -10,6 +10,7 @@ from typing import Sequence
 
 from quadsim.errors import SweepError
 from quadsim.planning.pipeline import PLANNERS
+from quadsim.profiles import Profile
 from quadsim.sim import SimConfig
 from quadsim.world import load_world, resolve_map_path
 
@@ -61,7 +62,8 @@ class SweepTask:
 
     map_name: the row's map (the file's stem). map_source: where the map came from (messages).
     map_text: the map file's JSON. speed: requested average speed, m/s. repeat: 0-based index.
-    config: controller and simulation settings. record_dir: where to write a .rrd, or None;
+    config: controller and simulation settings. profile: the world the flight meets
+    (quadsim.profiles; None is ideal). record_dir: where to write a .rrd, or None;
     record_every: its rows, one every n-th control step (see quadsim.recording.record_flight).
     """
 
@@ -74,6 +76,7 @@ class SweepTask:
     config: SimConfig = SimConfig()
     record_dir: str | None = None
     record_every: int = 1
+    profile: Profile | None = None
 
     @property
     def key(self) -> tuple:
@@ -87,7 +90,8 @@ class SweepTask:
 
 def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Sequence[str] = ("default",),
                repeat: int = 1, config: SimConfig = SimConfig(),
-               record_dir: str | Path | None = None, record_every: int = 1) -> list[SweepTask]:
+               record_dir: str | Path | None = None, record_every: int = 1,
+               profile: Profile | None = None) -> list[SweepTask]:
     """Every map x planner x speed x repeat, in that nesting order. Maps are files or shipped
     map names, loaded and validated here (MapError names the file); each must have its own start
     and goal, and no two may share a name (the row's `map`)."""
@@ -114,6 +118,6 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
                              f"({loaded[world.name][0]}); rename one, rows are keyed by map name")
         loaded[world.name] = (str(path), path.read_text())
     folder = None if record_dir is None else str(record_dir)
-    return [SweepTask(name, source, text, planner, float(v), r, config, folder, record_every)
+    return [SweepTask(name, source, text, planner, float(v), r, config, folder, record_every, profile)
             for name, (source, text) in loaded.items() for planner in planners
             for v in speeds for r in range(repeat)]

@@ -37,7 +37,8 @@ def _task_world(task: SweepTask):
 
 def fly_task(task: SweepTask) -> dict:
     """Plan and fly one task (recording it if asked) and return its row."""
-    result = fly(_task_world(task), speed=task.speed, planner=task.planner, config=task.config)
+    result = fly(_task_world(task), speed=task.speed, planner=task.planner, config=task.config,
+                 profile=task.profile)
     return _result_row(task, result)
 
 
@@ -149,6 +150,8 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
     scenes: list[tuple[tuple, World, Simulator]] = []  # (map and config, world, Simulator), shared
     build_time = 0.0
     for i, task in enumerate(tasks):
+        if task.profile is not None and not task.profile.is_ideal:
+            continue  # a profile's effects fly the profiled loop, alone: left None
         t0 = time.perf_counter()
         try:  # as mission.fly: plan, then the flown world and its Simulator
             world = _task_world(task)
