@@ -105,3 +105,30 @@ def test_offboard_position_half_and_the_inner_loop_make_the_se3_law():
             quaternion, angular_velocity = np.array(q), np.array(qvel[3:6])
         assert t == pytest.approx(u1, rel=1e-12)
         np.testing.assert_allclose(inner.moments(ThrustAttitude(t, quat), S), (mx, my, mz), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["map1", "map2", "map3"])
+def test_the_lab_reaches_every_report_map_at_1_5_m_s_with_its_z_error(name, capsys):
+    from quadsim.cli import main
+
+    assert main(["fly", name, "--profile", "lab", "--json"]) == 0
+    import json
+    result = json.loads(capsys.readouterr().out)
+    assert result["status"] == "reached_goal"
+    report_z = {"map1": 0.1261, "map2": 0.1192, "map3": 0.1015}[name]  # Table I
+    assert report_z / 2 < result["mean_abs_position_error"][2] < 2 * report_z
+
+
+def test_profile_flags_compose_and_bad_ones_exit_2(tmp_path, capsys):
+    from quadsim.cli import main
+
+    wind = tmp_path / "wind.json"
+    wind.write_text('{"aero": {"rotor_drag": true}, "wind": {"steady": [0, 2, 0]}}')
+    assert main(["waypoints", "0,0,1", "0,0,1.2", "--dwell", "3", "--profile", "lab", "--profile", str(wind),
+                 "--seed", "3", "--json"]) == 0
+    capsys.readouterr()
+    wind.write_text('{"wind": {"stedy": [0, 2, 0]}}')
+    assert main(["step", "--profile", str(wind)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {wind}: unknown key 'wind.stedy' (did you mean 'wind.steady'?)")
+    assert main(["fly", "map1", "--profile", "lab", "--seed", "-1"]) == 2
