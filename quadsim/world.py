@@ -94,14 +94,20 @@ class World:
 
 def resolve_map_path(name: str | Path) -> Path:
     """A path as given, or the name of a shipped map (`map1`, `map1.json`)."""
+    return resolve_shipped(name, MAPS_DIR, "map", MapError)
+
+
+def resolve_shipped(name: str | Path, folder: Path, what: str, error: type[Exception]) -> Path:
+    """A path as given, or the name of a JSON file shipped in `folder`; else `error` saying
+    which `what`s are shipped."""
     path = Path(name)
     if path.exists():
         return path
-    shipped = MAPS_DIR / (path.name if path.suffix == ".json" else f"{path.name}.json")
+    shipped = folder / (path.name if path.suffix == ".json" else f"{path.name}.json")
     if path.parent == Path(".") and shipped.exists():
         return shipped
-    known = ", ".join(sorted(p.stem for p in MAPS_DIR.glob("*.json")))
-    raise MapError(f"{name}: no such file or shipped map (shipped maps: {known})")
+    known = ", ".join(sorted(p.stem for p in folder.glob("*.json")))
+    raise error(f"{name}: no such file or shipped {what} (shipped {what}s: {known})")
 
 
 def shipped_maps() -> list[Path]:
@@ -111,19 +117,25 @@ def shipped_maps() -> list[Path]:
 def load_world(path: str | Path) -> World:
     """Read and validate a map file; raises MapError naming the file, the field and the fix."""
     path = resolve_map_path(path)
+    data = read_json_file(path, MapError, "maps", 'a map needs at least {"bounds": {"extents": [...]}}')
+    return world_from_dict(data, str(path), name=path.stem)
+
+
+def read_json_file(path: Path, error: type[Exception], what: str, empty_fix: str):
+    """The decoded JSON of `path`; any problem (unreadable, empty, invalid, NaN or Infinity) is
+    one `error` naming the file, the line and column, and for an empty file `empty_fix`."""
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
-        raise MapError(f"{path}: cannot read the file ({e})") from None
+        raise error(f"{path}: cannot read the file ({e})") from None
     if not text.strip():
-        raise MapError(f"{path}: the file is empty; a map needs at least {{\"bounds\": {{\"extents\": [...]}}}}")
+        raise error(f"{path}: the file is empty; {empty_fix}")
     try:
-        data = json.loads(text, parse_constant=_reject_constant)
+        return json.loads(text, parse_constant=lambda token: _reject_constant(token, what))
     except json.JSONDecodeError as e:
-        raise MapError(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+        raise error(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
     except ValueError as e:
-        raise MapError(f"{path}: {e}") from None
-    return world_from_dict(data, str(path), name=path.stem)
+        raise error(f"{path}: {e}") from None
 
 
 def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
@@ -193,8 +205,8 @@ def did_you_mean(key: str, options) -> str:
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
-def _reject_constant(token: str):
-    raise ValueError(f"'{token}' is not a finite number; JSON maps need finite numbers")
+def _reject_constant(token: str, what: str = "maps"):
+    raise ValueError(f"'{token}' is not a finite number; JSON {what} need finite numbers")
 
 
 def _kind(value) -> str:

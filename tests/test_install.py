@@ -1,4 +1,4 @@
-"""A plain (non-editable) install carries the vehicle and the shipped maps: it flies without a checkout."""
+"""A plain (non-editable) install carries the vehicle, the shipped maps and profiles: it flies without a checkout."""
 
 from __future__ import annotations
 
@@ -24,6 +24,9 @@ def test_installed_wheel_flies_a_shipped_map_by_name(tmp_path):
                          env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["status"] == "reached_goal"
+    out = subprocess.run([sys.executable, "-m", "quadsim", "fly", "map1", "--profile", "lab", "--json"],
+                         cwd=elsewhere, env=env, capture_output=True, text=True)  # the profiles travel too
+    assert out.returncode == 0, out.stderr
     where = subprocess.run([sys.executable, "-c", "import quadsim; print(quadsim.__file__)"],
                            cwd=elsewhere, env=env, capture_output=True, text=True).stdout
     assert where.startswith(str(site))

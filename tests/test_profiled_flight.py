@@ -132,3 +132,15 @@ def test_profile_flags_compose_and_bad_ones_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith(f"error: {wind}: unknown key 'wind.stedy' (did you mean 'wind.steady'?)")
     assert main(["fly", "map1", "--profile", "lab", "--seed", "-1"]) == 2
+
+
+def test_fly_batch_flies_profiled_simulators_as_run_does():
+    from quadsim.sim.batch import fly_batch
+
+    lab = Simulator(open_world(), SimConfig(settle_time=0.0), profile=load_profile("lab"))
+    ideal = Simulator(open_world(), SimConfig(settle_time=0.0))
+    hover = Hover((0, 0, 1.5), duration=1.0)
+    a, b = fly_batch([lab, ideal], [hover, hover], stop_at_goal=False)
+    assert np.array_equal(a.log.position, lab.run(hover, stop_at_goal=False).log.position)
+    assert np.array_equal(b.log.position, ideal.run(hover, stop_at_goal=False).log.position)
+    assert not np.array_equal(a.log.position, b.log.position)

@@ -68,6 +68,11 @@ class Motors:
         self.queue = [(vehicle.hover_thrust,) * 4] * self.delay  # the command flying before the start
         self.noise = (motors.noise_std * rng.standard_normal((n_steps, 4))).tolist() if motors.noise_std > 0 else None
 
+    @property
+    def passthrough(self) -> bool:
+        """True when command() gives back its input (no dead time, noise, weak rotor or battery)."""
+        return not self.delay and self.noise is None and self.battery is None and all(s == 1.0 for s in self.scale)
+
     def command(self, k: int, cmd) -> tuple[float, float, float, float]:
         if self.delay:
             self.queue.append(tuple(cmd))

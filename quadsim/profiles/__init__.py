@@ -14,14 +14,13 @@ misspelt effect would otherwise fly silently without it) that suggests the close
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import fields, replace
 from pathlib import Path
 
 from quadsim.errors import ProfileError
 from quadsim.profiles.schema import Profile, parameter_keys
-from quadsim.world import _kind, did_you_mean
+from quadsim.world import _kind, did_you_mean, read_json_file, resolve_shipped
 
 PROFILES_DIR = Path(__file__).parent
 SPECIAL_KEYS = ("description", "seed", "sources", "comment")
@@ -35,29 +34,13 @@ def shipped_profiles() -> list[Path]:
 
 def resolve_profile_path(name: str | Path) -> Path:
     """A path as given, or the name of a shipped profile (`lab`, `lab.json`)."""
-    path = Path(name)
-    if path.exists():
-        return path
-    shipped = PROFILES_DIR / (path.name if path.suffix == ".json" else f"{path.name}.json")
-    if path.parent == Path(".") and shipped.exists():
-        return shipped
-    known = ", ".join(p.stem for p in shipped_profiles())
-    raise ProfileError(f"{name}: no such file or shipped profile (shipped profiles: {known})")
+    return resolve_shipped(name, PROFILES_DIR, "profile", ProfileError)
 
 
 def read_profile_file(name: str | Path) -> tuple[str, dict]:
     """(name, checked layer) of a profile file: the keys it sets, validated, nothing filled in."""
     path = resolve_profile_path(name)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ProfileError(f"{path}: cannot read the file ({e})") from None
-    try:
-        data = json.loads(text, parse_constant=_reject_constant)
-    except json.JSONDecodeError as e:
-        raise ProfileError(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
-    except ValueError as e:
-        raise ProfileError(f"{path}: {e}") from None
+    data = read_json_file(path, ProfileError, "profiles", "a profile needs at least {}")
     return path.stem, profile_layer(data, str(path))
 
 
@@ -260,7 +243,3 @@ def _check_sources(value, source: str) -> dict:
         if not isinstance(text, str) or not text.strip():
             raise ProfileError(f"{source}: key 'sources.{key}' must be a non-empty string (where the value comes from)")
     return dict(value)
-
-
-def _reject_constant(token: str):
-    raise ValueError(f"'{token}' is not a finite number; profiles need finite numbers")

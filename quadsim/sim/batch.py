@@ -130,7 +130,7 @@ def fly_batch(flights: Sequence[Simulator | World], trajectories: Sequence[Traje
         rollout spread each step's physics over n threads (the kernel stays on one).
     engine: one of quadsim.jit.ENGINES, resolved by resolve_engine; None: each flight's
         config.engine. Flights whose engine resolves to "numba" and that fly the built-in
-        se3 are stepped together; the others fly one by one.
+        se3 with no profile are stepped together; the others fly one by one.
     A KeyboardInterrupt raises BatchInterrupted carrying the flights so far.
     """
     flights, trajectories = list(flights), list(trajectories)
@@ -165,7 +165,8 @@ def fly_batch(flights: Sequence[Simulator | World], trajectories: Sequence[Traje
         for i, (item, trajectory, stop) in enumerate(zip(flights, trajectories, stops)):
             sim = sims[id(item)]
             steps = sim.config.flight_steps(trajectory.duration)
-            if sim.controller is None and resolve_engine(engine or sim.config.engine, steps=steps) == "numba":
+            if (sim.controller is None and sim.profile is None
+                    and resolve_engine(engine or sim.config.engine, steps=steps) == "numba"):
                 if id(sim) not in scenes:
                     scenes[id(sim)] = _scene(sim)
                 together.append(_prepare(scenes[id(sim)], trajectory, stop))

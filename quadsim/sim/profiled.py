@@ -144,6 +144,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     wind = wind_series(profile.wind, n, dt, rng).tolist() if profile.wind.active else None
     zones = profile.wind.zones
     motors = Motors(profile.motors, profile.battery, vehicle, dt, n, rng)
+    motors_on = not motors.passthrough
     mocap = Mocap(profile.mocap, cfg.control_rate, n, rng)
     imu, imu_on = Imu(profile.imu, n, rng), profile.imu.active
     aero, ground = profile.aero, profile.aero.ground_effect
@@ -153,11 +154,12 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     k_f, body, floor = float(vehicle.k_thrust), vehicle.body_id, float(sim.world.bounds[4])
     ge_scale = aero.ground_effect_coeff * aero.prop_radius ** 2 / 16.0
     h_clip = 0.25 * aero.prop_radius * sqrt(aero.ground_effect_coeff / GROUND_EFFECT_MAX_GAIN)
-    xfrc = data.xfrc_applied[body]
+    xfrc = memoryview(data.xfrc_applied[body])
     gyro_adr, accel_adr = int(model.sensor("gyro").adr[0]), int(model.sensor("accelerometer").adr[0])
 
     kind = profile.estimator.type
     offboard = profile.architecture == "offboard"
+    every_step = profile.mocap.rate is None  # no mocap rate: the outer loop runs every control step
     radio = int(round(profile.radio.latency / dt))
     outer_dt = 1.0 / profile.mocap.rate if (offboard and profile.mocap.rate) else dt
     c = controller_constants(vehicle, cfg.gains, outer_dt if offboard else dt)
@@ -209,15 +211,17 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
             seen = (frame[0], frame[1])
             if kf is not None:
                 kf.update(frame[0])
-        if kind == "truth":
-            est_qpos, est_qvel = qpos, qvel
-        else:
-            est_qpos = [*kf.p, *seen[1]]
-            est_qvel = [*kf.v, *gyro]
+        run_outer = not offboard or frame is not None or every_step
+        if run_outer:  # what the (outer) controller sees
+            if kind == "truth":
+                est_qpos, est_qvel = qpos, qvel
+            else:
+                est_qpos = [*kf.p, *seen[1]]
+                est_qvel = [*kf.v, *gyro]
 
         # Control.
         if offboard:
-            if frame is not None or profile.mocap.rate is None:
+            if run_outer:
                 if plugin is None:
                     u1, quat = se3_thrust_attitude(c, integral, est_qpos, est_qvel, ref)
                     command = ThrustAttitude(u1, quat)
@@ -245,7 +249,10 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         else:
             out = actuate(_plugin_update(plugin, est, est_qpos, est_qvel, ref_view, rows, k, width, dt), est)
         log += pack_command(*out)
-        ctrl[0], ctrl[1], ctrl[2], ctrl[3] = motors.command(k, out[4:8])
+        if motors_on:
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = motors.command(k, out[4:8])
+        else:
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = out[4], out[5], out[6], out[7]
 
         # Aerodynamics, from the true state.
         if drag_on or ground:
