@@ -28,6 +28,7 @@ from math import sqrt
 import mujoco
 import numpy as np
 
+from quadsim.control.inner import InnerLoops
 from quadsim.control.mixer import mix
 from quadsim.control.protocol import ThrustAttitude
 from quadsim.control.se3 import controller_constants, se3_wrench
@@ -172,7 +173,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     seen = (qpos0[0:3], qpos0[3:7])  # the last mocap pose the lab has (the start, before any frame)
     held = ThrustAttitude(vehicle.weight, tuple(qpos0[3:7]))  # what the vehicle flies before the first setpoint
     rd = _rotation(*held.quaternion)
-    attitude_moments = actuate.inner._rate_moments
+    attitude_moments = InnerLoops(vehicle, cfg.gains)._rate_moments  # the attitude loop's J(-K_R e_R - K_w w) + w x Jw
     in_flight: list = []  # (arrival step, command) on the radio
 
     qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
