@@ -25,6 +25,17 @@ def speeds_arg(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+def vary_arg(text: str) -> tuple[str, tuple[float, ...]]:
+    """KEY=SPEC: a dotted numeric profile key (an index for a vector element) and its values."""
+    key, eq, spec = text.partition("=")
+    if not eq or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUES (e.g. wind.steady.0=0:6:1), got '{text}'")
+    try:
+        return key.strip(), sweep.parse_values(spec, key.strip())
+    except sweep.SweepError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def planners_arg(text: str) -> tuple[str, ...]:
     names = tuple(dict.fromkeys(n.strip() for n in text.split(",")))
     unknown = [n for n in names if n not in PLANNERS]
@@ -97,6 +108,11 @@ def add_parser(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary; the exit code tells")
     add_controller_args(p, several=True)
     add_profile_args(p)
+    p.add_argument("--vary", type=vary_arg, action="append", default=[], metavar="KEY=SPEC",
+                   help="fly every setting at each value of a numeric profile key, a list or START:STOP:STEP "
+                        "(wind.steady.0=0:6:1, payload.mass=0:0.01:0.002, mocap.latency=0,0.01,0.03); repeat for "
+                        "a grid. Each key becomes a column, and --plot draws success and tracking error against "
+                        "the first")
     p.set_defaults(run=run)
 
 
@@ -130,7 +146,12 @@ def run(args) -> int:
     every = record_every_from_args(args, args.record_dir is not None, needs="--record-dir")
     tasks = sweep.make_tasks(args.maps, args.speeds, args.planner, args.repeat, sim_config_from_args(args),
                              args.record_dir, every, controllers_from_args(args), profile_from_args(args))
-    with sweep.RowTable(args.out, resume=args.resume) as table:
+    if args.vary:
+        keys = [k for k, _ in args.vary]
+        if len(set(keys)) != len(keys):
+            raise QuadsimError(f"--vary: each key once, got {', '.join(keys)}")
+        tasks = sweep.vary_tasks(tasks, args.vary)
+    with sweep.RowTable(args.out, resume=args.resume, extra=tuple(k for k, _ in args.vary)) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not
                                   batch=args.batch)

@@ -20,7 +20,7 @@ found none), `error` (the flight raised, or its worker died) and `wall_timeout` 
 ran past its wall-time limit; named apart from the simulator's `timeout`).
 
 The package, a module a job (this file only re-exports their public names):
-    tasks    what to fly: `SweepTask`, `make_tasks`, `parse_speeds`
+    tasks    what to fly: `SweepTask`, `make_tasks`, `parse_speeds`, `parse_values`, `vary_tasks`
     rows     a row's statuses and columns; the row of a flown or a failed flight
     worker   flying one task or a chunk, in a worker process: `run_task`, `run_chunk`, `run_work`
     runner   the process pool and Ray backends: `run_tasks`, `chunk_size`, `run_sweep`
@@ -41,7 +41,8 @@ from quadsim.sweep.runner import (BATCH_BREAK_EVEN, DEFAULT_BATCH, JIT_FLIGHTS, 
                                   default_workers, run_sweep, run_tasks)
 from quadsim.sweep.summary import SweepSummary, summarize, summary_markdown
 from quadsim.sweep.table import FORMATS, JOURNAL_SUFFIX, RowTable, read_table
-from quadsim.sweep.tasks import MAX_SPEEDS, RANGE_TOLERANCE, SPEED_DIGITS, SweepTask, make_tasks, parse_speeds
+from quadsim.sweep.tasks import (MAX_SPEEDS, RANGE_TOLERANCE, SPEED_DIGITS, SweepTask, make_tasks, parse_speeds,
+                                 parse_values, vary_tasks)
 from quadsim.sweep.worker import DEFAULT_FLIGHT_TIMEOUT, fly_task, run_chunk, run_task, run_work
 
 __all__ = [
@@ -52,6 +53,7 @@ __all__ = [
     "default_workers", "run_sweep", "run_tasks",
     "SweepSummary", "summarize", "summary_markdown",
     "FORMATS", "JOURNAL_SUFFIX", "RowTable", "read_table",
-    "MAX_SPEEDS", "RANGE_TOLERANCE", "SPEED_DIGITS", "SweepTask", "make_tasks", "parse_speeds",
+    "MAX_SPEEDS", "RANGE_TOLERANCE", "SPEED_DIGITS", "SweepTask", "make_tasks", "parse_speeds", "parse_values",
+    "vary_tasks",
     "DEFAULT_FLIGHT_TIMEOUT", "fly_task", "run_chunk", "run_task", "run_work",
 ]

@@ -50,6 +50,7 @@ def failed_row(task: SweepTask, status: str, message: str, wall_time: float | No
     row = dict.fromkeys(COLUMNS)
     row.update(map=task.map_name, planner=task.planner, controller=task.controller, speed=task.speed, repeat=task.repeat,
                status=status, message=_one_line(message), wall_time=wall_time)
+    row.update(task.varied)  # the --vary columns
     return row
 
 

@@ -24,10 +24,15 @@ JOURNAL_SUFFIX = ".partial.csv"  # beside a .parquet file: the rows of a sweep s
 
 def _decode_csv(record: dict) -> dict:
     row = {}
-    for c in COLUMNS:
+    for c in record:  # COLUMNS, then any --vary columns (numbers)
         text = record[c]
         row[c] = None if text == "" else text if c in TEXT_COLUMNS else int(text) if c in INT_COLUMNS else float(text)
     return row
+
+
+def extra_columns(row: dict) -> tuple[str, ...]:
+    """The --vary columns of a row (profile keys), after COLUMNS."""
+    return tuple(c for c in row if c not in COLUMNS)
 
 
 def _json_safe(value):
@@ -38,18 +43,19 @@ def _json_safe(value):
 class _LineFile:
     """A CSV (header line first) or JSON Lines file that grows a row at a time, flushed per row."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, extra: tuple[str, ...] = ()):
         self.path, self.csv = path, path.suffix not in (".json", ".jsonl")
+        self.columns = (*COLUMNS, *extra)
 
     def encode(self, row: dict) -> str:
         if not self.csv:
-            return json.dumps({c: _json_safe(row[c]) for c in COLUMNS}, allow_nan=False) + "\n"
+            return json.dumps({c: _json_safe(row[c]) for c in self.columns}, allow_nan=False) + "\n"
         buf = io.StringIO()
-        csv.writer(buf, lineterminator="\n").writerow(["" if row[c] is None else row[c] for c in COLUMNS])
+        csv.writer(buf, lineterminator="\n").writerow(["" if row[c] is None else row[c] for c in self.columns])
         return buf.getvalue()
 
     def header(self) -> str:
-        return self.encode(dict(zip(COLUMNS, COLUMNS))) if self.csv else ""
+        return self.encode(dict(zip(self.columns, self.columns))) if self.csv else ""
 
     def read(self) -> Iterator[dict]:
         """The complete rows; a line still being written (no newline yet) is not one."""
@@ -57,13 +63,13 @@ class _LineFile:
             lines = (line for line in f if line.endswith("\n"))
             if self.csv:
                 reader = csv.DictReader(lines)
-                if tuple(reader.fieldnames or ()) != COLUMNS:
+                if tuple(reader.fieldnames or ())[:len(COLUMNS)] != COLUMNS:
                     raise SweepError(f"{self.path}: its columns are not a quadsim sweep's; choose another file")
                 yield from map(_decode_csv, reader)
             else:
                 for n, line in enumerate(lines, 1):
                     row = json.loads(line)
-                    if tuple(row) != COLUMNS:
+                    if tuple(row)[:len(COLUMNS)] != COLUMNS:
                         raise SweepError(f"{self.path}: line {n} is not a quadsim sweep row; choose another file")
                     yield row
 
@@ -87,12 +93,12 @@ def _replace_atomically(path: Path, write: Callable) -> None:
 
 
 def _sort_key(row: dict) -> tuple:
-    return tuple(row[c] for c in KEY_COLUMNS)
+    return tuple(row[c] for c in (*KEY_COLUMNS, *extra_columns(row)))
 
 
-def _arrow_schema(pa):
+def _arrow_schema(pa, columns):
     kind = {c: pa.string() for c in TEXT_COLUMNS} | {c: pa.int64() for c in INT_COLUMNS}
-    return pa.schema([(c, kind.get(c, pa.float64())) for c in COLUMNS])
+    return pa.schema([(c, kind.get(c, pa.float64())) for c in columns])
 
 
 def _pyarrow():
@@ -109,7 +115,8 @@ def _read_parquet(path: Path) -> Iterator[dict]:
 
 def _write_parquet(path: Path, rows: list[dict]) -> None:
     pa, pq = _pyarrow()
-    table = pa.Table.from_pydict({c: [r[c] for r in rows] for c in COLUMNS}, schema=_arrow_schema(pa))
+    columns = (*COLUMNS, *extra_columns(rows[0]))
+    table = pa.Table.from_pydict({c: [r[c] for r in rows] for c in columns}, schema=_arrow_schema(pa, columns))
     _replace_atomically(path, lambda f: pq.write_table(table, f))
 
 
@@ -123,10 +130,12 @@ class RowTable:
     On close every format is rewritten atomically in (map, planner, speed, repeat) order, so
     the same sweep gives the same file. Use as a context manager.
 
-    done: keys (map, planner, speed, repeat) of the rows already in the file.
+    extra: the --vary columns (dotted profile keys) each row carries after COLUMNS, part of its
+    key and of its sort order.
+    done: keys (map, planner, controller, speed, repeat, *extra values) of the rows already in the file.
     """
 
-    def __init__(self, path: str | Path, resume: bool = False):
+    def __init__(self, path: str | Path, resume: bool = False, extra: tuple[str, ...] = ()):
         self.path = Path(path)
         if self.path.suffix not in FORMATS:
             raise SweepError(f"{self.path}: a results file ends in {', '.join(FORMATS)}")
@@ -135,10 +144,14 @@ class RowTable:
         self.parquet = self.path.suffix == ".parquet"
         if self.parquet:
             _pyarrow()
-        self.lines = _LineFile(Path(f"{self.path}{JOURNAL_SUFFIX}") if self.parquet else self.path)
+        self.lines = _LineFile(Path(f"{self.path}{JOURNAL_SUFFIX}") if self.parquet else self.path, tuple(extra))
         if self.lines.path.exists():
             self.lines.drop_partial_tail()
-        self.done = {_sort_key(r) for r in read_table(self.path)}
+        rows = list(read_table(self.path))
+        if rows and extra_columns(rows[0]) != tuple(extra):
+            raise SweepError(f"{self.path}: its --vary columns {list(extra_columns(rows[0]))} are not this sweep's "
+                             f"{list(extra)}; choose another file")
+        self.done = {_sort_key(r) for r in rows}
         if self.done and not resume:
             raise SweepError(f"{self.path} already holds {len(self.done)} rows; resume the sweep (--resume) "
                              "to skip them, or remove the file")

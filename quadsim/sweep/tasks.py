@@ -24,36 +24,43 @@ SPEED_DIGITS = 12  # a range's speeds are rounded to this many decimals (1 + 3 *
 def parse_speeds(spec: str) -> tuple[float, ...]:
     """Speeds in m/s from 'A,B,C' or a range 'START:STOP:STEP'; a range includes STOP when STOP
     falls on its grid. Duplicates are dropped, order is kept."""
+    speeds = parse_values(spec, "speeds", " in m/s")
+    for v in speeds:
+        if v <= 0:
+            raise SweepError(f"speeds '{spec}': speeds must be positive m/s, got {v:g}")
+    return speeds
+
+
+def parse_values(spec: str, what: str = "values", unit: str = "") -> tuple[float, ...]:
+    """Numbers from 'A,B,C' or a range 'START:STOP:STEP' (STOP included when on the grid), as
+    parse_speeds reads them but of any sign; errors name `what` (speeds, a --vary key)."""
     text = spec.strip()
     if ":" in text:
         parts = text.split(":")
         if len(parts) != 3:
-            raise SweepError(f"speeds '{spec}': a range is START:STOP:STEP in m/s, e.g. 1:8:0.5")
-        start, stop, step = (_number(p, spec) for p in parts)
+            raise SweepError(f"{what} '{spec}': a range is START:STOP:STEP{unit}, e.g. 1:8:0.5")
+        start, stop, step = (_number(p, spec, what) for p in parts)
         if step <= 0:
-            raise SweepError(f"speeds '{spec}': the step must be positive, got {step:g}")
+            raise SweepError(f"{what} '{spec}': the step must be positive, got {step:g}")
         if stop < start:
-            raise SweepError(f"speeds '{spec}': the stop {stop:g} is below the start {start:g}")
+            raise SweepError(f"{what} '{spec}': the stop {stop:g} is below the start {start:g}")
         n = math.floor((stop - start) / step + RANGE_TOLERANCE) + 1
         if n > MAX_SPEEDS:
-            raise SweepError(f"speeds '{spec}': {n} speeds is more than {MAX_SPEEDS}; use a larger step")
-        speeds = [round(start + i * step, SPEED_DIGITS) for i in range(n)]
+            raise SweepError(f"{what} '{spec}': {n} {what} is more than {MAX_SPEEDS}; use a larger step")
+        values = [round(start + i * step, SPEED_DIGITS) for i in range(n)]
     else:
-        speeds = [_number(p, spec) for p in text.split(",")]
-    for v in speeds:
-        if v <= 0:
-            raise SweepError(f"speeds '{spec}': speeds must be positive m/s, got {v:g}")
-    return tuple(dict.fromkeys(speeds))
+        values = [_number(p, spec, what) for p in text.split(",")]
+    return tuple(dict.fromkeys(values))
 
 
-def _number(text: str, spec: str) -> float:
+def _number(text: str, spec: str, what: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise SweepError(f"speeds '{spec}': '{text}' is not a number; use a list (1,2,4) "
+        raise SweepError(f"{what} '{spec}': '{text}' is not a number; use a list (1,2,4) "
                          "or a range (1:8:0.5)") from None
     if not math.isfinite(value):
-        raise SweepError(f"speeds '{spec}': '{text}' is not a finite number")
+        raise SweepError(f"{what} '{spec}': '{text}' is not a finite number")
     return value
 
 
@@ -81,16 +88,18 @@ class SweepTask:
     record_every: int = 1
     controller: str = DEFAULT_CONTROLLER
     profile: Profile | None = None
+    varied: tuple[tuple[str, float], ...] = ()  # (profile key, value) set by --vary, a row column each
 
     @property
     def key(self) -> tuple:
-        """The row's identity in a table: (map, planner, controller, speed, repeat)."""
-        return (self.map_name, self.planner, self.controller, self.speed, self.repeat)
+        """The row's identity in a table: (map, planner, controller, speed, repeat, *varied values)."""
+        return (self.map_name, self.planner, self.controller, self.speed, self.repeat, *(v for _, v in self.varied))
 
     @property
     def record_name(self) -> str:
         who = "" if self.controller == DEFAULT_CONTROLLER else "_" + re.sub(r"[^A-Za-z0-9.]+", "-", self.controller)
-        return f"{self.map_name}_{self.planner}{who}_v{self.speed:g}_r{self.repeat}.rrd"
+        varied = "".join(f"_{k}={v:g}" for k, v in self.varied)
+        return f"{self.map_name}_{self.planner}{who}_v{self.speed:g}{varied}_r{self.repeat}.rrd"
 
 
 def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Sequence[str] = ("default",),
@@ -128,3 +137,22 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
     return [SweepTask(name, source, text, planner, float(v), r, config, folder, record_every, controller, profile)
             for name, (source, text) in loaded.items() for planner in planners for controller in controllers
             for v in speeds for r in range(repeat)]
+
+
+def vary_tasks(tasks: Sequence[SweepTask], grid: Sequence[tuple[str, Sequence[float]]]) -> list[SweepTask]:
+    """Each task once per combination of the `grid`'s values ((dotted profile key, values), as
+    `--vary` gives them), its profile with those values set (quadsim.profiles.with_value; a bad
+    key or value raises ProfileError before anything flies)."""
+    from dataclasses import replace
+    from itertools import product
+
+    from quadsim.profiles import load_profile, with_value
+
+    out = []
+    for task in tasks:
+        for values in product(*(v for _, v in grid)):
+            profile = task.profile if task.profile is not None else load_profile()
+            for (key, _), value in zip(grid, values):
+                profile = with_value(profile, key, value)
+            out.append(replace(task, profile=profile, varied=tuple((k, v) for (k, _), v in zip(grid, values))))
+    return out
