@@ -25,6 +25,11 @@ a duration in seconds from the flight start, one row per control step, or per n-
                             columns Scalars x, y, z of actual - desired (m, m/s)
     timeseries/rotor_speeds columns Scalars rotor 1..4 (rad/s)
     timeseries/thrust       columns Scalars collective thrust command u1 (N)
+  with a profile (quadsim.profiles) also:
+    timeseries/position/estimated, timeseries/velocity/estimated
+                            columns Scalars x, y, z the estimator gave the controller (m, m/s)
+    timeseries/wind         columns Scalars x, y, z of the air at the vehicle (m/s)
+    flight/mocap            columns Points3D, the mocap frame the lab last received
 
 Everything time-varying goes through `send_columns`, one call per entity: per-axis series share
 one entity (several scalars a row) so that a 30 s flight costs a handful of calls, not 15,000.
@@ -151,6 +156,8 @@ def _log_recording(rec, world: World, flight: Flight, plan: Any, vehicle_mesh: b
         log = log.rows(kept if kept[-1] == len(log) - 1 else np.append(kept, len(log) - 1))
     if len(log):
         _log_states(rec, [_time_column(log.time)], log)
+        if log.estimated_position is not None:
+            _log_sensing(rec, log)
     _log_event(rec, flight)
     rec.send_recording_name(f"{world.name}: {event_text(flight)}")
     _log_world(rec, world)
@@ -289,6 +296,22 @@ def _log_states(rec, times: list, log: FlightLog) -> None:
     rec.send_columns("flight/trail", indexes=times, columns=[_segments_column(p)])
     for entity, style in _styles(log.rotor_speeds.shape[1]):
         rec.log(entity, style, static=True)
+
+
+def _log_sensing(rec, log: FlightLog) -> None:
+    """A profiled flight's sensing: the estimate beside the true state (children of the position
+    and velocity plots), the wind at the vehicle, and the mocap frames in the scene."""
+    import rerun as rr
+
+    times = [_time_column(log.time)]
+    for name, values in (("position/estimated", log.estimated_position),
+                         ("velocity/estimated", log.estimated_velocity), ("wind", log.wind)):
+        rec.send_columns(f"timeseries/{name}", indexes=times, columns=[_scalars_column(values)])
+    seen = np.isfinite(log.mocap_position).all(axis=1)
+    if seen.any():
+        rec.send_columns("flight/mocap", indexes=[_time_column(log.time[seen])], columns=[
+            _vector_column(rr.Points3D.descriptor_positions(), rr.components.Position3DBatch,
+                           log.mocap_position[seen])])
 
 
 @functools.cache

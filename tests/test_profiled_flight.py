@@ -144,3 +144,22 @@ def test_fly_batch_flies_profiled_simulators_as_run_does():
     assert np.array_equal(a.log.position, lab.run(hover, stop_at_goal=False).log.position)
     assert np.array_equal(b.log.position, ideal.run(hover, stop_at_goal=False).log.position)
     assert not np.array_equal(a.log.position, b.log.position)
+
+
+def test_a_profiled_flight_logs_and_records_what_the_sensors_and_estimator_gave(tmp_path):
+    from rerun.chunk import RrdReader
+
+    from quadsim.recording import record_flight
+
+    world = open_world()
+    sim = Simulator(world, SimConfig(settle_time=0.0), profile=load_profile("lab", "windy"))
+    flight = sim.run(Hover((0, 0, 1.5), duration=1.0), stop_at_goal=False)
+    log = flight.log
+    assert log.estimated_position.shape == log.wind.shape == (len(log), 3)
+    assert 0 < np.abs(log.estimated_position - log.position).max() < 0.01  # the Kalman filter, mm off
+    assert np.isnan(log.mocap_position[0]).all() and np.isfinite(log.mocap_position[-1]).all()  # 4 ms latency
+    assert np.abs(log.wind[:, 0]).mean() > 1.0  # the windy profile's 2 m/s
+    path = record_flight(tmp_path / "lab.rrd", world, flight)
+    entities = {c.entity_path.lstrip("/") for c in RrdReader(path).stream().to_chunks()}
+    assert {"timeseries/position/estimated", "timeseries/velocity/estimated", "timeseries/wind",
+            "flight/mocap"} <= entities

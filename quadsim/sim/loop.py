@@ -38,7 +38,7 @@ from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERA
 from quadsim.scene import compile_scene
 from quadsim.sim.config import SimConfig
 from quadsim.sim.kernels import kernel_constants, single_kernel
-from quadsim.sim.profiled import fly_profiled, profiled_model
+from quadsim.sim.profiled import fly_profiled, profiled_model, with_sensing
 from quadsim.sim.termination import FLYING, Contacts, limits, outcome, termination
 from quadsim.trajectory import Trajectory
 from quadsim.vehicle import Vehicle, vehicle_from_model
@@ -214,6 +214,8 @@ class Simulator:
             failure = e
         k, dt = progress[0], cfg.control_dt
         log = self._build_log(times, table, progress[1], progress[2])
+        if len(progress) > 3:  # the profiled path also kept what the sensors and estimator gave
+            log = with_sensing(log, progress[3])
         end = data.qpos[0:3].copy()  # the state that ended the flight (not logged: no command came from it)
         if failure is None:
             collided = self.contacts.collided_with(data) if data.ncon else None

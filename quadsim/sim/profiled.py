@@ -21,6 +21,7 @@ bit for bit. A profile whose effects are all off never comes here (Profile.is_id
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 from math import sqrt
@@ -42,6 +43,7 @@ from quadsim.sensors import Imu, KalmanFilter, Mocap
 from quadsim.sim.termination import termination
 
 ZERO = (0.0, 0.0, 0.0)
+SENSED_COLUMNS = 12  # estimated position (3), estimated velocity (3), wind (3), last mocap position (3)
 
 
 class EstimatedState:
@@ -189,6 +191,10 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         ref_view = ReferenceView()
         plugin.reset()
     log = progress[1] = bytearray()
+    sensed = bytearray()  # per step: estimate (p, v), wind, last mocap position (SENSED_COLUMNS)
+    progress.append(sensed)
+    pack_sensed = struct.Struct(f"{SENSED_COLUMNS}d").pack
+    held_frame = (math.nan,) * 3
     for k in range(n):
         progress[0] = k
         qpos = read_qpos()
@@ -204,12 +210,13 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
 
         # Sensing and estimation.
         frame = mocap.update(k, qpos)
-        sensed = read_sensors()
-        gyro, accel = sensed[gyro_adr:gyro_adr + 3], sensed[accel_adr:accel_adr + 3]
+        sensor_data = read_sensors()
+        gyro, accel = sensor_data[gyro_adr:gyro_adr + 3], sensor_data[accel_adr:accel_adr + 3]
         if imu_on:
             gyro, accel = imu.read(k, gyro, accel)
         if frame is not None:
             seen = (frame[0], frame[1])
+            held_frame = frame[0]
             if kf is not None:
                 kf.update(frame[0])
         run_outer = not offboard or frame is not None or every_step
@@ -250,6 +257,11 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         else:
             out = actuate(_plugin_update(plugin, est, est_qpos, est_qvel, ref_view, rows, k, width, dt), est)
         log += pack_command(*out)
+        w_now = wind[k] if wind is not None and in_zones(zones, qpos[0], qpos[1], qpos[2]) else ZERO
+        if kf is None:
+            sensed += pack_sensed(qpos[0], qpos[1], qpos[2], qvel[0], qvel[1], qvel[2], *w_now, *held_frame)
+        else:
+            sensed += pack_sensed(*kf.p, *kf.v, *w_now, *held_frame)
         if motors_on:
             ctrl[0], ctrl[1], ctrl[2], ctrl[3] = motors.command(k, out[4:8])
         else:
@@ -261,7 +273,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
             act = read_act()
             fx = fy = fz = mx = my = mz = 0.0
             if drag_on:
-                w_k = wind[k] if wind is not None and in_zones(zones, x, y, z) else (0.0, 0.0, 0.0)
+                w_k = w_now
                 speeds = [sqrt(a / k_f) if a > 0 else 0.0 for a in act]
                 fx, fy, fz, mx, my, mz = aero_wrench(rot, qvel[0:3], w_k, qvel[3:6], rotors, speeds, k_d, k_z,
                                                      aero.body_drag)
@@ -303,3 +315,13 @@ def _rotation(w, x, y, z):
     return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
             2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
             2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
+def with_sensing(log, sensed: bytearray):
+    """`log` (a FlightLog of n rows) with the profiled loop's per-step sensing rows attached."""
+    n = len(log)
+    m = min(n, len(sensed) // (8 * SENSED_COLUMNS))  # an interrupt may leave the last step unsensed
+    rows = np.full((n, SENSED_COLUMNS), np.nan)
+    rows[:m] = np.frombuffer(sensed, count=m * SENSED_COLUMNS).reshape(m, SENSED_COLUMNS)
+    return dataclasses.replace(log, estimated_position=rows[:, 0:3], estimated_velocity=rows[:, 3:6],
+                               wind=rows[:, 6:9], mocap_position=rows[:, 9:12])
