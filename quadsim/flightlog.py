@@ -52,9 +52,6 @@ class FlightLog:
     thrust: (N,) commanded collective thrust u1, N. moments: (N, 3) commanded body moments, N m.
     rotor_commands: (N, 4) thrusts sent to the motors, N (after the mixer's limits).
     rotor_thrusts: (N, 4) thrusts the lagging motors deliver, N. rotor_speeds: (N, 4) rad/s.
-    With a profile (quadsim.profiles), also: estimated_position, estimated_velocity (N, 3): what
-    the estimator gave the controller; wind: (N, 3) m/s the air at the vehicle; mocap_position:
-    (N, 3) the frame the lab last received, m (NaN before the first). Else None.
     Row k holds the state at time[k] and the command computed from it."""
 
     time: np.ndarray
@@ -71,21 +68,33 @@ class FlightLog:
     rotor_commands: np.ndarray
     rotor_thrusts: np.ndarray
     rotor_speeds: np.ndarray
-    estimated_position: np.ndarray | None = None
-    estimated_velocity: np.ndarray | None = None
-    wind: np.ndarray | None = None
-    mocap_position: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.time)
 
     @property
     def nbytes(self) -> int:
-        return sum(getattr(self, f).nbytes for f in self.__dataclass_fields__ if getattr(self, f) is not None)
+        return sum(getattr(self, f).nbytes for f in self.__dataclass_fields__)
 
     def rows(self, index) -> "FlightLog":
         """The log at some of its rows: `index` selects along the step axis (a slice or indices)."""
-        return FlightLog(**{f: getattr(self, f)[index] for f in self.__dataclass_fields__ if getattr(self, f) is not None})
+        return FlightLog(**{f: getattr(self, f)[index] for f in self.__dataclass_fields__})
+
+
+@dataclass(frozen=True, eq=False)
+class SensedLog:
+    """What a profiled flight's sensors and estimator gave (quadsim.profiles), row for row with
+    its FlightLog: estimated_position, estimated_velocity (N, 3) m, m/s, world: the estimate the
+    controller saw; wind (N, 3) m/s, world: the air at the vehicle; mocap_position (N, 3) m: the
+    frame the lab last received (NaN before the first)."""
+
+    estimated_position: np.ndarray
+    estimated_velocity: np.ndarray
+    wind: np.ndarray
+    mocap_position: np.ndarray
+
+    def rows(self, index) -> "SensedLog":
+        return SensedLog(**{f: getattr(self, f)[index] for f in self.__dataclass_fields__})
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,6 +108,7 @@ class Flight:
     end_position: np.ndarray
     collided_with: str | None
     log: FlightLog
+    sensed: SensedLog | None = None  # with a profile: the sensors' and estimator's rows
 
     @property
     def ok(self) -> bool:

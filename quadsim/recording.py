@@ -50,7 +50,7 @@ import numpy as np
 
 from quadsim.atomic import replaced_atomically
 from quadsim.errors import QuadsimError, RecordingError
-from quadsim.flightlog import Flight, FlightLog, Status
+from quadsim.flightlog import Flight, FlightLog, SensedLog, Status
 from quadsim.world import World
 
 if TYPE_CHECKING:
@@ -152,14 +152,15 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
 
 def _log_recording(rec, world: World, flight: Flight, plan: Any, vehicle_mesh: bool, every: int) -> None:
     """Everything but the blueprint; the big columns first, so that rerun's encoder starts."""
-    log = flight.log
+    log, sensed = flight.log, flight.sensed
     if every > 1 and len(log) > 1:
         kept = np.arange(0, len(log), min(every, len(log)))
-        log = log.rows(kept if kept[-1] == len(log) - 1 else np.append(kept, len(log) - 1))
+        kept = kept if kept[-1] == len(log) - 1 else np.append(kept, len(log) - 1)
+        log, sensed = log.rows(kept), sensed.rows(kept) if sensed is not None else None
     if len(log):
         _log_states(rec, [_time_column(log.time)], log)
-        if log.estimated_position is not None:
-            _log_sensing(rec, log)
+        if sensed is not None:
+            _log_sensing(rec, log.time, sensed)
     _log_event(rec, flight)
     rec.send_recording_name(f"{world.name}: {event_text(flight)}")
     _log_world(rec, world)
@@ -300,20 +301,20 @@ def _log_states(rec, times: list, log: FlightLog) -> None:
         rec.log(entity, style, static=True)
 
 
-def _log_sensing(rec, log: FlightLog) -> None:
-    """A profiled flight's sensing: the estimate beside the true state (children of the position
-    and velocity plots), the wind at the vehicle, and the mocap frames in the scene."""
+def _log_sensing(rec, time: np.ndarray, sensed: SensedLog) -> None:
+    """A profiled flight's sensing at `time` (s): the estimate beside the true state (children of
+    the position and velocity plots), the wind at the vehicle, and the mocap frames in the scene."""
     import rerun as rr
 
-    times = [_time_column(log.time)]
-    for name, values in (("position/estimated", log.estimated_position),
-                         ("velocity/estimated", log.estimated_velocity), ("wind", log.wind)):
+    times = [_time_column(time)]
+    for name, values in (("position/estimated", sensed.estimated_position),
+                         ("velocity/estimated", sensed.estimated_velocity), ("wind", sensed.wind)):
         rec.send_columns(f"timeseries/{name}", indexes=times, columns=[_scalars_column(values)])
-    seen = np.isfinite(log.mocap_position).all(axis=1)
+    seen = np.isfinite(sensed.mocap_position).all(axis=1)
     if seen.any():
-        rec.send_columns("flight/mocap", indexes=[_time_column(log.time[seen])], columns=[
+        rec.send_columns("flight/mocap", indexes=[_time_column(time[seen])], columns=[
             _vector_column(rr.Points3D.descriptor_positions(), rr.components.Position3DBatch,
-                           log.mocap_position[seen])])
+                           sensed.mocap_position[seen])])
 
 
 @functools.cache

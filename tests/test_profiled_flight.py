@@ -154,12 +154,13 @@ def test_a_profiled_flight_logs_and_records_what_the_sensors_and_estimator_gave(
     world = open_world()
     sim = Simulator(world, SimConfig(settle_time=0.0), profile=load_profile("lab", "windy"))
     flight = sim.run(Hover((0, 0, 1.5), duration=1.0), stop_at_goal=False)
-    log = flight.log
-    assert log.estimated_position.shape == log.wind.shape == (len(log), 3)
-    assert 0 < np.abs(log.estimated_position - log.position).max() < 0.01  # the Kalman filter, mm off
-    assert np.isnan(log.mocap_position[0]).all() and np.isfinite(log.mocap_position[-1]).all()  # 4 ms latency
-    assert np.abs(log.wind[:, 0]).mean() > 1.0  # the windy profile's 2 m/s
-    path = record_flight(tmp_path / "lab.rrd", world, flight)
+    log, sensed = flight.log, flight.sensed
+    assert sensed.estimated_position.shape == sensed.wind.shape == (len(log), 3)
+    assert 0 < np.abs(sensed.estimated_position - log.position).max() < 0.01  # the Kalman filter, mm off
+    assert np.isnan(sensed.mocap_position[0]).all() and np.isfinite(sensed.mocap_position[-1]).all()  # 4 ms latency
+    assert np.abs(sensed.wind[:, 0]).mean() > 1.0  # the windy profile's 2 m/s
+    assert Simulator(world).run(Hover((0, 0, 1.5), duration=0.1)).sensed is None
+    path = record_flight(tmp_path / "lab.rrd", world, flight, every=5)
     entities = {c.entity_path.lstrip("/") for c in RrdReader(path).stream().to_chunks()}
     assert {"timeseries/position/estimated", "timeseries/velocity/estimated", "timeseries/wind",
             "flight/mocap"} <= entities

@@ -38,7 +38,7 @@ from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERA
 from quadsim.scene import compile_scene
 from quadsim.sim.config import SimConfig
 from quadsim.sim.kernels import kernel_constants, single_kernel
-from quadsim.sim.profiled import fly_profiled, profiled_model, with_sensing
+from quadsim.sim.profiled import fly_profiled, profiled_model, sensed_log
 from quadsim.sim.termination import FLYING, Contacts, limits, outcome, termination
 from quadsim.trajectory import Trajectory
 from quadsim.vehicle import Vehicle, vehicle_from_model
@@ -214,21 +214,22 @@ class Simulator:
             failure = e
         k, dt = progress[0], cfg.control_dt
         log = self._build_log(times, table, progress[1], progress[2])
-        if len(progress) > 3:  # the profiled path also kept what the sensors and estimator gave
-            log = with_sensing(log, progress[3])
+        # The profiled path also kept what its sensors and estimator gave, a row a logged step.
+        sensed = sensed_log(len(log), progress[3]) if len(progress) > 3 else None
         end = data.qpos[0:3].copy()  # the state that ended the flight (not logged: no command came from it)
         if failure is None:
             collided = self.contacts.collided_with(data) if data.ncon else None
             status, message = outcome(code, k, cfg, data.qpos.tolist(), data.qvel.tolist(), collided, stop_at_goal)
-            return Flight(status, message, k * dt, end, collided, log)
+            return Flight(status, message, k * dt, end, collided, log, sensed)
         if isinstance(failure, KeyboardInterrupt):
-            flight = Flight(Status.INTERRUPTED, f"interrupted by the user at t={k * dt:.3f} s", k * dt, end, None, log)
+            flight = Flight(Status.INTERRUPTED, f"interrupted by the user at t={k * dt:.3f} s", k * dt, end, None, log,
+                            sensed)
             raise FlightInterrupted(flight, self.world) from failure
         if isinstance(failure, _ControllerRaised):  # a failed flight, as a crash is
             cause = failure.__cause__
             return Flight(Status.ERROR, f"{describe(cause, 'the controller raised ')} at t={k * dt:.3f} s",
                           k * dt, end, None, log)
-        flight = Flight(Status.ERROR, f"{describe(failure, '')} at t={k * dt:.3f} s", k * dt, end, None, log)
+        flight = Flight(Status.ERROR, f"{describe(failure, '')} at t={k * dt:.3f} s", k * dt, end, None, log, sensed)
         raise FlightError(flight, self.world) from failure
 
     def _fly_python(self, data, table, lim, progress) -> int:

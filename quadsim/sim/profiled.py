@@ -21,7 +21,6 @@ bit for bit. A profile whose effects are all off never comes here (Profile.is_id
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import struct
 from math import sqrt
@@ -33,6 +32,7 @@ from quadsim.control.inner import InnerLoops
 from quadsim.control.mixer import mix
 from quadsim.control.protocol import ThrustAttitude
 from quadsim.control.se3 import controller_constants, se3_wrench
+from quadsim.flightlog import SensedLog
 from quadsim.layout import REF_COLUMNS
 from quadsim.physics.actuation import Motors, add_payload
 from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, aero_wrench
@@ -317,11 +317,10 @@ def _rotation(w, x, y, z):
             2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
 
 
-def with_sensing(log, sensed: bytearray):
-    """`log` (a FlightLog of n rows) with the profiled loop's per-step sensing rows attached."""
-    n = len(log)
+def sensed_log(n: int, sensed: bytearray) -> SensedLog:
+    """The SensedLog of a flight whose log has n rows, from the profiled loop's sensing bytes."""
     m = min(n, len(sensed) // (8 * SENSED_COLUMNS))  # an interrupt may leave the last step unsensed
     rows = np.full((n, SENSED_COLUMNS), np.nan)
     rows[:m] = np.frombuffer(sensed, count=m * SENSED_COLUMNS).reshape(m, SENSED_COLUMNS)
-    return dataclasses.replace(log, estimated_position=rows[:, 0:3], estimated_velocity=rows[:, 3:6],
-                               wind=rows[:, 6:9], mocap_position=rows[:, 9:12])
+    return SensedLog(estimated_position=rows[:, 0:3], estimated_velocity=rows[:, 3:6], wind=rows[:, 6:9],
+                     mocap_position=rows[:, 9:12])
