@@ -164,3 +164,26 @@ def test_a_profiled_flight_logs_and_records_what_the_sensors_and_estimator_gave(
     entities = {c.entity_path.lstrip("/") for c in RrdReader(path).stream().to_chunks()}
     assert {"timeseries/position/estimated", "timeseries/velocity/estimated", "timeseries/wind",
             "flight/mocap"} <= entities
+
+
+def test_a_plug_in_controller_flies_a_profile_and_its_failures_are_the_plug_in_paths():
+    from quadsim.control.se3 import SE3
+    from quadsim.flightlog import Status
+
+    profile = load_profile({"payload": {"mass": 0.003}, "mocap": {"rate": 100}, "estimator": "kalman"})
+    plugin = Simulator(open_world(), SimConfig(settle_time=0.0), controller=SE3, profile=profile)
+    builtin = Simulator(open_world(), SimConfig(settle_time=0.0), profile=profile)
+    a = plugin.run(Hover((0, 0, 1.5), duration=6.0), stop_at_goal=False).log
+    b = builtin.run(Hover((0, 0, 1.5), duration=6.0), stop_at_goal=False).log
+    assert np.array_equal(a.position, b.position)  # the same law on the same estimate
+    assert 1.5 - a.position[-1, 2] == pytest.approx(0.003 * G / (M * KP), rel=0.10)
+
+    class Raises(SE3):
+        def update(self, t, state, reference):
+            if t > 0.5:
+                raise ValueError("boom")
+            return super().update(t, state, reference)
+
+    flight = Simulator(open_world(), SimConfig(settle_time=0.0), controller=Raises, profile=profile).run(
+        Hover((0, 0, 1.5), duration=2.0), stop_at_goal=False)
+    assert flight.status is Status.ERROR and "ValueError: boom" in flight.message

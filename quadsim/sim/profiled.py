@@ -32,6 +32,7 @@ from quadsim.control.inner import InnerLoops
 from quadsim.control.mixer import mix
 from quadsim.control.protocol import ThrustAttitude
 from quadsim.control.se3 import controller_constants, se3_wrench
+from quadsim.errors import ControllerError
 from quadsim.flightlog import SensedLog
 from quadsim.layout import REF_COLUMNS
 from quadsim.physics.actuation import Motors, add_payload
@@ -250,12 +251,13 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
                 out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
             else:  # a plug-in's other command levels
                 onboard_state.set(qpos, [*qvel[0:3], wx, wy, wz])
-                out = actuate(held, onboard_state)
+                out = _guarded(k, plugin, actuate, held, onboard_state)
         elif plugin is None:
             u1, mx, my, mz = se3_wrench(c, integral, est_qpos, est_qvel, ref)
             out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
         else:
-            out = actuate(_plugin_update(plugin, est, est_qpos, est_qvel, ref_view, rows, k, width, dt), est)
+            command = _plugin_update(plugin, est, est_qpos, est_qvel, ref_view, rows, k, width, dt)
+            out = _guarded(k, plugin, actuate, command, est)
         log += pack_command(*out)
         w_now = wind[k] if wind is not None and in_zones(zones, qpos[0], qpos[1], qpos[2]) else ZERO
         if kf is None:
@@ -307,7 +309,20 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
 def _plugin_update(plugin, est, qpos, qvel, ref_view, rows, k, width, dt):
     est.set(qpos, qvel)
     ref_view._mv[:] = rows[k * width:(k + 1) * width]
-    return plugin.update(k * dt, est, ref_view)
+    return _guarded(k, plugin, plugin.update, k * dt, est, ref_view)
+
+
+def _guarded(k: int, plugin, call, *args):
+    """`call(*args)` for a plug-in controller, its failures as the plug-in path reports them: an
+    unusable first command is a ControllerError, a raise later in flight ends it with status ERROR."""
+    try:
+        return call(*args)
+    except Exception as e:
+        from quadsim.sim.loop import _ControllerRaised, describe
+
+        if k == 0:
+            raise ControllerError(f"controller {type(plugin).__name__}: {describe(e, '')} on its first update") from e
+        raise _ControllerRaised() from e
 
 
 def _rotation(w, x, y, z):
