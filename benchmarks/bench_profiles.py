@@ -69,7 +69,7 @@ def step(profile) -> dict:
     target = start + [0.0, 0.0, STEP_SIZE]
     config = SimConfig(gains=Gains().scaled(GAIN_SCALE))
     dwell = 6.0
-    flight, _ = waypoint_response([start, target], dwell, config, profile)
+    flight, _ = waypoint_response([start, target], dwell, config, profile=profile)
     log = flight.log
     window = log.time >= dwell
     t, p = log.time[window] - dwell, log.position[window]
