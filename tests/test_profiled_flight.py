@@ -187,3 +187,17 @@ def test_a_plug_in_controller_flies_a_profile_and_its_failures_are_the_plug_in_p
     flight = Simulator(open_world(), SimConfig(settle_time=0.0), controller=Raises, profile=profile).run(
         Hover((0, 0, 1.5), duration=2.0), stop_at_goal=False)
     assert flight.status is Status.ERROR and "ValueError: boom" in flight.message
+
+
+@pytest.mark.parametrize("estimator", ["truth", "kalman", "kalman_imu"])
+@pytest.mark.parametrize("architecture", ["onboard", "offboard"])
+def test_every_estimator_and_architecture_tracks_a_circle(estimator, architecture):
+    from quadsim.trajectory import Circle
+
+    profile = load_profile("lab", {"estimator": estimator, "architecture": architecture, "payload": {"mass": 0.0}})
+    sim = Simulator(open_world(), SimConfig(settle_time=0.0), profile=profile)
+    flight = sim.run(Circle(center=(0.0, 0.0, 1.5), radius=0.5, speed=1.0, laps=1.0), stop_at_goal=False)
+    error = np.linalg.norm(flight.log.position - flight.log.desired_position, axis=1)
+    assert len(error) > 1500 and error[len(error) // 2:].mean() < 0.02  # flown to its end, tracked past the start
+    estimate_error = np.abs(flight.sensed.estimated_velocity - flight.log.velocity)[500:].mean()
+    assert estimate_error == 0.0 if estimator == "truth" else 0 < estimate_error < 0.05
