@@ -39,3 +39,7 @@ class WriteError(QuadsimError):
 class LimitError(QuadsimError, ValueError):
     """A number is outside what one flight may cost (quadsim.limits); the message names the
     input and the limit (exit 2)."""
+
+
+class ProfileError(QuadsimError, ValueError):
+    """A profile file or override is invalid; the message names the file, the key and the fix (exit 2)."""

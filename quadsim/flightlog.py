@@ -82,6 +82,22 @@ class FlightLog:
 
 
 @dataclass(frozen=True, eq=False)
+class SensedLog:
+    """What a profiled flight's sensors and estimator gave (quadsim.profiles), row for row with
+    its FlightLog: estimated_position, estimated_velocity (N, 3) m, m/s, world: the estimate the
+    controller saw; wind (N, 3) m/s, world: the air at the vehicle; mocap_position (N, 3) m: the
+    frame the lab last received (NaN before the first)."""
+
+    estimated_position: np.ndarray
+    estimated_velocity: np.ndarray
+    wind: np.ndarray
+    mocap_position: np.ndarray
+
+    def rows(self, index) -> "SensedLog":
+        return SensedLog(**{f: getattr(self, f)[index] for f in self.__dataclass_fields__})
+
+
+@dataclass(frozen=True, eq=False)
 class Flight:
     """The end of a simulated flight. collided_with: the geom the vehicle touched ("block_3",
     "floor"), else None. end_time: s; end_position: (3,) m."""
@@ -92,6 +108,7 @@ class Flight:
     end_position: np.ndarray
     collided_with: str | None
     log: FlightLog
+    sensed: SensedLog | None = None  # with a profile: the sensors' and estimator's rows
 
     @property
     def ok(self) -> bool:

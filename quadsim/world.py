@@ -139,17 +139,23 @@ def require_world(world, caller: str) -> None:
 
 def resolve_map_path(name: str | Path) -> Path:
     """A path as given, or the name of a shipped map (`map1`, `map1.json`)."""
+    return resolve_shipped(name, MAPS_DIR, "map", MapError)
+
+
+def resolve_shipped(name: str | Path, folder: Path, what: str, error: type[Exception]) -> Path:
+    """A path as given, or the name of a JSON file shipped in `folder`; else `error` saying
+    which `what`s are shipped."""
     path = Path(name)
     try:
         if path.exists():
             return path
     except OSError as e:  # a folder on the way that may not be searched
-        raise MapError(f"{name}: cannot look at it ({e.strerror}); check the permissions of its folders") from None
-    shipped = MAPS_DIR / (path.name if path.suffix == ".json" else f"{path.name}.json")
+        raise error(f"{name}: cannot look at it ({e.strerror}); check the permissions of its folders") from None
+    shipped = folder / (path.name if path.suffix == ".json" else f"{path.name}.json")
     if path.parent == Path(".") and shipped.exists():
         return shipped
-    known = ", ".join(sorted(p.stem for p in MAPS_DIR.glob("*.json")))
-    raise MapError(f"{name}: no such file or shipped map (shipped maps: {known})")
+    known = ", ".join(sorted(p.stem for p in folder.glob("*.json")))
+    raise error(f"{name}: no such file or shipped {what} (shipped {what}s: {known})")
 
 
 def shipped_maps() -> list[Path]:
@@ -163,41 +169,48 @@ def load_world(path: str | Path) -> World:
         raise TypeError(f"load_world() takes a map file or a shipped map's name; got {type(path).__name__}"
                         + (": for a decoded map, use world_from_dict(data)" if isinstance(path, dict) else ""))
     path = resolve_map_path(path)
-    text = _read_map_text(path)
-    if not text.strip():
-        raise MapError(f"{path}: the file is empty; a map needs at least {{\"bounds\": {{\"extents\": [...]}}}}")
-    try:
-        data = json.loads(text, parse_constant=_reject_constant, parse_int=_parse_int)
-    except json.JSONDecodeError as e:
-        raise MapError(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
-    except ValueError as e:
-        raise MapError(f"{path}: {e}") from None
-    except RecursionError:
-        raise MapError(f"{path}: the JSON nests too deeply to read (a map nests 4 levels)") from None
+    data = read_json_file(path, MapError, "maps", 'a map needs at least {"bounds": {"extents": [...]}}')
     return world_from_dict(data, str(path), name=path.stem)
 
 
-def _read_map_text(path: Path) -> str:
-    """The file's UTF-8 text, read up to MAX_MAP_BYTES; every failure a one-line MapError."""
+def read_json_file(path: Path, error: type[Exception], what: str, empty_fix: str):
+    """The decoded JSON of `path`; any problem (unreadable, too large, not UTF-8, empty,
+    invalid, NaN or Infinity, an integer no float holds, nesting too deep) is one `error`
+    naming the file and the fix, and for an empty file `empty_fix`."""
+    text = _read_text(path, error, what)
+    if not text.strip():
+        raise error(f"{path}: the file is empty; {empty_fix}")
+    try:
+        return json.loads(text, parse_constant=lambda token: _reject_constant(token, what), parse_int=_parse_int)
+    except json.JSONDecodeError as e:
+        raise error(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+    except ValueError as e:
+        raise error(f"{path}: {e}") from None
+    except RecursionError:
+        raise error(f"{path}: the JSON nests too deeply to read ({what} nest a few levels)") from None
+
+
+def _read_text(path: Path, error: type[Exception], what: str) -> str:
+    """The file's UTF-8 text, read up to MAX_MAP_BYTES; every failure a one-line `error`."""
     try:
         with open(path, "rb") as f:
             data = f.read(MAX_MAP_BYTES + 1)
     except OSError as e:
-        raise MapError(f"{path}: cannot read the file ({e.strerror or e})") from None
+        raise error(f"{path}: cannot read the file ({e.strerror or e})") from None
     if len(data) > MAX_MAP_BYTES:
-        raise MapError(f"{path}: more than {MAX_MAP_BYTES / 2**20:g} MiB (quadsim.world.MAX_MAP_BYTES); "
-                       "a map is a small JSON file")
+        raise error(f"{path}: more than {MAX_MAP_BYTES / 2**20:g} MiB (quadsim.world.MAX_MAP_BYTES); "
+                    f"{what} are small JSON files")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise MapError(f"{path}: not UTF-8 text ({e.reason} at byte {e.start}); a map is a JSON file") from None
+        raise error(f"{path}: not UTF-8 text ({e.reason} at byte {e.start}); {what} are JSON files") from None
 
 
 def _parse_int(text: str) -> int:
     """A JSON integer, refused when no float holds it (a 400-digit number)."""
     if len(text.lstrip("-")) > MAX_INT_DIGITS:
-        raise ValueError(f"the integer {text[:12]}... has {len(text.lstrip('-'))} digits; a number in a map "
-                         f"has at most {MAX_INT_DIGITS}")
+        raise ValueError(f"the integer {text[:12]}... has {len(text.lstrip('-'))} digits; a number in a "
+                         f"JSON file of quadsim's has at most {MAX_INT_DIGITS}")
     return int(text)
 
 
@@ -208,9 +221,7 @@ def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
         raise MapError(f"{source}: the top level must be a JSON object, got {_kind(data)}")
     for key in data:
         if key not in KNOWN_KEYS and key not in PEER_KEYS:
-            close = difflib.get_close_matches(key, sorted(KNOWN_KEYS), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            warnings.warn(f"{source}: unknown key '{key}' ignored{hint}", stacklevel=2)
+            warnings.warn(f"{source}: unknown key '{key}' ignored{did_you_mean(key, KNOWN_KEYS)}", stacklevel=2)
     if "bounds" not in data:
         raise MapError(f"{source}: missing field 'bounds'; add \"bounds\": {{\"extents\": [xmin, xmax, ymin, ymax, zmin, zmax]}}")
     bounds_obj = data["bounds"]
@@ -266,8 +277,14 @@ def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
                  margin, name, extras, shapes)
 
 
-def _reject_constant(token: str):
-    raise ValueError(f"'{token}' is not a finite number; JSON maps need finite numbers")
+def did_you_mean(key: str, options) -> str:
+    """' (did you mean 'X'?)' for the known key closest to a misspelt one, else ''."""
+    close = difflib.get_close_matches(key, sorted(options), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _reject_constant(token: str, what: str = "maps"):
+    raise ValueError(f"'{token}' is not a finite number; JSON {what} need finite numbers")
 
 
 def _kind(value) -> str:

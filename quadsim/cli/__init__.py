@@ -18,7 +18,7 @@ import warnings
 from quadsim import __version__
 from quadsim.errors import MapError, PlanningError, QuadsimError, WriteError
 
-COMMANDS = ["check", "compile", "fly", "generate", "plan", "replay", "step", "sweep", "waypoints"]
+COMMANDS = ["check", "compile", "fly", "generate", "plan", "profiles", "replay", "step", "sweep", "waypoints"]
 
 EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT, EXIT_NO_PATH, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 EXIT_WRITE_FAILED = 4  # a file or stdout could not be written in full; nothing half-written was left

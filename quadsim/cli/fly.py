@@ -5,9 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, controller_from_args,
-                                planner_from_args, print_json, record_every_from_args, sim_config_from_args,
-                                writable_arg)
+from quadsim.cli.common import (add_controller_args, add_plan_args, add_profile_args, add_record_rate_arg,
+                                controller_from_args, planner_from_args, print_json, profile_from_args,
+                                record_every_from_args, sim_config_from_args, writable_arg)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_WRITE_FAILED
 from quadsim.cli.plan import warn_if_capped
 from quadsim.errors import QuadsimError, WriteError
@@ -30,6 +30,7 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; the exit code tells the outcome")
     add_controller_args(p)
+    add_profile_args(p)
     p.set_defaults(run=run)
 
 
@@ -66,7 +67,7 @@ def run(args) -> int:
     world = load_world(args.map)
     try:
         result = fly(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal,
-                     config=config, controller=controller)
+                     config=config, controller=controller, profile=profile_from_args(args))
     except (FlightInterrupted, FlightError) as e:
         if args.record:
             _record(args.record, e.world, e.flight, e.plan, every)

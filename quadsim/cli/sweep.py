@@ -11,8 +11,9 @@ from tqdm import tqdm
 
 from quadsim import sweep
 from quadsim.cli import EXIT_WRITE_FAILED
-from quadsim.cli.common import (add_controller_args, add_record_rate_arg, controllers_from_args, planner_arg,
-                                positive_float, record_every_from_args, sim_config_from_args, writable_arg)
+from quadsim.cli.common import (add_controller_args, add_profile_args, add_record_rate_arg, controllers_from_args,
+                                planner_arg, positive_float, profile_from_args, record_every_from_args,
+                                sim_config_from_args, writable_arg)
 from quadsim.errors import QuadsimError, WriteError
 from quadsim.jit import resolve_engine
 from quadsim.planning.pipeline import PLANNERS
@@ -24,6 +25,17 @@ EXIT_OK, EXIT_BROKEN_FLIGHTS, EXIT_INTERRUPTED = 0, 1, 130
 def speeds_arg(text: str) -> tuple[float, ...]:
     try:
         return sweep.parse_speeds(text)
+    except sweep.SweepError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def vary_arg(text: str) -> tuple[str, tuple[float, ...]]:
+    """KEY=SPEC: a dotted numeric profile key (an index for a vector element) and its values."""
+    key, eq, spec = text.partition("=")
+    if not eq or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUES (e.g. wind.steady.0=0:6:1), got '{text}'")
+    try:
+        return key.strip(), sweep.parse_values(spec, key.strip())
     except sweep.SweepError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
 
@@ -104,6 +116,12 @@ def add_parser(sub) -> None:
                         "'local' (a private Ray instance here); needs quadsim[ray]")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary; the exit code tells")
     add_controller_args(p, several=True)
+    add_profile_args(p)
+    p.add_argument("--vary", type=vary_arg, action="append", default=[], metavar="KEY=SPEC",
+                   help="fly every setting at each value of a numeric profile key, a list or START:STOP:STEP "
+                        "(wind.steady.0=0:6:1, payload.mass=0:0.01:0.002, mocap.latency=0,0.01,0.03); repeat for "
+                        "a grid. Each key becomes a column, and --plot draws success and tracking error against "
+                        "the first")
     p.set_defaults(run=run)
 
 
@@ -152,10 +170,15 @@ def run(args) -> int:
         sweep.require_extra("ray", "--ray")
     every = record_every_from_args(args, args.record_dir is not None, needs="--record-dir")
     tasks = sweep.make_tasks(args.maps, args.speeds, args.planner, args.repeat, sim_config_from_args(args),
-                             args.record_dir, every, controllers_from_args(args))
+                             args.record_dir, every, controllers_from_args(args), profile_from_args(args))
+    if args.vary:
+        keys = [k for k, _ in args.vary]
+        if len(set(keys)) != len(keys):
+            raise QuadsimError(f"--vary: each key once, got {', '.join(keys)}")
+        tasks = sweep.vary_tasks(tasks, args.vary)
     inputs = sorted({t.map_source for t in tasks})
     _check_outputs(args, inputs)  # now, not after the sweep
-    with sweep.RowTable(args.out, resume=args.resume, inputs=inputs) as table:
+    with sweep.RowTable(args.out, resume=args.resume, inputs=inputs, extra=tuple(k for k, _ in args.vary)) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not
                                   batch=args.batch)

@@ -17,6 +17,8 @@ the end); the numba path writes rows of a preallocated array.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 import struct
 import traceback
@@ -36,6 +38,7 @@ from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERA
 from quadsim.scene import compile_scene
 from quadsim.sim.config import SimConfig
 from quadsim.sim.kernels import kernel_constants, single_kernel
+from quadsim.sim.profiled import fly_profiled, profiled_model, sensed_log
 from quadsim.sim.termination import FLYING, Contacts, limits, outcome, termination
 from quadsim.trajectory import Trajectory
 from quadsim.vehicle import Vehicle, vehicle_from_model
@@ -120,7 +123,7 @@ class Simulator:
     fast path); else a plug-in (quadsim.control.plugins.build_controller: a name, a
     'FILE.py:Class' or 'module:Class' spec, a class built as Class(vehicle), or an instance)."""
 
-    def __init__(self, world: World, config: SimConfig = SimConfig(), controller=None):
+    def __init__(self, world: World, config: SimConfig = SimConfig(), controller=None, profile=None):
         from quadsim.control.plugins import build_controller
 
         if not isinstance(config, SimConfig):
@@ -128,6 +131,13 @@ class Simulator:
         self.world, self.config = world, config
         self.model = compile_scene(world, timestep=config.physics_timestep)
         self.vehicle: Vehicle = vehicle_from_model(self.model)
+        # A profile with an effect on (quadsim.profiles) flies its own path on its own model
+        # (payload, motor lag) that the controller's Vehicle does not see; ideal changes nothing.
+        self.profile = profile if profile is not None and not profile.is_ideal else None
+        if self.profile is not None:
+            self.model = profiled_model(world, config.physics_timestep, self.profile)
+        if profile is not None and profile.goal_tolerance is not None:
+            self.config = config = dataclasses.replace(config, goal_tolerance=profile.goal_tolerance)
         if list(self.vehicle.actuator_ids) != list(range(self.model.nu)):
             raise ValueError("the vehicle's actuators must be the model's only actuators")
         self.mixer = Mixer(self.vehicle)
@@ -184,7 +194,9 @@ class Simulator:
         data = mujoco.MjData(model)
         self.start_hovering(model, data, table)
         lim = self.limits(table, trajectory, stop_at_goal)
-        if self.controller is not None:
+        if self.profile is not None:
+            fly = functools.partial(fly_profiled, self, self.profile)
+        elif self.controller is not None:
             fly = self._fly_plugin
         elif resolve_engine(cfg.engine, steps=len(table)) == "numba":
             fly = self._fly_numba
@@ -202,19 +214,22 @@ class Simulator:
             failure = e
         k, dt = progress[0], cfg.control_dt
         log = self._build_log(times, table, progress[1], progress[2])
+        # The profiled path also kept what its sensors and estimator gave, a row a logged step.
+        sensed = sensed_log(len(log), progress[3]) if len(progress) > 3 else None
         end = data.qpos[0:3].copy()  # the state that ended the flight (not logged: no command came from it)
         if failure is None:
             collided = self.contacts.collided_with(data) if data.ncon else None
             status, message = outcome(code, k, cfg, data.qpos.tolist(), data.qvel.tolist(), collided, stop_at_goal)
-            return Flight(status, message, k * dt, end, collided, log)
+            return Flight(status, message, k * dt, end, collided, log, sensed)
         if isinstance(failure, KeyboardInterrupt):
-            flight = Flight(Status.INTERRUPTED, f"interrupted by the user at t={k * dt:.3f} s", k * dt, end, None, log)
+            flight = Flight(Status.INTERRUPTED, f"interrupted by the user at t={k * dt:.3f} s", k * dt, end, None, log,
+                            sensed)
             raise FlightInterrupted(flight, self.world) from failure
         if isinstance(failure, _ControllerRaised):  # a failed flight, as a crash is
             cause = failure.__cause__
             return Flight(Status.ERROR, f"{describe(cause, 'the controller raised ')} at t={k * dt:.3f} s",
                           k * dt, end, None, log)
-        flight = Flight(Status.ERROR, f"{describe(failure, '')} at t={k * dt:.3f} s", k * dt, end, None, log)
+        flight = Flight(Status.ERROR, f"{describe(failure, '')} at t={k * dt:.3f} s", k * dt, end, None, log, sensed)
         raise FlightError(flight, self.world) from failure
 
     def _fly_python(self, data, table, lim, progress) -> int:

@@ -61,7 +61,7 @@ def _task_world(task: SweepTask):
 def fly_task(task: SweepTask) -> dict:
     """Plan and fly one task (recording it if asked) and return its row."""
     result = fly(_task_world(task), speed=task.speed, planner=task.planner, config=task.config,
-                 controller=task.controller)
+                 controller=task.controller, profile=task.profile)
     return _result_row(task, result)
 
 
@@ -75,7 +75,7 @@ def _result_row(task: SweepTask, result: FlightResult) -> dict:
         folder.mkdir(parents=True, exist_ok=True)  # here, so it exists on whichever node flew
         record = str(record_flight(folder / task.record_name, result.world, result.flight, result.plan,
                                    every=task.record_every))
-    return row_from_result({**result.as_dict(), "record": record}, task.repeat)
+    return {**row_from_result({**result.as_dict(), "record": record}, task.repeat), **dict(task.varied)}
 
 
 class _WallTimeout(BaseException):
@@ -178,6 +178,8 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
     scenes: list[tuple[tuple, World, Simulator]] = []  # (map and config, world, Simulator), shared
     build_time = 0.0
     for i, task in enumerate(tasks):
+        if task.profile is not None and not task.profile.is_ideal:
+            continue  # a profile's effects fly the profiled loop, alone: left None
         t0 = time.perf_counter()
         try:  # as mission.fly: plan, then the flown world and its Simulator
             world = _task_world(task)
