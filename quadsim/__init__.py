@@ -1,20 +1,39 @@
-"""quadsim: a MuJoCo testbed for quadrotor planning and control."""
+"""quadsim: a MuJoCo testbed for quadrotor planning and control.
+
+The public names below load their module on first use (PEP 562), so `import quadsim` and the
+CLI's start-up pay for numpy, scipy and mujoco only when a command or script needs them.
+"""
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
-from quadsim.batch import fly_batch  # noqa: E402
-from quadsim.control.se3 import Gains  # noqa: E402
-from quadsim.errors import MapError, PlanningError, QuadsimError  # noqa: E402
-from quadsim.flightlog import Flight, FlightLog, Status  # noqa: E402
-from quadsim.mission import FlightResult, fly  # noqa: E402
-from quadsim.planning.pipeline import PLANNERS, Plan, plan  # noqa: E402
-from quadsim.recording import record_flight  # noqa: E402
-from quadsim.scene import compile_scene, scene_xml  # noqa: E402
-from quadsim.sim import SimConfig, Simulator  # noqa: E402
-from quadsim import sweep  # noqa: E402
-from quadsim.world import World, load_world, world_from_dict  # noqa: E402
+_HOMES = {  # public name -> the module that defines it ("sweep" is the subpackage itself)
+    "World": "quadsim.world", "load_world": "quadsim.world", "world_from_dict": "quadsim.world",
+    "compile_scene": "quadsim.scene", "scene_xml": "quadsim.scene",
+    "plan": "quadsim.planning.pipeline", "Plan": "quadsim.planning.pipeline",
+    "PLANNERS": "quadsim.planning.pipeline",
+    "fly": "quadsim.mission", "FlightResult": "quadsim.mission",
+    "Flight": "quadsim.flightlog", "FlightLog": "quadsim.flightlog", "Status": "quadsim.flightlog",
+    "Simulator": "quadsim.sim", "SimConfig": "quadsim.sim", "Gains": "quadsim.control.se3",
+    "fly_batch": "quadsim.batch", "record_flight": "quadsim.recording", "sweep": "quadsim.sweep",
+    "MapError": "quadsim.errors", "PlanningError": "quadsim.errors", "QuadsimError": "quadsim.errors",
+}
 
-__all__ = ["World", "load_world", "world_from_dict", "compile_scene", "scene_xml",
-           "plan", "Plan", "PLANNERS", "fly", "FlightResult", "Flight", "FlightLog", "Status",
-           "Simulator", "SimConfig", "Gains", "fly_batch", "record_flight", "sweep",
-           "MapError", "PlanningError", "QuadsimError"]
+__all__ = list(_HOMES)
+
+
+def __getattr__(name: str):
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'quadsim' has no attribute {name!r}")
+    module = importlib.import_module(home)
+    value = module if home == f"quadsim.{name}" else getattr(module, name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -2,6 +2,8 @@
 
 The controller and mixer are written once, in plain float arithmetic that both CPython and
 numba run; `compile_kernel` compiles a kernel built on them, or says which extra to install.
+Engine "auto" weighs what numba costs before its first step (import, then the kernel loaded
+from the disk cache or compiled) against what it saves a step, for the flight at hand.
 """
 
 from __future__ import annotations
@@ -14,20 +16,45 @@ from pathlib import Path
 
 ENGINES = ("auto", "python", "numba")
 
+# What the numba engine costs and saves, s (benchmarks/bench_startup.py --part engine; the
+# numbers are in benchmarks/README.md): a control step is this much faster compiled; before
+# the first one a process pays the import and the kernel, loaded from the cache or compiled.
+NUMBA_STEP_SAVING = 1.9e-6
+NUMBA_LOAD_CACHED = 0.30
+NUMBA_LOAD_COMPILE = 2.0
+
+_kernels = []  # every dispatcher compile_kernel made in this process
+
 
 def numba_available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
-def resolve_engine(engine: str) -> str:
-    """'auto' -> 'numba' when it is installed, else 'python'."""
+def resolve_engine(engine: str, steps: int | None = None) -> str:
+    """The engine that runs: 'auto' -> 'numba' when it is installed and pays for itself over
+    `steps` control steps (None: not known, so only a kernel this process already loaded
+    pays), else 'python'. A one-off flight of minutes or less flies sooner in CPython."""
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if engine == "auto":
-        return "numba" if numba_available() else "python"
+        return "numba" if numba_available() and _numba_pays(steps) else "python"
     if engine == "numba" and not numba_available():
         raise ImportError("engine 'numba' needs numba: pip install 'quadsim[fast]'")
     return engine
+
+
+def _numba_pays(steps: int | None) -> bool:
+    if any(k.signatures for k in _kernels):  # compiled here already: costs nothing more
+        return True
+    if steps is None:
+        return False
+    # A kernel cached by an older source counts too: then one flight compiles afresh.
+    cached = any(_cache_base().glob("*/*/*.nbi"))
+    return steps * NUMBA_STEP_SAVING > (NUMBA_LOAD_CACHED if cached else NUMBA_LOAD_COMPILE)
+
+
+def _cache_base() -> Path:
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "quadsim" / "numba"
 
 
 def cache_dir(functions) -> Path:
@@ -35,9 +62,7 @@ def cache_dir(functions) -> Path:
     source. numba's own cache notices edits to the kernel's file only, not to the functions it
     inlines from other files; with the digest in the path, any edit compiles afresh."""
     source = "".join(inspect.getsource(f) for f in functions)
-    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "quadsim" / "numba" / digest
+    return _cache_base() / hashlib.sha256(source.encode()).hexdigest()[:16]
 
 
 def compile_kernel(fn, inlined=()):
@@ -48,6 +73,8 @@ def compile_kernel(fn, inlined=()):
     previous = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = str(cache_dir((fn, *inlined)))  # read when caching is set up, below
     try:
-        return numba.njit(cache=True, nogil=True)(fn)
+        kernel = numba.njit(cache=True, nogil=True)(fn)
+        _kernels.append(kernel)
+        return kernel
     finally:
         numba.config.CACHE_DIR = previous

@@ -176,7 +176,7 @@ class Simulator:
         pack_command = struct.Struct("8d").pack
         c = controller_constants(vehicle, cfg.gains, cfg.control_dt)
         mc = self.mixer.constants
-        compiled = resolve_engine(cfg.engine) == "numba"
+        compiled = resolve_engine(cfg.engine, steps=n) == "numba"
         if compiled:  # numba reads arrays; CPython is fastest on tuples and lists
             kernel, c, mc, integral = compiled_control_step(), np.array(c), np.array(mc), np.zeros(3)
         else:  # reference row k as a tuple, unpacked at step k (each step takes exactly one)

@@ -1,16 +1,21 @@
-"""Options and parsing that several commands share, checked once at the boundary."""
+"""Options and parsing that several commands share, checked once at the boundary.
+
+Imports of the simulator stay inside the functions that need them: `compile` and `plan` use
+this module too, and neither needs mujoco's simulator or the controller.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+from typing import TYPE_CHECKING
 
-from quadsim.control.se3 import Gains
 from quadsim.errors import QuadsimError
 from quadsim.jit import ENGINES, resolve_engine
-from quadsim.scene import vehicle_timestep
-from quadsim.sim import SimConfig
+
+if TYPE_CHECKING:
+    from quadsim.sim import SimConfig
 
 
 def finite_float(text: str) -> float:
@@ -55,6 +60,8 @@ def add_plan_args(p: argparse.ArgumentParser) -> None:
 
 
 def add_controller_args(p: argparse.ArgumentParser) -> None:
+    from quadsim.sim import SimConfig
+
     g = p.add_argument_group("controller and simulation")
     g.add_argument("--gain-scale", type=positive_float, default=1.0, metavar="K",
                    help="multiply every controller gain by K (the report flew its first lab at 0.7); default 1")
@@ -65,7 +72,8 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--engine", choices=ENGINES, default=SimConfig.engine,
                    help="run the control step in CPython ('python', the default), compiled with numba "
                         "('numba', needs pip install 'quadsim[fast]'; ~1 s to compile the first time, then cached and faster), or "
-                        "numba when installed ('auto')")
+                        "whichever finishes sooner ('auto': numba once a flight is long enough to pay for loading it, "
+                        "minutes of flight)")
     g.add_argument("--physics-timestep", type=positive_float, default=None, metavar="S",
                    help="MuJoCo timestep in seconds; must divide the control period (default: the model's, 0.002)")
 
@@ -90,6 +98,10 @@ def record_every_from_args(args, recording: bool, needs: str) -> int:
 
 
 def sim_config_from_args(args) -> SimConfig:
+    from quadsim.control.se3 import Gains
+    from quadsim.scene import vehicle_timestep
+    from quadsim.sim import SimConfig
+
     gains = Gains(ki=(args.integral,) * 3).scaled(args.gain_scale)
     try:
         resolve_engine(args.engine)

@@ -15,8 +15,8 @@ MAX_STEP = 20.0  # m: beyond this a step measures the rotors' limits, not the co
 def add_parser(sub) -> None:
     p = sub.add_parser("step", help="fly a step response and report rise, overshoot, settling",
                        description=f"Hover at {list(HOVER_POINT)} m, step the setpoint by SIZE metres along "
-                                   "AXIS and report rise time (10-90%%), overshoot (fraction of the step), "
-                                   "settling time (2%%), steady-state error (m) and the damping ratio and "
+                                   "AXIS and report rise time (10-90%), overshoot (fraction of the step), "
+                                   "settling time (2%), steady-state error (m) and the damping ratio and "
                                    "natural frequency of a fitted second-order model (the report's Fig. 1).")
     p.add_argument("--axis", choices=sorted(AXES), default="z", help="axis of the step (default z)")
     p.add_argument("--size", type=finite_float, default=0.5, metavar="METRES", help="step size in m (default 0.5)")

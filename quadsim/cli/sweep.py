@@ -94,7 +94,8 @@ def add_parser(sub) -> None:
     p.add_argument("--ray", metavar="ADDRESS",
                    help="fly on Ray instead of local processes: 'auto' (the running cluster), HOST:PORT, or "
                         "'local' (a private Ray instance here); needs quadsim[ray]")
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary; the exit code tells")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar and no summary; the exit code tells how the sweep ended")
     add_controller_args(p)
     p.set_defaults(run=run)
 
