@@ -44,14 +44,26 @@ def second_order_step(t: np.ndarray, wn: float, zeta: float) -> np.ndarray:
     return np.real(1.0 - (s2 * np.exp(s1 * t) - s1 * np.exp(s2 * t)) / (s2 - s1))
 
 
+def step_progress(positions: np.ndarray, start, target) -> np.ndarray:
+    """(N,) the response `positions` (N, 3) m as a fraction of the step from `start` to
+    `target` (m): its projection on the step direction, 0 at the start, 1 at the target."""
+    start, target = np.asarray(start, float), np.asarray(target, float)
+    step = target - start
+    return (positions - start) @ step / (step @ step)
+
+
+def first_reaching(t: np.ndarray, progress: np.ndarray, level: float) -> float:
+    """The first time (s, from `t`) at which `progress` reaches `level`; NaN if it never does."""
+    hit = progress >= level
+    return float(t[np.argmax(hit)]) if hit.any() else math.nan
+
+
 def step_metrics(t: np.ndarray, positions: np.ndarray, start, target) -> StepMetrics:
     """Metrics of the response `positions` (N, 3) at times `t` (N,) s from the step, moving
     from `start` to `target` (m): progress is the projection on the step direction, 0 to 1."""
-    start, target = np.asarray(start, float), np.asarray(target, float)
-    step = target - start
-    progress = (positions - start) @ step / (step @ step)
-    t10 = t[np.argmax(progress >= 0.1)] if np.any(progress >= 0.1) else math.nan
-    t90 = t[np.argmax(progress >= 0.9)] if np.any(progress >= 0.9) else math.nan
+    target = np.asarray(target, float)
+    progress = step_progress(positions, start, target)
+    t10, t90 = first_reaching(t, progress, 0.1), first_reaching(t, progress, 0.9)
     outside = np.nonzero(np.abs(progress - 1.0) > SETTLING_BAND)[0]
     if len(outside) == 0:
         settling = 0.0

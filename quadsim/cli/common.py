@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from quadsim.errors import QuadsimError
@@ -114,6 +115,23 @@ def sim_config_from_args(args) -> SimConfig:
                            f"be a whole number of physics steps of {physics:g} s (--physics-timestep)")
     return SimConfig(control_rate=args.control_rate, physics_timestep=args.physics_timestep, gains=gains,
                      engine=args.engine)
+
+
+def add_plot_arg(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--plot", metavar="FILE.png", help=f"draw {what} to a PNG (needs pip install 'quadsim[plot]')")
+
+
+def check_plot_arg(path: str | None) -> None:
+    """--plot, checked before anything flies: a .png in a directory that exists, and matplotlib."""
+    if path is None:
+        return
+    if not path.lower().endswith(".png"):
+        raise QuadsimError(f"--plot {path}: the plot is a PNG; give a file ending in .png")
+    if not Path(path).parent.is_dir():
+        raise QuadsimError(f"--plot {path}: directory {Path(path).parent} does not exist")
+    from quadsim.plots import require_matplotlib
+
+    require_matplotlib("--plot")
 
 
 def _json_safe(obj):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, print_json,
-                                record_every_from_args, sim_config_from_args)
+from quadsim.cli.common import (add_controller_args, add_plan_args, add_plot_arg, add_record_rate_arg, check_plot_arg,
+                                print_json, record_every_from_args, sim_config_from_args)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.mission import FlightResult, fly
@@ -24,6 +24,7 @@ def add_parser(sub) -> None:
     add_plan_args(p)
     p.add_argument("--record", metavar="FILE.rrd", help="record the flight for the rerun viewer")
     add_record_rate_arg(p, needs="--record")
+    add_plot_arg(p, "the map, waypoints, planned and flown paths in 3D beside the tracking errors (Fig. 3)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; the exit code tells the outcome")
     add_controller_args(p)
@@ -61,6 +62,7 @@ def run(args) -> int:
         if not record.parent.is_dir():
             raise QuadsimError(f"--record {record}: directory {record.parent} does not exist")
     every = record_every_from_args(args, args.record is not None, needs="--record")
+    check_plot_arg(args.plot)
     world = load_world(args.map)
     try:
         result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal,
@@ -76,10 +78,16 @@ def run(args) -> int:
         return EXIT_INTERRUPTED
     if args.record:
         _record(args.record, result.world, result.flight, result.plan, every)
+    if args.plot:
+        from quadsim.plots import plot_flight
+
+        plot_flight(result, args.plot)
     if args.json:
         print_json({**result.as_dict(), "record": args.record})
     elif not args.quiet:
         print_result(result)
         if args.record:
             print(f"recording         {args.record} (quadsim replay {args.record})")
+        if args.plot:
+            print(f"plot              {args.plot}")
     return EXIT_OK if result.ok else EXIT_FLIGHT_FAILED

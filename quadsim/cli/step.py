@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from quadsim.cli.common import add_controller_args, finite_float, print_json, sim_config_from_args
+from quadsim.cli.common import (add_controller_args, add_plot_arg, check_plot_arg, finite_float, print_json,
+                                sim_config_from_args)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
 from quadsim.experiments import AXES, HOVER_POINT, step_response
@@ -23,6 +24,7 @@ def add_parser(sub) -> None:
     p.add_argument("--duration", type=finite_float, default=5.0, metavar="S",
                    help="how long to hold the new setpoint, s (default 5)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    add_plot_arg(p, "each axis against its reference, with rise, overshoot and settling marked (Fig. 1)")
     add_controller_args(p)
     p.set_defaults(run=run)
 
@@ -46,10 +48,19 @@ def run(args) -> int:
     if args.axis == "z" and HOVER_POINT[2] + args.size < MIN_HEIGHT:
         raise QuadsimError(f"--size: the target would be below {MIN_HEIGHT} m; "
                            f"use a size above {MIN_HEIGHT - HOVER_POINT[2]:g}")
+    check_plot_arg(args.plot)
     flight, metrics = step_response(args.axis, args.size, args.duration, sim_config_from_args(args))
+    if args.plot:
+        from quadsim.plots import plot_step_response
+
+        target = list(HOVER_POINT)
+        target[AXES[args.axis]] += args.size
+        plot_step_response(flight, metrics, HOVER_POINT, target, args.duration, args.plot)
     if args.json:
         print_json({**metrics.as_dict(), "axis": args.axis, "size": args.size, "status": str(flight.status)})
     else:
         print(f"{args.axis} step of {args.size:g} m ({flight.status})")
         print_metrics(metrics, "  ")
+        if args.plot:
+            print(f"plot in {args.plot}")
     return EXIT_OK if flight.ok else EXIT_FLIGHT_FAILED

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from quadsim.cli.common import add_controller_args, point, positive_float, print_json, sim_config_from_args
+from quadsim.cli.common import (add_controller_args, add_plot_arg, check_plot_arg, point, positive_float, print_json,
+                                sim_config_from_args)
 from quadsim.cli.step import MAX_STEP, MIN_DWELL, MIN_HEIGHT, print_metrics
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
@@ -18,6 +19,7 @@ def add_parser(sub) -> None:
     p.add_argument("--dwell", type=positive_float, default=5.0, metavar="S",
                    help="seconds to hold each setpoint (default 5)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON (a list, one entry per step)")
+    add_plot_arg(p, "x, y and z against their setpoints (Fig. 2)")
     add_controller_args(p)
     p.set_defaults(run=run)
 
@@ -36,7 +38,12 @@ def run(args) -> int:
                                "steps that large saturate the rotors")
     if args.dwell < MIN_DWELL:
         raise QuadsimError(f"--dwell {args.dwell:g}: hold each setpoint at least {MIN_DWELL:g} s to measure it")
+    check_plot_arg(args.plot)
     flight, metrics = waypoint_response(args.points, args.dwell, sim_config_from_args(args))
+    if args.plot:
+        from quadsim.plots import plot_waypoint_response
+
+        plot_waypoint_response(flight, metrics, args.points, args.dwell, args.plot)
     if args.json:
         print_json([{"from": list(a), "to": list(b), **m.as_dict()}
                     for a, b, m in zip(args.points, args.points[1:], metrics)])
@@ -45,4 +52,6 @@ def run(args) -> int:
             print(f"step {list(a)} -> {list(b)}")
             print_metrics(m, "  ")
         print(f"flight: {flight.status}, {flight.message}")
+        if args.plot:
+            print(f"plot in {args.plot}")
     return EXIT_OK if flight.ok and len(metrics) == len(args.points) - 1 else EXIT_FLIGHT_FAILED
