@@ -68,6 +68,15 @@ def rerun_executable() -> str:
                          f"{', '.join(map(str, candidates))}); reinstall rerun-sdk")
 
 
+class NoDisplay(RecordingError):
+    """No display to open a viewer on; `fix` names the headless way in the caller's terms."""
+
+    def __init__(self, path: Path, fix: str = "quadsim.replay.screenshot(path, 'out.png')"):
+        super().__init__(f"{path}: no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY "
+                         f"are unset); render it with {fix}")
+        self.path = path
+
+
 def view(path: str | Path) -> None:
     """Open the recording `path` in the rerun viewer and wait until the viewer is closed (an
     already running viewer gets the file instead, and this returns at once)."""
@@ -77,8 +86,7 @@ def view(path: str | Path) -> None:
     path = check_recording(path)
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
                                                  or os.environ.get("WAYLAND_DISPLAY")):
-        raise RecordingError(f"{path}: no display to open the viewer on (DISPLAY and "
-                             "WAYLAND_DISPLAY are unset); render it with --screenshot out.png")
+        raise NoDisplay(path)
     code = subprocess.run([rerun_executable(), str(path)]).returncode
     if code != 0:
         raise RecordingError(f"{path}: the rerun viewer exited with code {code}")

@@ -44,7 +44,10 @@ def run(args) -> int:
     if args.screenshot is None:
         if args.at is not None:
             raise RecordingError("--at needs --screenshot (in the viewer, move the time cursor)")
-        replay.view(args.file)
+        try:
+            replay.view(args.file)
+        except replay.NoDisplay as e:
+            raise replay.NoDisplay(e.path, fix="--screenshot out.png") from None
         return 0
     if not args.screenshot.lower().endswith(".png"):
         raise RecordingError(f"--screenshot {args.screenshot}: the picture must end in .png")

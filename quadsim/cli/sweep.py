@@ -120,6 +120,15 @@ class _Progress:
         self.bar.set_postfix_str(", ".join(f"{k} {v}" for k, v in self.counts.items()), refresh=False)
 
 
+def _results_table(args) -> sweep.RowTable:
+    from quadsim.sweep.table import TableNotEmpty
+
+    try:
+        return sweep.RowTable(args.out, resume=args.resume)
+    except TableNotEmpty as e:
+        raise TableNotEmpty(e.path, e.rows, fix="--resume") from None
+
+
 def run(args) -> int:
     if args.plot is not None:
         if not args.plot.endswith(".png"):
@@ -130,7 +139,7 @@ def run(args) -> int:
     every = record_every_from_args(args, args.record_dir is not None, needs="--record-dir")
     tasks = sweep.make_tasks(args.maps, args.speeds, args.planner, args.repeat, sim_config_from_args(args),
                              args.record_dir, every)
-    with sweep.RowTable(args.out, resume=args.resume) as table:
+    with _results_table(args) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not
                                   batch=args.batch)

@@ -150,7 +150,7 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig = "defau
     config = _config(planner)
     if isinstance(speed, bool) or not isinstance(speed, (int, float)) \
             or not math.isfinite(speed) or speed <= 0:
-        raise QuadsimError(f"speed must be a positive finite number of m/s (--speed), got {speed!r}")
+        raise QuadsimError(f"speed must be a positive finite number of m/s, got {speed!r}")
     if start is not None or goal is not None:
         world = world.with_endpoints(start, goal)
     for name, p in (("start", world.start), ("goal", world.goal)):

@@ -104,7 +104,7 @@ def repair(path: np.ndarray, u: np.ndarray, trajectory: PiecewisePolynomial,
             raise PlanningError(
                 f"the trajectory still collides at t = {c.time:.3f} s, point "
                 f"[{', '.join(f'{x:.3f}' for x in c.point)}] m, after {max_rounds} repair "
-                f"rounds; try a lower --speed or a smaller margin")
+                f"rounds; try a lower speed or a smaller margin")
         lo, hi = u[report.pieces], u[report.pieces + 1]
         mid = 0.5 * (lo + hi)
         whole = np.clip(np.round(mid), np.floor(lo) + 1, np.ceil(hi) - 1)

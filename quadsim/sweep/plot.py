@@ -13,7 +13,7 @@ from quadsim.sweep.table import _replace_atomically
 def plot_sweep(rows: Iterable[dict], path: str | Path) -> Path:
     """A PNG at `path`: per map a row of two panels, the fraction of flights that reached the
     goal and the median flight time of those that did, against requested speed, a line a planner."""
-    require_extra("plot", "plotting (--plot)")
+    require_extra("plot", "plot_sweep")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

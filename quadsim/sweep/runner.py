@@ -106,7 +106,7 @@ class _RayBackend:
     connection as it is; otherwise connects to `address` and disconnects at the end."""
 
     def __init__(self, address: str, workers: int | None):
-        ray = require_extra("ray", "a Ray sweep (--ray)")
+        ray = require_extra("ray", "a Ray sweep (ray_address)")
         self.ray, self.owns = ray, not ray.is_initialized()
         if self.owns:
             quiet = dict(logging_level=logging.WARNING, log_to_driver=False)

@@ -113,6 +113,16 @@ def _write_parquet(path: Path, rows: list[dict]) -> None:
     _replace_atomically(path, lambda f: pq.write_table(table, f))
 
 
+class TableNotEmpty(SweepError):
+    """A results file already holds rows and the table was not opened to resume. `fix` names
+    the way to resume in the caller's terms (the CLI says --resume)."""
+
+    def __init__(self, path: Path, rows: int, fix: str = "RowTable(path, resume=True)"):
+        super().__init__(f"{path} already holds {rows} rows; resume the sweep ({fix}) to skip them, "
+                         "or remove the file")
+        self.path, self.rows = path, rows
+
+
 class RowTable:
     """A sweep's results file, chosen by its suffix, that rows are appended to as flights end.
 
@@ -140,8 +150,7 @@ class RowTable:
             self.lines.drop_partial_tail()
         self.done = {_sort_key(r) for r in read_table(self.path)}
         if self.done and not resume:
-            raise SweepError(f"{self.path} already holds {len(self.done)} rows; resume the sweep (--resume) "
-                             "to skip them, or remove the file")
+            raise TableNotEmpty(self.path, len(self.done))
         self._file = None  # opened at the first row, so a sweep that never starts leaves no file
         self._closed = False
 
