@@ -14,6 +14,8 @@ a duration in seconds from the flight start, one row per control step, or per n-
     plan/trajectory         static  LineStrips3D, the trajectory sampled at TRAJECTORY_SAMPLE_RATE
     vehicle                 columns Transform3D (translation + quaternion), TransformAxes3D static
     vehicle/body            static  the vehicle's MJCF geoms: boxes, capsules, cylinders, spheres
+    vehicle/drawn_6x_size   static  the same geoms scaled up DISPLAY_SCALE times, so the 9 cm
+                                    vehicle shows in a map-sized view (the name says it is enlarged)
     flight/desired_position columns Points3D, the reference at each step
     flight/trail            columns LineStrips3D, one segment per step; the blueprint shows it from
                                     the start up to the time cursor, so it draws the path so far
@@ -55,6 +57,8 @@ TIMELINE = "sim_time"
 TRAJECTORY_SAMPLE_RATE = 100.0  # Hz: the planned trajectory is drawn from this many samples a second
 MAX_TRAJECTORY_SAMPLES = 20_000  # cap on the samples of one planned trajectory
 AXIS_LENGTH = 0.2  # m, the vehicle's body axes as drawn (the vehicle is 9 cm across)
+DISPLAY_SCALE = 6  # the enlarged copy of the vehicle, drawn for visibility only
+DISPLAY_ENTITY = f"vehicle/drawn_{DISPLAY_SCALE}x_size"
 
 ENTITIES_STATIC = ("world/bounds", "world/obstacles", "world/start", "world/goal",
                    "plan/path", "plan/waypoints", "plan/trajectory")
@@ -215,6 +219,7 @@ def _log_vehicle_model(rec, vehicle_mesh: bool) -> None:
     rec.log("vehicle", rr.TransformAxes3D(AXIS_LENGTH), static=True)
     if vehicle_mesh:
         rec.log("vehicle/body", *_vehicle_shapes(), static=True)
+        rec.log(DISPLAY_ENTITY, rr.Transform3D(scale=DISPLAY_SCALE), *_vehicle_shapes(), static=True)
 
 
 @functools.cache

@@ -165,6 +165,9 @@ class _HeadlessViewer:
             end = ends[0] / 1e9
             client.set_time(TIMELINE, duration=end if at is None else min(max(at, 0.0), end),
                             play_state="paused")
+        # The top panel holds the viewer's menu and its badges about this machine ("Software
+        # rasterizer", "Docker"), nothing about the flight; the picture leaves it out.
+        client.run_command("ui.toggle_top_panel")
         # The viewer fetches chunks on demand and eases plot axes into place: take pictures
         # until two in a row are the same.
         previous = None
