@@ -10,10 +10,11 @@ the median CPU time (user + sys of the child, from wait4), against the targets: 
 and `quadsim check map1` <= 0.3 s wall, `quadsim fly map1` <= 0.8 s wall. CPU time ignores time
 spent waiting for a core, so it moves less on a shared machine.
 
---part engine measures, each in fresh processes (median of --runs): the control step of each
-engine on the map1 flight, the time numba takes before its first step with its kernel in the
-disk cache and with an empty cache, and prints the flight length from which numba pays for
-itself, beside quadsim.jit's constants that engine "auto" decides with.
+--part engine measures, each in fresh processes (median of --runs, CPU time of the flight
+itself): the control step of each engine on the map1 flight, the time numba takes before its
+first step with its kernel in the disk cache and with an empty cache, and prints the flight
+length from which numba pays for itself, beside quadsim.jit's constants that engine "auto"
+decides with.
 """
 
 from __future__ import annotations
@@ -38,8 +39,8 @@ STARTUP = [  # (command line after `quadsim`, target wall s)
     (["fly", "map1", "--engine", "numba"], None),
 ]
 
-# One engine in a fresh process, the map1 flight flown twice: the first flight of the numba
-# engine imports numba and loads or compiles its kernel, the second is steady.
+# One engine in a fresh process, the map1 flight flown twice (CPU s): the first flight of the
+# numba engine imports numba and loads or compiles its kernel, the second is steady.
 ENGINE_PROBE = """
 import json, sys, time
 from quadsim.planning.pipeline import plan
@@ -50,9 +51,9 @@ trajectory = plan(world, 1.5).trajectory
 out = {}
 for label in ("first", "second"):
     sim = Simulator(world, SimConfig(engine=sys.argv[1]))
-    t = time.perf_counter()
+    t = time.process_time()
     flight = sim.run(trajectory)
-    out[label] = time.perf_counter() - t
+    out[label] = time.process_time() - t
 out["steps"] = len(flight.log.time)
 print(json.dumps(out))
 """
@@ -128,7 +129,7 @@ def part_engine(runs: int) -> None:
     saving = py_step - nb_step
     load = med("numba", "first") - med("numba", "second")
     compile_ = med("cold", "first") - med("cold", "second")
-    print(f"\nengines on the map1 flight ({steps} control steps), median of {runs} fresh processes\n")
+    print(f"\nengines on the map1 flight ({steps} control steps), CPU time, median of {runs} fresh processes\n")
     print("| quantity | measured | quadsim.jit |")
     print("| --- | --- | --- |")
     print(f"| control step, python engine | {py_step * 1e6:.2f} us | |")
