@@ -3,6 +3,7 @@
     python benchmarks/bench_startup.py                  # --part startup: each command 9 times
     python benchmarks/bench_startup.py --part engine    # the numbers behind engine 'auto'
     python benchmarks/bench_startup.py --runs 15
+    python benchmarks/bench_startup.py --exe "env PYTHONPATH=/tmp/old python -m quadsim"  # another checkout
 
 --part startup runs each command as a new process (the venv's `quadsim`, as a user types it)
 `--runs` times, interleaved so machine load hits them alike, and prints the median wall time and
@@ -88,13 +89,12 @@ def run_timed(argv: list[str], env=None) -> tuple[float, float, str]:
     return wall, usage.ru_utime + usage.ru_stime, out
 
 
-def part_startup(runs: int) -> None:
-    exe = quadsim_executable()
+def part_startup(runs: int, exe: list[str]) -> None:
     walls = {i: [] for i in range(len(STARTUP))}
     cpus = {i: [] for i in range(len(STARTUP))}
     for _ in range(runs):
         for i, (args, _target) in enumerate(STARTUP):
-            wall, cpu, _ = run_timed([exe, *args])
+            wall, cpu, _ = run_timed([*exe, *args])
             walls[i].append(wall)
             cpus[i].append(cpu)
     print(f"\nwhole process, median of {runs} runs (min-max wall in brackets)\n")
@@ -108,7 +108,7 @@ def part_startup(runs: int) -> None:
               f"({min(walls[i]):.2f}-{max(walls[i]):.2f}) | {c:.3f} s |")
 
 
-def part_engine(runs: int) -> None:
+def part_engine(runs: int, exe: list[str]) -> None:
     from quadsim import jit
 
     samples = {"python": [], "numba": [], "cold": []}
@@ -149,9 +149,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--part", choices=("startup", "engine"), default="startup")
     ap.add_argument("--runs", type=int, default=9)
+    ap.add_argument("--exe", help="the command that runs quadsim, split on spaces (default: this venv's quadsim)")
     args = ap.parse_args()
     print(machine())
-    {"startup": part_startup, "engine": part_engine}[args.part](args.runs)
+    exe = args.exe.split() if args.exe else [quadsim_executable()]
+    {"startup": part_startup, "engine": part_engine}[args.part](args.runs, exe)
 
 
 if __name__ == "__main__":

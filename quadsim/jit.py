@@ -19,9 +19,9 @@ ENGINES = ("auto", "python", "numba")
 # What the numba engine costs and saves, s (benchmarks/bench_startup.py --part engine; the
 # numbers are in benchmarks/README.md): a control step is this much faster compiled; before
 # the first one a process pays the import and the kernel, loaded from the cache or compiled.
-NUMBA_STEP_SAVING = 1.9e-6
-NUMBA_LOAD_CACHED = 0.30
-NUMBA_LOAD_COMPILE = 2.0
+NUMBA_STEP_SAVING = 2.3e-6
+NUMBA_LOAD_CACHED = 0.35
+NUMBA_LOAD_COMPILE = 1.7
 
 _kernels = []  # every dispatcher compile_kernel made in this process
 
