@@ -68,6 +68,15 @@ def rerun_executable() -> str:
                          f"{', '.join(map(str, candidates))}); reinstall rerun-sdk")
 
 
+class NoDisplay(RecordingError):
+    """No display to open a viewer on; `fix` names the headless way in the caller's terms."""
+
+    def __init__(self, path: Path, fix: str = "quadsim.replay.screenshot(path, 'out.png')"):
+        super().__init__(f"{path}: no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY "
+                         f"are unset); render it with {fix}")
+        self.path = path
+
+
 def view(path: str | Path) -> None:
     """Open the recording `path` in the rerun viewer and wait until the viewer is closed (an
     already running viewer gets the file instead, and this returns at once)."""
@@ -77,8 +86,7 @@ def view(path: str | Path) -> None:
     path = check_recording(path)
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
                                                  or os.environ.get("WAYLAND_DISPLAY")):
-        raise RecordingError(f"{path}: no display to open the viewer on (DISPLAY and "
-                             "WAYLAND_DISPLAY are unset); render it with --screenshot out.png")
+        raise NoDisplay(path)
     code = subprocess.run([rerun_executable(), str(path)]).returncode
     if code != 0:
         raise RecordingError(f"{path}: the rerun viewer exited with code {code}")
@@ -157,6 +165,9 @@ class _HeadlessViewer:
             end = ends[0] / 1e9
             client.set_time(TIMELINE, duration=end if at is None else min(max(at, 0.0), end),
                             play_state="paused")
+        # The top panel holds the viewer's menu and its badges about this machine ("Software
+        # rasterizer", "Docker"), nothing about the flight; the picture leaves it out.
+        client.run_command("ui.toggle_top_panel")
         # The viewer fetches chunks on demand and eases plot axes into place: take pictures
         # until two in a row are the same.
         previous = None

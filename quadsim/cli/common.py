@@ -1,17 +1,23 @@
-"""Options and parsing that several commands share, checked once at the boundary."""
+"""Options and parsing that several commands share, checked once at the boundary.
+
+Imports of the simulator stay inside the functions that need them: `compile` and `plan` use
+this module too, and neither needs mujoco's simulator or the controller.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from quadsim.atomic import check_writable
-from quadsim.control.se3 import Gains
 from quadsim.errors import QuadsimError
 from quadsim.jit import ENGINES, resolve_engine
-from quadsim.scene import vehicle_timestep
-from quadsim.sim import SimConfig
+
+if TYPE_CHECKING:
+    from quadsim.sim import SimConfig
 
 
 def finite_float(text: str) -> float:
@@ -110,6 +116,7 @@ def add_plan_args(p: argparse.ArgumentParser) -> None:
 
 def add_controller_args(p: argparse.ArgumentParser, several: bool = False) -> None:
     from quadsim.control.plugins import BUILTINS, DEFAULT
+    from quadsim.sim import SimConfig
 
     g = p.add_argument_group("controller and simulation")
     g.add_argument("--controller", default=DEFAULT, metavar="SPEC" + (",SPEC" if several else ""),
@@ -126,7 +133,8 @@ def add_controller_args(p: argparse.ArgumentParser, several: bool = False) -> No
     g.add_argument("--engine", choices=ENGINES, default=SimConfig.engine,
                    help="run the built-in controller's step in CPython ('python'), compiled with numba "
                         "('numba', needs pip install 'quadsim[fast]'; ~1 s to compile the first time, then cached and "
-                        "faster), or numba when installed ('auto', the default). A plug-in controller runs in CPython")
+                        "faster), or whichever finishes sooner ('auto', the default: numba once a flight is long "
+                        "enough to pay for loading it, minutes of flight). A plug-in controller runs in CPython")
     g.add_argument("--physics-timestep", type=positive_float, default=None, metavar="S",
                    help="MuJoCo timestep in seconds; must divide the control period (default: the model's, 0.002)")
 
@@ -203,6 +211,10 @@ def controller_from_args(args) -> str:
 
 
 def sim_config_from_args(args) -> SimConfig:
+    from quadsim.control.se3 import Gains
+    from quadsim.scene import vehicle_timestep
+    from quadsim.sim import SimConfig
+
     gains = Gains(ki=(args.integral,) * 3).scaled(args.gain_scale)
     try:
         resolve_engine(args.engine)
@@ -215,6 +227,22 @@ def sim_config_from_args(args) -> SimConfig:
                            f"be a whole number of physics steps of {physics:g} s (--physics-timestep)")
     return SimConfig(control_rate=args.control_rate, physics_timestep=args.physics_timestep, gains=gains,
                      engine=args.engine)
+
+
+def add_plot_arg(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--plot", metavar="FILE.png", help=f"draw {what} to a PNG (needs pip install 'quadsim[plot]')")
+
+
+def check_plot_arg(path: str | None) -> None:
+    """--plot, checked before anything flies: a .png that may be written, and matplotlib."""
+    if path is None:
+        return
+    if not path.lower().endswith(".png"):
+        raise QuadsimError(f"--plot {path}: the plot is a PNG; give a file ending in .png")
+    writable_arg(path, "--plot")
+    from quadsim.plots import require_matplotlib
+
+    require_matplotlib("--plot")
 
 
 def json_safe(obj):

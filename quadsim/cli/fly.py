@@ -5,9 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from quadsim.cli.common import (add_controller_args, add_plan_args, add_profile_args, add_record_rate_arg,
-                                controller_from_args, planner_from_args, print_json, profile_from_args,
-                                record_every_from_args, sim_config_from_args, writable_arg)
+from quadsim.cli.common import (add_controller_args, add_plan_args, add_plot_arg, add_profile_args, add_record_rate_arg,
+                                check_plot_arg, controller_from_args, planner_from_args, print_json,
+                                profile_from_args, record_every_from_args, sim_config_from_args, writable_arg)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_WRITE_FAILED
 from quadsim.cli.plan import warn_if_capped
 from quadsim.errors import QuadsimError, WriteError
@@ -27,6 +27,7 @@ def add_parser(sub) -> None:
     add_plan_args(p)
     p.add_argument("--record", metavar="FILE.rrd", help="record the flight for the rerun viewer")
     add_record_rate_arg(p, needs="--record")
+    add_plot_arg(p, "the map, waypoints, planned and flown paths in 3D beside the tracking errors (Fig. 3)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; the exit code tells the outcome")
     add_controller_args(p)
@@ -42,7 +43,7 @@ def print_result(r: FlightResult) -> None:
     print(f"flight time       {m.flight_time:.3f} s (planned {r.plan.total_time:.3f} s)")
     print(f"path length       {m.path_length:.3f} m flown (planned {r.plan.path_length:.3f} m)")
     print(f"speed             mean {m.mean_speed:.3f} m/s, max {m.max_speed:.3f} m/s")
-    print(f"min clearance     {m.min_clearance:.3f} m (vehicle centre to nearest block)")
+    print(f"min clearance     {m.min_clearance:.3f} m (vehicle centre to nearest obstacle)")
     print(f"rotor saturation  {m.peak_rotor_saturation:.0%} of the thrust limit at peak")
     print(f"wall time         planning {r.planning_time * 1e3:.1f} ms, simulation {r.simulation_time * 1e3:.1f} ms "
           f"({m.flight_time / max(r.simulation_time, 1e-9):.0f}x real time)")
@@ -63,6 +64,7 @@ def run(args) -> int:
             raise QuadsimError(f"--record {args.record}: the recording file must end in .rrd")
         writable_arg(args.record, "--record")  # now, not after the flight
     every = record_every_from_args(args, args.record is not None, needs="--record")
+    check_plot_arg(args.plot)
     config, controller = sim_config_from_args(args), controller_from_args(args)
     world = load_world(args.map)
     try:
@@ -88,12 +90,18 @@ def run(args) -> int:
             failed = (f"error: {e}", EXIT_WRITE_FAILED)
         except KeyboardInterrupt:
             failed = (f"interrupted while recording: {args.record} was not written", EXIT_INTERRUPTED)
+    if args.plot:
+        from quadsim.plots import plot_flight
+
+        plot_flight(result, args.plot)
     if args.json:
         print_json({**result.as_dict(), "record": record})
     elif not args.quiet:
         print_result(result)
         if record:
             print(f"recording         {record} (quadsim replay {record})")
+        if args.plot:
+            print(f"plot              {args.plot}")
     if failed:
         print(failed[0], file=sys.stderr)
         return failed[1]

@@ -15,7 +15,7 @@ from quadsim.cli.common import (add_controller_args, add_profile_args, add_recor
                                 planner_arg, positive_float, profile_from_args, record_every_from_args,
                                 sim_config_from_args, writable_arg)
 from quadsim.errors import QuadsimError, WriteError
-from quadsim.jit import resolve_engine
+from quadsim.jit import numba_available
 from quadsim.planning.pipeline import PLANNERS
 from quadsim.planning.plugin import is_spec
 
@@ -88,7 +88,7 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=whole_number, default=None, metavar="N",
                    help=f"flights at once (default: the cores, {sweep.default_workers()} here; with --ray, "
                         "the cluster's CPUs)")
-    engine = resolve_engine("auto")
+    engine = "numba" if numba_available() else "python"  # workers fly enough to pay for it
     p.add_argument("--batch", type=whole_number, default=None, metavar="N",
                    help="flights a worker flies together with the batched simulator (same rows, faster); "
                         "1 flies each on its own. Default: what is faster here, chunks of "
@@ -114,7 +114,8 @@ def add_parser(sub) -> None:
     p.add_argument("--ray", metavar="ADDRESS",
                    help="fly on Ray instead of local processes: 'auto' (the running cluster), HOST:PORT, or "
                         "'local' (a private Ray instance here); needs quadsim[ray]")
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary; the exit code tells")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar and no summary; the exit code tells how the sweep ended")
     add_controller_args(p, several=True)
     add_profile_args(p)
     p.add_argument("--vary", type=vary_arg, action="append", default=[], metavar="KEY=SPEC",
@@ -161,6 +162,16 @@ class _Progress:
         self.bar.set_postfix_str(", ".join(f"{k} {v}" for k, v in self.counts.items()), refresh=False)
 
 
+def _results_table(args, inputs) -> sweep.RowTable:
+    """--out opened for this sweep, its error naming the CLI's way to resume."""
+    from quadsim.sweep.table import TableNotEmpty
+
+    try:
+        return sweep.RowTable(args.out, resume=args.resume, inputs=inputs, extra=tuple(k for k, _ in args.vary))
+    except TableNotEmpty as e:
+        raise TableNotEmpty(e.path, e.rows, fix="--resume") from None
+
+
 def run(args) -> int:
     if args.plot is not None:
         if not args.plot.endswith(".png"):
@@ -178,7 +189,7 @@ def run(args) -> int:
         tasks = sweep.vary_tasks(tasks, args.vary)
     inputs = sorted({t.map_source for t in tasks})
     _check_outputs(args, inputs)  # now, not after the sweep
-    with sweep.RowTable(args.out, resume=args.resume, inputs=inputs, extra=tuple(k for k, _ in args.vary)) as table:
+    with _results_table(args, inputs) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not
                                   batch=args.batch)

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from quadsim.cli.common import (add_controller_args, add_profile_args, controller_from_args, point, positive_float,
-                                print_json, profile_from_args, sim_config_from_args)
+from quadsim.cli.common import (add_controller_args, add_plot_arg, add_profile_args, check_plot_arg,
+                                controller_from_args, point, positive_float, print_json, profile_from_args,
+                                sim_config_from_args)
 from quadsim.cli.step import MAX_STEP, MIN_DWELL, MIN_HEIGHT, print_metrics
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
@@ -20,6 +21,7 @@ def add_parser(sub) -> None:
     p.add_argument("--dwell", type=positive_float, default=5.0, metavar="S",
                    help="seconds to hold each setpoint (default 5)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON (a list, one entry per step)")
+    add_plot_arg(p, "x, y and z against their setpoints (Fig. 2)")
     add_controller_args(p)
     add_profile_args(p)
     p.set_defaults(run=run)
@@ -40,8 +42,13 @@ def run(args) -> int:
     if args.dwell < MIN_DWELL:
         raise QuadsimError(f"--dwell {args.dwell:g}: hold each setpoint at least {MIN_DWELL:g} s to measure it")
     check_flight_time(args.dwell * (len(args.points) - 1), f"--dwell {args.dwell:g} for {len(args.points) - 1} steps")
+    check_plot_arg(args.plot)
     flight, metrics = waypoint_response(args.points, args.dwell, sim_config_from_args(args),
                                         controller_from_args(args), profile_from_args(args))
+    if args.plot:
+        from quadsim.plots import plot_waypoint_response
+
+        plot_waypoint_response(flight, metrics, args.points, args.dwell, args.plot)
     if args.json:
         print_json([{"from": list(a), "to": list(b), **m.as_dict()}
                     for a, b, m in zip(args.points, args.points[1:], metrics)])
@@ -50,4 +57,6 @@ def run(args) -> int:
             print(f"step {list(a)} -> {list(b)}")
             print_metrics(m, "  ")
         print(f"flight: {flight.status}, {flight.message}")
+        if args.plot:
+            print(f"plot in {args.plot}")
     return EXIT_OK if flight.ok and len(metrics) == len(args.points) - 1 else EXIT_FLIGHT_FAILED

@@ -161,10 +161,11 @@ def fly_batch(flights: Sequence[Simulator | World], trajectories: Sequence[Traje
     results: list[Flight | None] = [None] * len(flights)
     scenes: dict[int, _Scene] = {}
     together, indices = [], []
+    # numba's load is paid once for the whole batch, so "auto" weighs it against every flight's steps.
+    steps = sum(sims[id(item)].config.flight_steps(t.duration) for item, t in zip(flights, trajectories))
     try:
         for i, (item, trajectory, stop) in enumerate(zip(flights, trajectories, stops)):
             sim = sims[id(item)]
-            steps = sim.config.flight_steps(trajectory.duration)
             if (sim.controller is None and sim.profile is None
                     and resolve_engine(engine or sim.config.engine, steps=steps) == "numba"):
                 if id(sim) not in scenes:

@@ -17,7 +17,7 @@ def plot_sweep(rows: Iterable[dict], path: str | Path) -> Path:
     the fraction of flights that reached the goal and the median flight time of those that did.
     A sweep with --vary columns is drawn against the first of them instead (robustness curves),
     its second panel the median tracking error |(e_x, e_y, e_z)| (Table I's mean absolute errors)."""
-    require_extra("plot", "plotting (--plot)")
+    require_extra("plot", "plot_sweep")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

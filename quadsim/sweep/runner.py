@@ -14,7 +14,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterable, Iterator, Sized
 
 from quadsim.errors import SweepError, WriteError
-from quadsim.jit import resolve_engine
+from quadsim.jit import numba_available
 from quadsim.sweep.extras import require_extra
 from quadsim.sweep.rows import ERROR, failed_row
 from quadsim.sweep.table import RowTable
@@ -44,7 +44,7 @@ def chunk_size(batch: int | None, flights: int | None, workers: int) -> int:
     or single flights (1) when the chunks would be smaller than BATCH_BREAK_EVEN, or, with
     numba, when a worker would fly fewer than JIT_FLIGHTS flights (too few to pay for the
     kernel's compilation)."""
-    engine = resolve_engine("auto")
+    engine = "numba" if numba_available() else "python"  # workers fly enough to pay for it
     size = DEFAULT_BATCH[engine] if batch is None else batch
     if flights is not None:
         size = max(min(size, math.ceil(flights / workers)), 1)
@@ -111,7 +111,7 @@ class _RayBackend:
     connection as it is; otherwise connects to `address` and disconnects at the end."""
 
     def __init__(self, address: str, workers: int | None):
-        ray = require_extra("ray", "a Ray sweep (--ray)")
+        ray = require_extra("ray", "a Ray sweep (ray_address)")
         self.ray, self.owns = ray, not ray.is_initialized()
         if self.owns:
             quiet = dict(logging_level=logging.WARNING, log_to_driver=False)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
+from quadsim.jit import numba_available
 from quadsim.sim.batch import fly_batch
 from quadsim.errors import PlanningError, WriteError
 from quadsim.metrics import flight_metrics
@@ -204,7 +205,11 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
     if not planned:
         return rows
     t2 = time.perf_counter()
-    flights = fly_batch([p.simulator for p in planned], [p.plan.trajectory for p in planned])
+    # A chunk exists because the runner found that batching pays over this worker's many flights:
+    # there "auto" is numba, whose load the worker pays once for all its chunks.
+    auto = all(p.simulator.config.engine == "auto" for p in planned)
+    flights = fly_batch([p.simulator for p in planned], [p.plan.trajectory for p in planned],
+                        engine="numba" if auto and numba_available() else None)
     simulation_time = build_time + time.perf_counter() - t2
     steps = sum(len(f.log.time) for f in flights)
     for p, flown in zip(planned, flights):
