@@ -151,8 +151,7 @@ def main(argv=None) -> None:
     trajectory = plan(world, speed=args.speed).trajectory
     print(f"machine: {machine()}")
     sims = {f"engine {e}": Simulator(world, SimConfig(engine=e)) for e in engines()}
-    for e in engines():
-        sims[f"plug-in constant, {e}"] = Simulator(world, SimConfig(engine=e), controller=ConstantCommand)
+    sims["plug-in, constant command"] = Simulator(world, controller=ConstantCommand)  # CPython, any engine
     for sim in sims.values():
         sim.run(trajectory)  # warm up (numba compiles or loads its cache here)
     first = next(iter(sims.values()))
@@ -175,7 +174,7 @@ def main(argv=None) -> None:
             run_w[e].append(w / len(flight.log) * 1e6)
             run_c[e].append(c / len(flight.log) * 1e6)
             ratios[e].append(run_w[e][-1] / bare_w[-1])
-        own.append(update_cost(sims["plug-in constant, python"], n_steps))
+        own.append(update_cost(sims["plug-in, constant command"], n_steps))
     print(f"{'':34s} {'wall us/step':>12s} {'cpu us/step':>12s} {'x real time':>12s} {'/ bare':>8s}")
     print(f"{'bare mj_step loop':34s} {median(bare_w):12.2f} {median(bare_c):12.2f} "
           f"{dt * 1e6 / median(bare_w):12.0f}")
@@ -190,11 +189,11 @@ def main(argv=None) -> None:
               f"ratio {'MET' if median(ratios[e]) <= RATIO_TARGET else 'MISSED'} ({median(ratios[e]):.2f}x)")
     print(f"\nplug-in path beyond its controller's own code (run - bare - update; target <= {PLUGIN_TARGET:g} us "
           f"a control step; the constant controller's update call itself: {median(own):.2f} us):")
-    for e in engines():
-        name = f"plug-in constant, {e}"
-        wall = median([p - b - o for p, b, o in zip(run_w[name], bare_w, own)])
-        cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
-        print(f"  engine {e}: {wall:.2f} us wall, {cpu:.2f} us CPU")
+    name = "plug-in, constant command"
+    wall = median([p - b - o for p, b, o in zip(run_w[name], bare_w, own)])
+    cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
+    least = min(run_c[name]) - min(bare_c) - min(own)
+    print(f"  {wall:.2f} us wall, {cpu:.2f} us CPU (medians), {least:.2f} us CPU (least of each)")
 
     for e, sim in sims.items():
         print_profile(e, profile(sim, trajectory, args.repeats))
