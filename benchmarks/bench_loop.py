@@ -30,9 +30,10 @@ import time
 import mujoco
 import numpy as np
 
-from quadsim.control import ThrustMoments
+from quadsim.control import RotorThrusts, ThrustMoments
 from quadsim.planning.pipeline import plan
 from quadsim.sim import SimConfig, Simulator
+from quadsim.trajectory import Hover
 from quadsim.world import load_world, resolve_map_path
 
 REALTIME_TARGET = 100.0  # x real time, single flight, recording off
@@ -107,6 +108,37 @@ def update_cost(sim: Simulator, n: int = 100_000) -> float:
     for k in range(n):
         update(k * 0.002, state, ref)
     return (time.perf_counter() - t0) / n * 1e6
+
+
+class ConstantRotors(ConstantCommand):
+    """The same at the rotor-thrust level: no mixer, four clips."""
+
+    def __init__(self, vehicle):
+        self.command = RotorThrusts((vehicle.hover_thrust,) * len(vehicle.thrust_max))
+
+
+def _no_step(model, data, nstep=1) -> None:
+    pass
+
+
+def loop_cost(sim: Simulator, repeats: int, seconds: float = 15.0) -> float:
+    """Least CPU us a control step of `sim` hovering for `seconds` with mj_step swapped for a
+    no-op: the loop without the physics and its noise (the state never changes, so every
+    step takes the same path), once-a-flight costs included, the no-op call taken off."""
+    hover = Hover(tuple(sim.world.start if sim.world.start is not None else (0.0, 0.0, 1.0)), seconds)
+    real, costs = mujoco.mj_step, []
+    mujoco.mj_step = _no_step  # the loop looks mj_step up when a flight starts
+    try:
+        for _ in range(repeats):
+            c = time.process_time()
+            n = len(sim.run(hover, stop_at_goal=False).log)
+            costs.append((time.process_time() - c) / n * 1e6)
+    finally:
+        mujoco.mj_step = real
+    c = time.process_time()
+    for _ in range(n):
+        _no_step(None, None, 1)
+    return min(costs) - (time.process_time() - c) / n * 1e6
 
 
 def profile(sim: Simulator, trajectory, repeats: int) -> list[tuple[str, float, int]]:
@@ -194,6 +226,12 @@ def main(argv=None) -> None:
     cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
     least = min(run_c[name]) - min(bare_c) - min(own)
     print(f"  {wall:.2f} us wall, {cpu:.2f} us CPU (medians), {least:.2f} us CPU (least of each)")
+    print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call taken off):")
+    for label, controller in (("ThrustMoments (mixer included)", ConstantCommand), ("RotorThrusts", ConstantRotors)):
+        cost = loop_cost(Simulator(world, controller=controller), args.repeats) - median(own)
+        print(f"    {label:32s} {cost:.2f} us a control step {'MET' if cost <= PLUGIN_TARGET else 'MISSED'}")
+    print(f"    {'built-in se3, engine python':32s} {loop_cost(sims['engine python'], args.repeats):.2f} us "
+          "(controller and mixer included)")
 
     for e, sim in sims.items():
         print_profile(e, profile(sim, trajectory, args.repeats))

@@ -74,15 +74,18 @@ def _handlers(mc, k_thrust: float, inner: InnerLoops) -> dict:
     lo, hi = mc[16], mc[17]
     inner_moments = inner.moments
 
+    # Clipping by comparisons, not min/max calls (a third of the cost); a NaN passes through,
+    # for the loop's finiteness check to catch.
     def thrusts(command, state):
         f1, f2, f3, f4 = command.thrusts
-        return (NAN, NAN, NAN, NAN, min(max(f1, lo), hi), min(max(f2, lo), hi), min(max(f3, lo), hi),
-                min(max(f4, lo), hi))
+        return (NAN, NAN, NAN, NAN, lo if f1 < lo else hi if f1 > hi else f1, lo if f2 < lo else hi if f2 > hi else f2,
+                lo if f3 < lo else hi if f3 > hi else f3, lo if f4 < lo else hi if f4 > hi else f4)
 
     def speeds(command, state):
         w1, w2, w3, w4 = command.speeds
-        return (NAN, NAN, NAN, NAN, min(max(k_thrust * w1 * w1, lo), hi), min(max(k_thrust * w2 * w2, lo), hi),
-                min(max(k_thrust * w3 * w3, lo), hi), min(max(k_thrust * w4 * w4, lo), hi))
+        f1, f2, f3, f4 = k_thrust * w1 * w1, k_thrust * w2 * w2, k_thrust * w3 * w3, k_thrust * w4 * w4
+        return (NAN, NAN, NAN, NAN, lo if f1 < lo else hi if f1 > hi else f1, lo if f2 < lo else hi if f2 > hi else f2,
+                lo if f3 < lo else hi if f3 > hi else f3, lo if f4 < lo else hi if f4 > hi else f4)
 
     def moments(command, state):
         mx, my, mz = command.moments

@@ -229,24 +229,27 @@ class Simulator:
         mc, integral, ctrl = self.mixer.constants, [0.0, 0.0, 0.0], memoryview(data.ctrl)
         check = termination
         log = progress[1] = bytearray()  # rows of qpos, qvel, act and the command (LogRow)
-        for k in range(len(table) + 1):
+        k = 0
+        try:  # zero-cost until it exits: the step reached, for the caller, however the loop ends
+            for k in range(len(table) + 1):
+                qpos = read_qpos()
+                qvel = read_qvel()
+                code = check(lim, k, data.ncon, qpos, qvel)
+                if code:
+                    return code
+                log += qpos_mv
+                log += qvel_mv
+                log += act_mv
+                u1, mx, my, mz = se3_wrench(c, integral, qpos, qvel, next_ref())
+                f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+                ctrl[0] = f1
+                ctrl[1] = f2
+                ctrl[2] = f3
+                ctrl[3] = f4
+                log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
+                step(model, data, nstep)
+        finally:
             progress[0] = k
-            qpos = read_qpos()
-            qvel = read_qvel()
-            code = check(lim, k, data.ncon, qpos, qvel)
-            if code:
-                return code
-            log += qpos_mv
-            log += qvel_mv
-            log += act_mv
-            u1, mx, my, mz = se3_wrench(c, integral, qpos, qvel, next_ref())
-            f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
-            ctrl[0] = f1
-            ctrl[1] = f2
-            ctrl[2] = f3
-            ctrl[3] = f4
-            log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
-            step(model, data, nstep)
         raise AssertionError("termination ends every flight at the end of its reference")
 
     def _fly_numba(self, data, table, lim, progress) -> int:
@@ -257,13 +260,16 @@ class Simulator:
                                   self.mixer.constants, lim)
         qpos, qvel, act, ctrl = data.qpos, data.qvel, data.act, data.ctrl
         log = progress[1] = np.empty((len(table), self.row.columns))
-        for k in range(len(table) + 1):
+        k = 0
+        try:  # zero-cost until it exits: the step reached, for the caller, however the loop ends
+            for k in range(len(table) + 1):
+                code = kernel(consts, k, data.ncon, qpos, qvel, act, table, ctrl, log)
+                if code:
+                    return code
+                progress[2] = k + 1
+                step(model, data, nstep)
+        finally:
             progress[0] = k
-            code = kernel(consts, k, data.ncon, qpos, qvel, act, table, ctrl, log)
-            if code:
-                return code
-            progress[2] = k + 1
-            step(model, data, nstep)
         raise AssertionError("termination ends every flight at the end of its reference")
 
     def _fly_plugin(self, data, table, lim, progress) -> int:
@@ -280,30 +286,33 @@ class Simulator:
         check, mc = termination, self.mixer.constants
         controller.reset()
         log = progress[1] = bytearray()
-        for k in range(len(table) + 1):
+        k = 0
+        try:  # zero-cost until it exits: the step reached, for the caller, however the loop ends
+            for k in range(len(table) + 1):
+                code = check(lim, k, data.ncon, qpos_mv, qvel_mv)
+                if code:
+                    return code
+                log += qpos_mv
+                log += qvel_mv
+                log += act_mv
+                ref_mv[:] = rows[k * width:(k + 1) * width]
+                try:
+                    command = update(k * dt, state, reference)
+                    u1, mx, my, mz, f1, f2, f3, f4 = (handlers.get(type(command)) or reject(command))(command, state)
+                    if f1 != f1:  # a wrench level: mix it
+                        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+                    if not (f1 + f2 + f3 + f4 < inf):  # a NaN anywhere reaches the rotors
+                        reject(command)
+                except Exception as e:
+                    raise _controller_failed(controller, k, e) from e
+                ctrl[0] = f1
+                ctrl[1] = f2
+                ctrl[2] = f3
+                ctrl[3] = f4
+                log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
+                step(model, data, nstep)
+        finally:
             progress[0] = k
-            code = check(lim, k, data.ncon, qpos_mv, qvel_mv)
-            if code:
-                return code
-            log += qpos_mv
-            log += qvel_mv
-            log += act_mv
-            ref_mv[:] = rows[k * width:(k + 1) * width]
-            try:
-                command = update(k * dt, state, reference)
-                u1, mx, my, mz, f1, f2, f3, f4 = (handlers.get(type(command)) or reject(command))(command, state)
-                if f1 != f1:  # a wrench level: mix it
-                    f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
-                if not (f1 + f2 + f3 + f4 < inf):  # a NaN anywhere reaches the rotors
-                    reject(command)
-            except Exception as e:
-                raise _controller_failed(controller, k, e) from e
-            ctrl[0] = f1
-            ctrl[1] = f2
-            ctrl[2] = f3
-            ctrl[3] = f4
-            log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
-            step(model, data, nstep)
         raise AssertionError("termination ends every flight at the end of its reference")
 
     def _build_log(self, times, table, log, n: int) -> FlightLog:
