@@ -88,6 +88,8 @@ def _load_file(path: Path, spec: str):
     if not path.is_file():
         raise ControllerError(f"controller '{spec}': file {path} does not exist")
     name = f"quadsim_plugin_{abs(hash(str(path.resolve())))}"
+    if name in sys.modules:  # loaded once a process, as an import is (checked, then flown)
+        return sys.modules[name]
     module_spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(module_spec)
     sys.modules[name] = module  # dataclasses and pickling look the module up by name
