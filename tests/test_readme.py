@@ -3,7 +3,7 @@
 A block runs by its language: bash (or sh) through bash with this venv's `quadsim` first on
 PATH, python as a script file (so `if __name__ == "__main__":` and spawned workers work),
 json is parsed (a map, one with "bounds", must load), text is output shown, not run. The
-folder holds a copy of `maps/`, as a clone's root does. A block that cannot run here (it
+folder holds copies of `maps/` and `examples/`, as a clone's root does. A block that cannot run here (it
 installs this package, runs this suite, or opens a window) carries, on the line before it,
 
     <!-- readme-test: skip (why) -->
@@ -97,7 +97,8 @@ RUNNERS = {"bash": run_bash, "sh": run_bash, "python": run_python, "json": check
 
 def test_every_readme_block_runs_in_order(tmp_path):
     blocks = readme_blocks(README.read_text())
-    shutil.copytree(ROOT / "maps", tmp_path / "maps")
+    for folder in ("maps", "examples"):  # what a clone's root holds beside the README
+        shutil.copytree(ROOT / folder, tmp_path / folder)
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     for block in blocks:
         assert block.language in RUNNERS, (f"{block.where()}: label the block with one of "
