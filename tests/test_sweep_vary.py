@@ -15,7 +15,7 @@ def test_values_parse_like_speeds_but_of_any_sign():
     assert sweep.parse_values("-1,0,0.5", "x") == (-1.0, 0.0, 0.5)
     with pytest.raises(SweepError, match=r"^payload.mass '0:1': a range is START:STOP:STEP, e.g. 1:8:0.5"):
         sweep.parse_values("0:1", "payload.mass")
-    with pytest.raises(SweepError, match="speeds must be positive m/s"):
+    with pytest.raises(SweepError, match=r"speeds .0,1.: speed must be a positive finite number of m/s"):
         sweep.parse_speeds("0,1")
 
 
