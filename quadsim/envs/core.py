@@ -40,7 +40,7 @@ from quadsim.errors import QuadsimError
 from quadsim.flightlog import Status
 from quadsim.sim import SimConfig, Simulator
 from quadsim.sim.batch import _scene as batch_scene
-from quadsim.sim.termination import COLLISION, FLYING, limits, outcome, termination
+from quadsim.sim.termination import COLLISION, FLYING, failure_limits, outcome, termination
 
 AGENT_RATE = 100.0
 ATTITUDES = ("matrix", "quaternion")
@@ -94,9 +94,7 @@ class Copies:
         self.vehicle, self.actuation, self.substeps = sim.vehicle, sim.actuation, sim.substeps
         self.actions = ActionMap(self.vehicle, action_level)
         self.matrix = attitude == "matrix"
-        # The env keeps its own clock and goals: k stays 0 in termination, so k_goal = k_end = 1
-        # switch its goal and end-of-reference checks off; it ends only on failures.
-        self.lim = limits(config, task.world.bounds.tolist(), [0.0, 0.0, 0.0], 1, 1)
+        self.lim = failure_limits(config, task.world.bounds.tolist())  # the env keeps its own clock and goals
         self.scratch = mujoco.MjData(self.model)
         nstate = mujoco.mj_stateSize(self.model, _FULL)
         self.state = np.zeros((self.n, nstate))

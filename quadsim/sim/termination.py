@@ -87,3 +87,11 @@ class Contacts:
                 if g not in self.vehicle:
                     return self.names[g]
         return "vehicle"
+
+
+def failure_limits(config, bounds) -> tuple[float, ...]:
+    """Limits under which `termination(lim, 0, ...)` ends a flight only on a failure (contact,
+    out of bounds, not finite, too fast): for loops that keep their own clock and goals (the
+    Gymnasium environments, the commander). With k = 0 and k_goal = k_end = 1, the goal and
+    end-of-reference checks never fire."""
+    return limits(config, bounds, (0.0, 0.0, 0.0), 1, 1)

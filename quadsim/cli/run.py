@@ -1,0 +1,62 @@
+"""`quadsim run SCRIPT.py --map MAP`: a cflib lab script's main(cf) against the simulator."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
+from quadsim.cli.common import print_json
+from quadsim.errors import QuadsimError
+from quadsim.world import load_world
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("run", help="run a Crazyflie lab script (cflib high-level commander) in simulation",
+                       description="Load SCRIPT.py and call its main(cf) with a simulated Crazyflie on MAP: "
+                                   "cf.high_level_commander has cflib's takeoff, land, go_to, start_trajectory, "
+                                   "define_trajectory and stop; cf.upload_trajectory(id, CSV) loads what 'quadsim "
+                                   "plan --export' writes; time.sleep advances simulated time. The vehicle starts "
+                                   "on the floor under the map's start. Exit 0 when it ends at the goal (landed "
+                                   "below it counts), 1 otherwise, 2 on bad input.")
+    p.add_argument("script", metavar="SCRIPT.py", help="the lab script; it defines main(cf)")
+    p.add_argument("--map", required=True, metavar="MAP", help="map file, or the name of a shipped map")
+    p.add_argument("--record", metavar="FILE.rrd", help="record the flight for the rerun viewer")
+    p.add_argument("--realtime", action="store_true", help="pace the flight at real time (sleep waits)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON (fly --json's keys plus "
+                                                       "final_position)")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from quadsim.commander import run_script
+    from quadsim.metrics import flight_metrics
+
+    if args.record is not None:
+        record = Path(args.record)
+        if record.suffix != ".rrd" or not record.parent.is_dir():
+            raise QuadsimError(f"--record {record}: give a FILE.rrd in an existing directory")
+    world = load_world(args.map)
+    cf, flight, wall = run_script(args.script, world, realtime=args.realtime)
+    if args.record:
+        from quadsim.recording import record_flight
+
+        record_flight(args.record, world, flight)
+    metrics = flight_metrics(flight, world, cf.vehicle)
+    end = [float(v) for v in flight.end_position]
+    if args.json:
+        print_json({"map": world.name, "script": args.script, "planner": None, "controller": "se3", "speed": None,
+                    "status": str(flight.status), "message": flight.message, "collided_with": flight.collided_with,
+                    **metrics.as_dict(), "planned_path_length": None, "planned_time": None, "planning_time": 0.0,
+                    "simulation_time": wall, "wall_time": wall, "final_position": end, "record": args.record})
+    elif not args.quiet:
+        ex, ey, ez = metrics.mean_abs_position_error
+        print(f"status            {flight.status}: {flight.message}")
+        print(f"flight time       {metrics.flight_time:.3f} s simulated in {wall:.3f} s")
+        print(f"final position    [{end[0]:.3f}, {end[1]:.3f}, {end[2]:.3f}] m")
+        print(f"path length       {metrics.path_length:.3f} m; max speed {metrics.max_speed:.3f} m/s")
+        print(f"min clearance     {metrics.min_clearance:.3f} m")
+        print(f"tracking error    mean |position - setpoint| x {ex:.4f}  y {ey:.4f}  z {ez:.4f} m")
+        if args.record:
+            print(f"recording         {args.record} (quadsim replay {args.record})")
+    return EXIT_OK if flight.ok else EXIT_FLIGHT_FAILED
