@@ -15,7 +15,7 @@ import warnings
 from quadsim import __version__
 from quadsim.errors import MapError, PlanningError, QuadsimError
 
-COMMANDS = ["check", "compile", "fly", "plan", "replay", "run", "step", "sweep", "waypoints"]
+COMMANDS = ["check", "compile", "fly", "plan", "replay", "run", "step", "sweep", "view", "waypoints"]
 
 EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT, EXIT_NO_PATH, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 

@@ -26,6 +26,11 @@ def add_parser(sub) -> None:
     add_record_rate_arg(p, needs="--record")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; the exit code tells the outcome")
+    v = p.add_argument_group("live view")
+    v.add_argument("--view", action="store_true", help="stream the flight to a rerun viewer (spawned; needs a display)")
+    v.add_argument("--connect", metavar="URL", help="with --view: stream to the viewer or server at URL instead "
+                                                   "(rerun+http://HOST:PORT/proxy, e.g. of 'rerun --serve-grpc')")
+    v.add_argument("--realtime", action="store_true", help="with --view: send the flight at real-time pace")
     add_controller_args(p)
     p.set_defaults(run=run)
 
@@ -53,6 +58,12 @@ def _record(path, result_world, flight, the_plan, every: int) -> None:
     record_flight(path, result_world, flight, the_plan, every=every)
 
 
+def _open_view(connect):
+    from quadsim.live import open_stream
+
+    return open_stream(connect)
+
+
 def run(args) -> int:
     if args.record is not None:
         record = Path(args.record)
@@ -61,6 +72,9 @@ def run(args) -> int:
         if not record.parent.is_dir():
             raise QuadsimError(f"--record {record}: directory {record.parent} does not exist")
     every = record_every_from_args(args, args.record is not None, needs="--record")
+    if (args.connect is not None or args.realtime) and not args.view:
+        raise QuadsimError(f"{'--connect' if args.connect is not None else '--realtime'} needs --view")
+    stream = _open_view(args.connect) if args.view else None
     config, controller = sim_config_from_args(args), controller_from_args(args)
     world = load_world(args.map)
     try:
@@ -77,6 +91,10 @@ def run(args) -> int:
         return EXIT_INTERRUPTED
     if args.record:
         _record(args.record, result.world, result.flight, result.plan, every)
+    if stream is not None:
+        from quadsim.live import stream_flight
+
+        stream_flight(stream, result.world, result.flight, result.plan, realtime=args.realtime)
     if args.json:
         print_json({**result.as_dict(), "record": args.record})
     elif not args.quiet:
