@@ -135,8 +135,10 @@ def main() -> None:
         def _on_step(self) -> bool:
             return True
 
-    model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, n_epochs=5, learning_rate=3e-4, gamma=0.99,
-                seed=args.seed, verbose=0, device="cpu")
+    # A small initial action noise (std e^-1.5 = 0.22 of the range): at std 1 the random body
+    # rates (+-2 pi rad/s) tumble the vehicle before anything is learned.
+    model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, n_epochs=10, learning_rate=3e-4, gamma=0.99,
+                policy_kwargs={"log_std_init": -1.5}, seed=args.seed, verbose=0, device="cpu")
     model.learn(args.timesteps, callback=Curve())
     wall = time.perf_counter() - start
     model.save(args.out)

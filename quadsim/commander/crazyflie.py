@@ -60,19 +60,17 @@ class HighLevelCommander:
 
     def takeoff(self, absolute_height_m, duration_s, group_mask=ALL_GROUPS, yaw=0.0):
         """Vertical takeoff from the current x, y to absolute_height_m (yaw None: keep it)."""
-        if self._mine(group_mask):
-            cf = self._cf
-            now = cf.setpoint_now()
-            cf.planner.takeoff(now, float(absolute_height_m), now.yaw if yaw is None else float(yaw),
-                               _duration(duration_s), cf.time)
+        self._vertical(self._cf.planner.takeoff, absolute_height_m, duration_s, group_mask, yaw)
 
     def land(self, absolute_height_m, duration_s, group_mask=ALL_GROUPS, yaw=0.0):
         """Vertical landing to absolute_height_m; the motors stop when the piece ends."""
+        self._vertical(self._cf.planner.land, absolute_height_m, duration_s, group_mask, yaw)
+
+    def _vertical(self, plan, height, duration_s, group_mask, yaw) -> None:
         if self._mine(group_mask):
             cf = self._cf
             now = cf.setpoint_now()
-            cf.planner.land(now, float(absolute_height_m), now.yaw if yaw is None else float(yaw),
-                            _duration(duration_s), cf.time)
+            plan(now, float(height), now.yaw if yaw is None else float(yaw), _duration(duration_s), cf.time)
 
     def stop(self, group_mask=ALL_GROUPS):
         """Motors off, now."""

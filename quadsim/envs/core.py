@@ -100,8 +100,11 @@ class Copies:
         self.state = np.zeros((self.n, nstate))
         self.pre = np.zeros((self.n, nstate))  # each copy's state before its last physics substep
         self.contacts = np.zeros(self.n)
-        self.ctrl = np.zeros((self.n, self.model.nu))
         self.rows = [_Rows(self.state[i], self.model.nu) for i in range(self.n)]
+        self._qpos = [memoryview(self.state[i, 1:8]) for i in range(self.n)]
+        self._qvel = [memoryview(self.state[i, 8:14]) for i in range(self.n)]
+        self._out = np.empty((self.n, self.substeps, nstate))  # rollout outputs when every copy steps
+        self._sens = np.empty((self.n, self.substeps, self.model.nsensordata))
         self.rollout = mujoco.rollout.Rollout(nthread=0)
         self.models, self.datas = [self.model] * self.n, [mujoco.MjData(self.model)]
         self.goals: list[np.ndarray] = [np.zeros((1, 3))] * self.n
@@ -145,25 +148,23 @@ class Copies:
         command = self.actions.command
         commands = {i: command(actions[i].tolist()) for i in cols.tolist()}
         alive = cols.tolist()
-        actuate, rows, ctrl, lim, check = self.actuation, self.rows, self.ctrl, self.lim, termination
+        actuate, rows, lim, check = self.actuation, self.rows, self.lim, termination
+        qpos_of, qvel_of, contacts = self._qpos, self._qvel, self.contacts
         for _ in range(self.repeat):
             if not alive:
                 break
-            for i in alive:
-                out = actuate(commands[i], rows[i])
-                c = ctrl[i]
-                c[0], c[1], c[2], c[3] = out[4], out[5], out[6], out[7]
-            self._physics(alive)
+            outs = [actuate(commands[i], rows[i]) for i in alive]
+            self._physics(alive, outs)
             still = []
             for i in alive:
-                row = self.state[i]
-                code = check(lim, 0, self.contacts[i], row[1:8].tolist(), row[8:14].tolist())
+                qpos, qvel = qpos_of[i].tolist(), qvel_of[i].tolist()
+                code = check(lim, 0, contacts[i], qpos, qvel)
                 if code == FLYING:
                     still.append(i)
                     continue
                 hit = self._collided_with(i) if code == COLLISION else None
                 k = self.steps[i] * self.repeat + self.repeat
-                st, message[i] = outcome(code, k, self.config, row[1:8].tolist(), row[8:14].tolist(), hit, True)
+                st, message[i] = outcome(code, k, self.config, qpos, qvel, hit, True)
                 status[i], collided[i], failed[i] = st.value, hit, True
             alive = still
         self.steps[cols] += 1
@@ -184,17 +185,17 @@ class Copies:
         self.last_action[cols] = actions[cols]
         return reward, terminated, truncated, status, message, collided
 
-    def _physics(self, alive: list[int]) -> None:
-        """One control step of physics for the copies `alive`, in one rollout call."""
+    def _physics(self, alive: list[int], outs: list[tuple]) -> None:
+        """One control step of physics for the copies `alive`, with the rotor thrusts in
+        their actuation outputs `outs`, in one rollout call."""
         m, nstep = len(alive), self.substeps
         full = m == self.n
         idx = slice(None) if full else np.array(alive)
         s0 = self.state if full else self.state[idx]
-        ctrl = self.ctrl if full else self.ctrl[idx]
-        control = ctrl[:, None, :] if nstep == 1 else np.ascontiguousarray(
-            np.broadcast_to(ctrl[:, None, :], (m, nstep, ctrl.shape[1])))
-        out = np.empty((m, nstep, self.state.shape[1]))
-        sens = np.empty((m, nstep, self.model.nsensordata))
+        ctrl = np.array(outs)[:, 4:8]
+        control = np.ascontiguousarray(np.broadcast_to(ctrl[:, None, :], (m, nstep, ctrl.shape[1])))
+        out, sens = (self._out, self._sens) if full else (np.empty((m, nstep, self.state.shape[1])),
+                                                          np.empty((m, nstep, self.model.nsensordata)))
         self.rollout.rollout(self.models[:m], self.datas, s0, control, skip_checks=True, nstep=nstep,
                              state=out, sensordata=sens)
         self.pre[idx] = s0 if nstep == 1 else out[:, -2]
