@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from quadsim.control.inner import attitude_error
 from quadsim.control.se3 import SE3
 from quadsim.errors import ControllerError
 from quadsim.flightlog import Status
+from quadsim.jit import resolve_engine
 from quadsim.sim import SimConfig, Simulator, open_world
 from quadsim.trajectory import Circle
 
@@ -64,6 +66,10 @@ class PositionPD:
         return RotorSpeeds(np.sqrt(np.maximum(thrusts, 0.0) / self.k_thrust))
 
 
+ENGINES = ["python", pytest.param("numba", marks=pytest.mark.skipif(
+    resolve_engine("auto") != "numba", reason="needs the fast extra"))]
+
+
 LEVELS = ["RotorThrusts", "RotorSpeeds", "ThrustMoments", "CTBR", "ThrustAttitude"]
 
 
@@ -86,37 +92,15 @@ def test_every_command_level_flies_a_circle_to_2_cm(level):
         assert np.allclose(wrench, log.rotor_commands @ A.T, rtol=0, atol=1e-12)
 
 
-# A user's controller as a file outside the package: the README's example, nearly.
-USER_CONTROLLER = '''
-import json
-
-import numpy as np
-from quadsim.control import ThrustAttitude
-
-
-class PD:
-    """A PD position loop with the reference acceleration fed forward, at the thrust + attitude level."""
-
-    def __init__(self, vehicle):
-        self.m, self.g = vehicle.mass, vehicle.gravity
-
-    def reset(self):
-        pass
-
-    def update(self, t, state, reference):
-        force = self.m * (reference.acceleration + 13.0 * (reference.position - state.position)
-                          + 7.0 * (reference.velocity - state.velocity) + [0.0, 0.0, self.g])
-        b3 = force / np.linalg.norm(force)
-        half = 0.5 * np.arccos(np.clip(b3[2], -1.0, 1.0))  # tilt from z to b3, yaw zero
-        axis = np.cross([0.0, 0.0, 1.0], b3)
-        axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-9 else axis
-        return ThrustAttitude(float(np.linalg.norm(force)), (np.cos(half), *(np.sin(half) * axis)))
-'''
+# A user's controller as a file outside the package: the README's example, so that it stays true.
+README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+USER_CONTROLLER = README.split("## Your own controller", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
 
 
 def test_a_controller_in_a_file_flies_map1_from_the_cli(tmp_path, run_cli):
     path = tmp_path / "my_controller.py"
     path.write_text(USER_CONTROLLER)
+    assert "--controller my_controller.py:PD" in README
     code, out, err = run_cli("fly", "map1", "--controller", f"{path}:PD", "--json")
     result = json.loads(out)
     assert code == 0 and err == "" and result["status"] == "reached_goal", result["message"]
@@ -213,21 +197,42 @@ class LosesTheRadio(PD):
     assert rows == 500  # t = 0 .. 0.998 s: the step that raised has no command
 
 
-def test_a_wrong_command_after_the_first_ends_the_flight_as_error():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_wrong_or_nan_command_after_the_first_ends_the_flight_as_error(engine):
     class Drifts(PositionPD):
         def update(self, t, state, reference):
             return "full throttle" if t > 0.2 else super().update(t, state, reference)
 
-    flight = Simulator(open_world(), controller=Drifts).run(Circle(CENTER, 1.0, 1.5, 1.0))
-    assert flight.status is Status.ERROR and "returned str" in flight.message and len(flight.log) == 101
+    class Diverges(PositionPD):
+        def update(self, t, state, reference):
+            return RotorSpeeds((np.nan,) * 4) if t > 0.2 else super().update(t, state, reference)
+
+    for controller, fragment in ((Drifts, "returned str"), (Diverges, "non-finite command")):
+        flight = Simulator(open_world(), SimConfig(engine=engine), controller=controller).run(
+            Circle(CENTER, 1.0, 1.5, 1.0))
+        assert flight.status is Status.ERROR and fragment in flight.message and len(flight.log) == 101
+        assert np.all(np.isfinite(flight.log.rotor_commands))
 
 
-def test_the_se3_plugin_flies_the_built_in_flight_bit_for_bit():
-    """The general path (views, update, Actuation, the mixer) changes nothing of the numbers:
-    the se3 law as a plug-in gives the log of the built-in's fast paths."""
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("level", ["RotorThrusts", "CTBR"])
+def test_both_plugin_loops_give_the_same_flight(engine, level):
+    controller = type(f"PD{level}", (PositionPD,), {"level": level})
+    circle = Circle(CENTER, 1.0, 1.5, 0.3)
+    a = Simulator(open_world(), SimConfig(engine="python"), controller=controller).run(circle)
+    b = Simulator(open_world(), SimConfig(engine=engine), controller=controller).run(circle)
+    for name in a.log.__dataclass_fields__:
+        assert np.array_equal(getattr(a.log, name), getattr(b.log, name)), name
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_the_se3_plugin_flies_the_built_in_flight_bit_for_bit(engine):
+    """The general path (views, update, the handlers, the mixer; in CPython or compiled around
+    the plug-in) changes nothing of the numbers: the se3 law as a plug-in gives the log of the
+    built-in's fast paths."""
     circle = Circle(CENTER, 1.0, 2.0, 0.5)
     built_in = Simulator(open_world(), SimConfig(engine="python")).run(circle)
-    plugin = Simulator(open_world(), controller=SE3).run(circle)
+    plugin = Simulator(open_world(), SimConfig(engine=engine), controller=SE3).run(circle)
     assert (plugin.status, plugin.message) == (built_in.status, built_in.message)
     for name in built_in.log.__dataclass_fields__:
         assert np.array_equal(getattr(plugin.log, name), getattr(built_in.log, name)), name
