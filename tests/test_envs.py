@@ -149,3 +149,43 @@ def test_readme_environment_example_runs():
     scope = {}
     exec(compile(code, "README.md", "exec"), scope)
     assert scope["obs"].shape == scope["env"].observation_space.shape and scope["vec"].num_envs == 64
+
+
+@pytest.mark.parametrize("level", ["ctbr", "rotor_thrusts"])
+def test_compiled_control_step_equals_the_python_one(level):
+    pytest.importorskip("numba")
+    from quadsim.sim import SimConfig
+
+    runs = []
+    for engine in ("python", "numba"):
+        vec = gym.make_vec("quadsim/Hover-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                           action_level=level, config=SimConfig(engine=engine))
+        assert (vec.copies._kernels is not None) == (engine == "numba")
+        obs, _ = vec.reset(seed=2)
+        rng, out = np.random.default_rng(3), [obs]
+        for _ in range(150):
+            obs, reward, terminated, truncated, infos = vec.step(rng.uniform(-0.4, 0.4, (3, 4)).astype(np.float32)
+                                                                 + vec.copies.actions.hover)
+            out += [obs, reward, terminated, infos["status"]]
+        runs.append(out)
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_compiled_rate_law_is_the_inner_loop():
+    from quadsim.control.actuation import Actuation
+    from quadsim.control.protocol import CTBR
+    from quadsim.control.se3 import Gains
+    from quadsim.envs.kernel import CTBR_LEVEL, actuate, kernel_constants
+
+    vehicle = gym.make("quadsim/Hover-v0").unwrapped.copies.vehicle
+    actuation, rng = Actuation(vehicle, Gains()), np.random.default_rng(0)
+    state = np.zeros((50, 18))
+    state[:, 11:14] = rng.uniform(-5, 5, (50, 3))
+    commands = np.column_stack([rng.uniform(0, 0.6, 50), rng.uniform(-6, 6, (50, 3))])
+    ctrl = np.empty((50, 4))
+    actuate(CTBR_LEVEL, kernel_constants(vehicle, Gains()), commands, np.arange(50), state, ctrl)  # plain Python
+    for i in range(50):
+        view = type("S", (), {"angular_velocity": state[i, 11:14], "quaternion": np.array([1.0, 0, 0, 0])})
+        expected = actuation(CTBR(commands[i, 0], tuple(commands[i, 1:])), view)[4:8]
+        np.testing.assert_allclose(ctrl[i], expected, rtol=1e-12, atol=1e-15)

@@ -26,40 +26,50 @@ MAX_TILT = math.pi / 6  # rad at |a| = 1
 
 
 class ActionMap:
-    """command(a) -> the Command of the action a (4,) in [-1, 1] (values outside are clipped)."""
+    """scale(actions) -> the (n, 4) command values of (n, 4) actions in [-1, 1] (clipped first):
+    [thrust N, p, q, r rad/s], [f1..f4 N] or [thrust N, roll, pitch, yaw rad]; command(row)
+    -> the Command (quadsim.control.protocol) of one scaled row."""
 
     def __init__(self, vehicle: Vehicle, level: str = "ctbr", max_body_rate: float = MAX_BODY_RATE,
                  max_tilt: float = MAX_TILT):
         if level not in ACTION_LEVELS:
             raise QuadsimError(f"action level {level!r}: pass one of {', '.join(ACTION_LEVELS)}")
         self.level = level
-        self.thrust_max = tuple(map(float, vehicle.thrust_max))
-        self.total = float(sum(self.thrust_max))
-        self.max_body_rate, self.max_tilt = float(max_body_rate), float(max_tilt)
-        self.command = {"ctbr": self._ctbr, "rotor_thrusts": self._rotors,
-                        "thrust_attitude": self._attitude}[level]
+        thrust_max = np.asarray(vehicle.thrust_max, dtype=float)
+        total = float(thrust_max.sum())
+        if level == "rotor_thrusts":
+            self._half = 0.5 * thrust_max  # value = (a + 1) * half, per rotor
+            self._scale = None
+        else:
+            self._half = np.array([0.5 * total, 0.0, 0.0, 0.0])
+            angles = (max_tilt, max_tilt, math.pi) if level == "thrust_attitude" else (max_body_rate,) * 3
+            self._scale = np.array([0.0, *map(float, angles)])
+        self.command = {"ctbr": _ctbr, "rotor_thrusts": _rotors, "thrust_attitude": _attitude}[level]
         h = vehicle.hover_thrust
-        self.hover = np.array([2 * h / f - 1 for f in self.thrust_max] if level == "rotor_thrusts"
-                              else [2 * 4 * h / self.total - 1, 0.0, 0.0, 0.0], dtype=np.float32)
+        self.hover = np.array([2 * h / f - 1 for f in thrust_max] if level == "rotor_thrusts"
+                              else [2 * 4 * h / total - 1, 0.0, 0.0, 0.0], dtype=np.float32)
 
-    def _thrust(self, a: float) -> float:
-        return 0.5 * (min(max(a, -1.0), 1.0) + 1.0) * self.total
+    def scale(self, actions: np.ndarray) -> np.ndarray:
+        a = np.clip(actions, -1.0, 1.0)
+        if self._scale is None:
+            return (a + 1.0) * self._half
+        out = a * self._scale
+        out[:, 0] = (a[:, 0] + 1.0) * self._half[0]
+        return out
 
-    def _ctbr(self, a) -> CTBR:
-        t, p, q, r = a
-        s = self.max_body_rate
-        return CTBR(self._thrust(t), (s * min(max(p, -1.0), 1.0), s * min(max(q, -1.0), 1.0),
-                                      s * min(max(r, -1.0), 1.0)))
 
-    def _rotors(self, a) -> RotorThrusts:
-        return RotorThrusts(tuple(0.5 * (min(max(x, -1.0), 1.0) + 1.0) * f for x, f in zip(a, self.thrust_max)))
+def _ctbr(row) -> CTBR:
+    t, p, q, r = row
+    return CTBR(t, (p, q, r))
 
-    def _attitude(self, a) -> ThrustAttitude:
-        t, roll, pitch, yaw = a
-        tilt = self.max_tilt
-        return ThrustAttitude(self._thrust(t), quaternion_from_euler(tilt * min(max(roll, -1.0), 1.0),
-                                                                     tilt * min(max(pitch, -1.0), 1.0),
-                                                                     math.pi * min(max(yaw, -1.0), 1.0)))
+
+def _rotors(row) -> RotorThrusts:
+    return RotorThrusts(tuple(row))
+
+
+def _attitude(row) -> ThrustAttitude:
+    t, roll, pitch, yaw = row
+    return ThrustAttitude(t, quaternion_from_euler(roll, pitch, yaw))
 
 
 def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:

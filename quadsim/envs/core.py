@@ -38,6 +38,7 @@ from quadsim.envs.actions import ActionMap
 from quadsim.envs.tasks import Task
 from quadsim.errors import QuadsimError
 from quadsim.flightlog import Status
+from quadsim.jit import resolve_engine
 from quadsim.sim import SimConfig, Simulator
 from quadsim.sim.batch import _scene as batch_scene
 from quadsim.sim.termination import COLLISION, FLYING, failure_limits, outcome, termination
@@ -105,6 +106,15 @@ class Copies:
         self._qvel = [memoryview(self.state[i, 8:14]) for i in range(self.n)]
         self._out = np.empty((self.n, self.substeps, nstate))  # rollout outputs when every copy steps
         self._sens = np.empty((self.n, self.substeps, self.model.nsensordata))
+        self._ended_at = np.zeros(self.n, dtype=np.int64)  # the control step a copy's episode ended
+        self._kernels = None
+        if action_level in ("ctbr", "rotor_thrusts") and resolve_engine(config.engine) == "numba":
+            from quadsim.envs.kernel import CTBR_LEVEL, ROTORS_LEVEL, kernel_constants, kernels
+
+            self._kernels = kernels()
+            self._level_code = CTBR_LEVEL if action_level == "ctbr" else ROTORS_LEVEL
+            self._consts = kernel_constants(self.vehicle, config.gains)
+            self._lim_array = np.array(self.lim)
         self.rollout = mujoco.rollout.Rollout(nthread=0)
         self.models, self.datas = [self.model] * self.n, [mujoco.MjData(self.model)]
         self.goals: list[np.ndarray] = [np.zeros((1, 3))] * self.n
@@ -145,28 +155,14 @@ class Copies:
         message: list[str] = [""] * n
         collided: list[str | None] = [None] * n
         failed = np.zeros(n, dtype=bool)
-        command = self.actions.command
-        commands = {i: command(actions[i].tolist()) for i in cols.tolist()}
-        alive = cols.tolist()
-        actuate, rows, lim, check = self.actuation, self.rows, self.lim, termination
-        qpos_of, qvel_of, contacts = self._qpos, self._qvel, self.contacts
-        for _ in range(self.repeat):
-            if not alive:
-                break
-            outs = [actuate(commands[i], rows[i]) for i in alive]
-            self._physics(alive, outs)
-            still = []
-            for i in alive:
-                qpos, qvel = qpos_of[i].tolist(), qvel_of[i].tolist()
-                code = check(lim, 0, contacts[i], qpos, qvel)
-                if code == FLYING:
-                    still.append(i)
-                    continue
-                hit = self._collided_with(i) if code == COLLISION else None
-                k = self.steps[i] * self.repeat + self.repeat
-                st, message[i] = outcome(code, k, self.config, qpos, qvel, hit, True)
-                status[i], collided[i], failed[i] = st.value, hit, True
-            alive = still
+        fly = self._fly_compiled if self._kernels is not None else self._fly_python
+        for i, code in fly(self.actions.scale(actions), cols.tolist()):
+            row = self.state[i]
+            qpos, qvel = row[1:8].tolist(), row[8:14].tolist()
+            hit = self._collided_with(i) if code == COLLISION else None
+            k = self._ended_at[i]
+            st, message[i] = outcome(code, k, self.config, qpos, qvel, hit, True)
+            status[i], collided[i], failed[i] = st.value, hit, True
         self.steps[cols] += 1
         reward, reached = self._reward(actions, cols, failed)
         terminated = failed.copy()
@@ -185,14 +181,56 @@ class Copies:
         self.last_action[cols] = actions[cols]
         return reward, terminated, truncated, status, message, collided
 
-    def _physics(self, alive: list[int], outs: list[tuple]) -> None:
-        """One control step of physics for the copies `alive`, with the rotor thrusts in
-        their actuation outputs `outs`, in one rollout call."""
+    def _fly_python(self, scaled, alive: list[int]) -> list[tuple[int, int]]:
+        """The agent step's control steps for the copies `alive` through Actuation; returns
+        (copy, termination code) of those that ended (their control step in _ended_at)."""
+        command = self.actions.command
+        commands = {i: command(scaled[i].tolist()) for i in alive}
+        actuate, rows, lim, check = self.actuation, self.rows, self.lim, termination
+        qpos_of, qvel_of, contacts = self._qpos, self._qvel, self.contacts
+        ended = []
+        for j in range(self.repeat):
+            if not alive:
+                break
+            self._physics(alive, np.array([actuate(commands[i], rows[i]) for i in alive])[:, 4:8])
+            still = []
+            for i in alive:
+                code = check(lim, 0, contacts[i], qpos_of[i].tolist(), qvel_of[i].tolist())
+                if code == FLYING:
+                    still.append(i)
+                else:
+                    ended.append((i, code))
+                    self._ended_at[i] = self.steps[i] * self.repeat + j + 1
+            alive = still
+        return ended
+
+    def _fly_compiled(self, scaled, alive: list[int]) -> list[tuple[int, int]]:
+        """_fly_python's work in two compiled calls a control step (quadsim.envs.kernel)."""
+        actuate, terminate = self._kernels
+        idx, ended = np.array(alive, dtype=np.int64), []
+        lim = self._lim_array
+        for j in range(self.repeat):
+            if not len(idx):
+                break
+            ctrl = np.empty((len(idx), 4))
+            actuate(self._level_code, self._consts, scaled, idx, self.state, ctrl)
+            self._physics(idx.tolist(), ctrl)
+            codes = np.zeros(len(idx), dtype=np.int64)
+            terminate(lim, idx, self.contacts, self.state, codes)
+            if codes.any():
+                for i, code in zip(idx[codes != 0].tolist(), codes[codes != 0].tolist()):
+                    ended.append((i, code))
+                    self._ended_at[i] = self.steps[i] * self.repeat + j + 1
+                idx = idx[codes == 0]
+        return ended
+
+    def _physics(self, alive: list[int], ctrl: np.ndarray) -> None:
+        """One control step of physics for the copies `alive`, with their rotor thrusts ctrl
+        (len(alive), 4) N, in one rollout call."""
         m, nstep = len(alive), self.substeps
         full = m == self.n
         idx = slice(None) if full else np.array(alive)
         s0 = self.state if full else self.state[idx]
-        ctrl = np.array(outs)[:, 4:8]
         control = np.ascontiguousarray(np.broadcast_to(ctrl[:, None, :], (m, nstep, ctrl.shape[1])))
         out, sens = (self._out, self._sens) if full else (np.empty((m, nstep, self.state.shape[1])),
                                                           np.empty((m, nstep, self.model.nsensordata)))
