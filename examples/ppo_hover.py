@@ -7,7 +7,8 @@ Trains on the native vector env's copies (every copy stepped in one MuJoCo batch
 step) through a small adapter to stable-baselines3's VecEnv (SB3 resets a copy in the step
 that ends it and keeps the last observation in info["terminal_observation"]). Writes
 OUT.csv (the learning curve: timesteps, mean return and length of the last 50 episodes, wall
-seconds), OUT.png (the curve) and OUT.zip (the policy), then evaluates the deterministic policy
+seconds), OUT.png (the curve) and OUT.zip (the policy; observations and rewards go through SB3's
+VecNormalize, whose statistics the evaluation uses), then evaluates the deterministic policy
 on 20 seeded episodes beside the constant hover action. Not run in CI.
 """
 
@@ -120,8 +121,11 @@ def main() -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
+    from stable_baselines3.common.vec_env import VecNormalize
+
     torch.set_num_threads(1)
     env = make_vec_env(args.envs, args.seed)
+    normalized = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=0.99)  # running mean and std
     curve, start = [], time.perf_counter()
 
     class Curve(BaseCallback):
@@ -137,7 +141,7 @@ def main() -> None:
 
     # A small initial action noise (std e^-1.5 = 0.22 of the range): at std 1 the random body
     # rates (+-2 pi rad/s) tumble the vehicle before anything is learned.
-    model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, n_epochs=10, learning_rate=3e-4, gamma=0.99,
+    model = PPO("MlpPolicy", normalized, n_steps=256, batch_size=1024, n_epochs=10, learning_rate=3e-4, gamma=0.99,
                 policy_kwargs={"log_std_init": -1.5}, seed=args.seed, verbose=0, device="cpu")
     model.learn(args.timesteps, callback=Curve())
     wall = time.perf_counter() - start
@@ -162,7 +166,8 @@ def main() -> None:
         fig.savefig(f"{args.out}.png", dpi=120)
     except ImportError:
         print("matplotlib missing: pip install 'quadsim[plot]' for the curve's PNG")
-    learned = evaluate(lambda o: model.predict(o, deterministic=True)[0])
+    normalized.training = False
+    learned = evaluate(lambda o: model.predict(normalized.normalize_obs(o), deterministic=True)[0])
     hover = env.copies.actions.hover
     baseline = evaluate(lambda o: hover)
     print(f"trained {args.timesteps} steps in {wall:.0f} s wall ({args.timesteps / wall:.0f} steps/s, PPO included)")
