@@ -11,9 +11,11 @@ times faster than real time) and then streamed: what the viewer shows is the flo
 from __future__ import annotations
 
 import os
+import socket
 import sys
 import time
 import uuid
+from urllib.parse import urlsplit
 
 import numpy as np
 
@@ -22,6 +24,9 @@ from quadsim.flightlog import Flight
 from quadsim.world import World
 
 CHUNK = 0.1  # s of simulated time a message
+DEFAULT_PORT = 9876  # rerun's gRPC port when a URL names none
+CONNECT_TIMEOUT = 3.0  # s to reach the viewer before flying
+FLUSH_TIMEOUT = 60.0  # s to hand the stream over at the end
 NO_DISPLAY = "there is no display here (DISPLAY and WAYLAND_DISPLAY are unset) to open a viewer on"
 RECORD_INSTEAD = "record instead with 'quadsim fly MAP --record FILE.rrd' and open it where there is one " \
                  "('quadsim replay FILE.rrd')"
@@ -44,10 +49,31 @@ def open_stream(connect: str | None = None, application_id: str = "quadsim"):
                            "--view --connect URL")
     rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4(), send_properties=False)
     if connect is not None:
-        rec.connect_grpc(connect)
+        _check_listening(connect)
+        try:
+            rec.connect_grpc(connect)
+        except RuntimeError as e:
+            raise QuadsimError(f"--connect {connect}: {e}") from None
     else:
         rec.spawn()
     return rec
+
+
+def _check_listening(url: str) -> None:
+    """QuadsimError unless something accepts TCP connections at the URL's host and port (rerun
+    would otherwise buffer and wait for a server forever)."""
+    parts = urlsplit(url)
+    try:
+        host, port = parts.hostname, parts.port or DEFAULT_PORT
+    except ValueError as e:
+        raise QuadsimError(f"--connect {url}: {e}") from None
+    if not parts.scheme.startswith("rerun") or not host:
+        raise QuadsimError(f"--connect {url}: expected rerun+http://HOST:PORT/proxy")
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_TIMEOUT).close()
+    except OSError as e:
+        raise QuadsimError(f"--connect {url}: nothing answers at {host}:{port} ({e.strerror or e}); start a "
+                           "viewer ('rerun') or a server ('rerun --serve-grpc') there first") from None
 
 
 def stream_flight(rec, world: World, flight: Flight, plan=None, realtime: bool = False) -> None:
@@ -73,7 +99,7 @@ def stream_flight(rec, world: World, flight: Flight, plan=None, realtime: bool =
                     time.sleep(wait)
         r._log_event(rec, flight)
         rec.send_recording_name(f"{world.name}: {r.event_text(flight)}")
-        rec.flush()
+        rec.flush(timeout_sec=FLUSH_TIMEOUT)
     finally:
         rec.disconnect()
 

@@ -88,3 +88,12 @@ def test_without_a_display_view_and_fly_view_say_so_in_one_line(monkeypatch, run
 def test_connect_and_realtime_need_view(run_cli):
     code, _, err = run_cli("fly", "map1", "--connect", "rerun+http://127.0.0.1:1/proxy")
     assert code == 2 and err.strip() == "error: --connect needs --view"
+
+
+def test_connect_to_nothing_or_a_bad_url_is_one_line_before_flying(run_cli):
+    port = _free_port()  # nothing listens there
+    code, out, err = run_cli("fly", "map1", "--view", "--connect", f"rerun+http://127.0.0.1:{port}/proxy")
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert err.startswith(f"error: --connect rerun+http://127.0.0.1:{port}/proxy: nothing answers at 127.0.0.1:")
+    code, out, err = run_cli("fly", "map1", "--view", "--connect", "notaurl")
+    assert code == 2 and err.strip() == "error: --connect notaurl: expected rerun+http://HOST:PORT/proxy"
