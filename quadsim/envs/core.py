@@ -18,8 +18,9 @@ Observation (float32), in order:
 
 Reward, each agent step (weights in Reward):
     alive - distance * |position - goal| - body_rate * |body rates| - action_change * |a - a_last|^2
-    + goal when a goal is reached, - crash when the episode ends in a collision, out of the
-    bounds or diverged.
+    + goal in a step that ends within the task's goal_radius of the goal (waypoints: then the
+    next goal is the goal; maze: the episode ends; hover: every such step, its goal stays),
+    - crash when the episode ends in a collision, out of the bounds or diverged.
 
 Terminated: collision (info "collided_with" names the geom, e.g. block_3 or floor), out of
 bounds, diverged (quadsim.sim.termination's limits), or the task's last goal reached.
