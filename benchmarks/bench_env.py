@@ -10,7 +10,9 @@ built-in rate loop, 5 physics steps an env step), RotorPy's QuadrotorEnv (Quadro
 batched torch env: one RK4 step at 100 Hz, torch on one thread). RotorPy needs torch, so it
 runs in its own venv (`python -m venv /tmp/rotorpy && /tmp/rotorpy/bin/pip install
 'rotorpy[batched]' gymnasium stable-baselines3 torch`), called from here as a subprocess, the
-measurements interleaved. Printed: medians over the repeats of env steps (copies x steps) per
+measurements interleaved. A second quadsim column flies rotor-thrust actions with MuJoCo at
+100 Hz (SimConfig(control_rate=100, physics_timestep=0.01)): one physics step an env step,
+as RotorPy's one RK4 step. Printed: medians over the repeats of env steps (copies x steps) per
 wall second and per CPU second of the process ("per core": both run on one thread).
 """
 
@@ -40,12 +42,17 @@ def measure(step, seconds: float, n: int) -> dict:
     return {"wall": n * k / wall, "cpu": n * k / max(cpu, 1e-9)}
 
 
-def quadsim_rate(n: int, seconds: float) -> dict:
+def quadsim_rate(n: int, seconds: float, coarse: bool = False) -> dict:
+    """coarse: rotor-thrust actions and MuJoCo at 100 Hz, one physics step an env step (as
+    RotorPy takes one RK4 step), instead of CTBR through the 500 Hz inner loop."""
     import gymnasium as gym
 
     import quadsim.envs  # noqa: F401  (registers the envs)
+    from quadsim.sim import SimConfig
 
-    env = gym.make_vec("quadsim/Hover-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    kwargs = {"action_level": "rotor_thrusts", "config": SimConfig(control_rate=100, physics_timestep=0.01)} \
+        if coarse else {}
+    env = gym.make_vec("quadsim/Hover-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = env.copies.actions.hover + rng.uniform(-STEPS_NOISE, STEPS_NOISE, (64, n, 4)).astype(np.float32)
@@ -102,21 +109,24 @@ def main() -> None:
         print(f"RotorPy: {args.rotorpy_python} not found (see this file's docstring); quadsim only")
     rows = []
     for n in map(int, args.copies.split(",")):
-        ours, theirs = [], []
+        ours, coarse, theirs = [], [], []
         for _ in range(args.repeats):
             ours.append(quadsim_rate(n, args.seconds))
+            coarse.append(quadsim_rate(n, args.seconds, coarse=True))
             if have_rotorpy:
                 out = subprocess.run([args.rotorpy_python, __file__, "--rotorpy-worker", str(n),
                                       "--seconds", str(args.seconds)], capture_output=True, text=True, check=True)
                 theirs.append(json.loads(out.stdout.strip().splitlines()[-1]))
         med = lambda xs, key: float(np.median([x[key] for x in xs])) if xs else float("nan")  # noqa: E731
-        rows.append((n, med(ours, "wall"), med(ours, "cpu"), med(theirs, "wall"), med(theirs, "cpu")))
+        rows.append((n, med(ours, "wall"), med(ours, "cpu"), med(theirs, "wall"), med(theirs, "cpu"),
+                     med(coarse, "cpu")))
         print(f"{n} copies done", file=sys.stderr)
     print("\n| copies | quadsim steps/s (wall) | quadsim steps/s (per CPU s) | RotorPy steps/s (wall) "
-          "| RotorPy steps/s (per CPU s) | ratio per CPU s |")
-    print("| --- | --- | --- | --- | --- | --- |")
-    for n, ow, oc, rw, rc in rows:
-        print(f"| {n} | {ow:,.0f} | {oc:,.0f} | {rw:,.0f} | {rc:,.0f} | {oc / rc:.1f}x |")
+          "| RotorPy steps/s (per CPU s) | ratio per CPU s | quadsim 100 Hz physics, rotor thrusts (per CPU s) "
+          "| its ratio |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for n, ow, oc, rw, rc, cc in rows:
+        print(f"| {n} | {ow:,.0f} | {oc:,.0f} | {rw:,.0f} | {rc:,.0f} | {oc / rc:.1f}x | {cc:,.0f} | {cc / rc:.1f}x |")
 
 
 if __name__ == "__main__":
