@@ -30,9 +30,10 @@ import time
 import mujoco
 import numpy as np
 
-from quadsim.control import ThrustMoments
+from quadsim.control import RotorThrusts, ThrustMoments
 from quadsim.planning.pipeline import plan
 from quadsim.sim import SimConfig, Simulator
+from quadsim.trajectory import Hover
 from quadsim.world import load_world, resolve_map_path
 
 REALTIME_TARGET = 100.0  # x real time, single flight, recording off
@@ -109,6 +110,37 @@ def update_cost(sim: Simulator, n: int = 100_000) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
+class ConstantRotors(ConstantCommand):
+    """The same at the rotor-thrust level: no mixer, four clips."""
+
+    def __init__(self, vehicle):
+        self.command = RotorThrusts((vehicle.hover_thrust,) * len(vehicle.thrust_max))
+
+
+def _no_step(model, data, nstep=1) -> None:
+    pass
+
+
+def loop_cost(sim: Simulator, repeats: int, seconds: float = 15.0) -> float:
+    """Least CPU us a control step of `sim` hovering for `seconds` with mj_step swapped for a
+    no-op: the loop without the physics and its noise (the state never changes, so every
+    step takes the same path), once-a-flight costs included, the no-op call taken off."""
+    hover = Hover(tuple(sim.world.start if sim.world.start is not None else (0.0, 0.0, 1.0)), seconds)
+    real, costs = mujoco.mj_step, []
+    mujoco.mj_step = _no_step  # the loop looks mj_step up when a flight starts
+    try:
+        for _ in range(repeats):
+            c = time.process_time()
+            n = len(sim.run(hover, stop_at_goal=False).log)
+            costs.append((time.process_time() - c) / n * 1e6)
+    finally:
+        mujoco.mj_step = real
+    c = time.process_time()
+    for _ in range(n):
+        _no_step(None, None, 1)
+    return min(costs) - (time.process_time() - c) / n * 1e6
+
+
 def profile(sim: Simulator, trajectory, repeats: int) -> list[tuple[str, float, int]]:
     """us per control step spent in each function Simulator.run calls (its own time, callees
     excluded), medians over repeats, from cProfile around the real Simulator.run. cProfile
@@ -151,8 +183,7 @@ def main(argv=None) -> None:
     trajectory = plan(world, speed=args.speed).trajectory
     print(f"machine: {machine()}")
     sims = {f"engine {e}": Simulator(world, SimConfig(engine=e)) for e in engines()}
-    for e in engines():
-        sims[f"plug-in constant, {e}"] = Simulator(world, SimConfig(engine=e), controller=ConstantCommand)
+    sims["plug-in, constant command"] = Simulator(world, controller=ConstantCommand)  # CPython, any engine
     for sim in sims.values():
         sim.run(trajectory)  # warm up (numba compiles or loads its cache here)
     first = next(iter(sims.values()))
@@ -175,7 +206,7 @@ def main(argv=None) -> None:
             run_w[e].append(w / len(flight.log) * 1e6)
             run_c[e].append(c / len(flight.log) * 1e6)
             ratios[e].append(run_w[e][-1] / bare_w[-1])
-        own.append(update_cost(sims["plug-in constant, python"], n_steps))
+        own.append(update_cost(sims["plug-in, constant command"], n_steps))
     print(f"{'':34s} {'wall us/step':>12s} {'cpu us/step':>12s} {'x real time':>12s} {'/ bare':>8s}")
     print(f"{'bare mj_step loop':34s} {median(bare_w):12.2f} {median(bare_c):12.2f} "
           f"{dt * 1e6 / median(bare_w):12.0f}")
@@ -190,11 +221,17 @@ def main(argv=None) -> None:
               f"ratio {'MET' if median(ratios[e]) <= RATIO_TARGET else 'MISSED'} ({median(ratios[e]):.2f}x)")
     print(f"\nplug-in path beyond its controller's own code (run - bare - update; target <= {PLUGIN_TARGET:g} us "
           f"a control step; the constant controller's update call itself: {median(own):.2f} us):")
-    for e in engines():
-        name = f"plug-in constant, {e}"
-        wall = median([p - b - o for p, b, o in zip(run_w[name], bare_w, own)])
-        cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
-        print(f"  engine {e}: {wall:.2f} us wall, {cpu:.2f} us CPU")
+    name = "plug-in, constant command"
+    wall = median([p - b - o for p, b, o in zip(run_w[name], bare_w, own)])
+    cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
+    least = min(run_c[name]) - min(bare_c) - min(own)
+    print(f"  {wall:.2f} us wall, {cpu:.2f} us CPU (medians), {least:.2f} us CPU (least of each)")
+    print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call taken off):")
+    for label, controller in (("ThrustMoments (mixer included)", ConstantCommand), ("RotorThrusts", ConstantRotors)):
+        cost = loop_cost(Simulator(world, controller=controller), args.repeats) - median(own)
+        print(f"    {label:32s} {cost:.2f} us a control step {'MET' if cost <= PLUGIN_TARGET else 'MISSED'}")
+    print(f"    {'built-in se3, engine python':32s} {loop_cost(sims['engine python'], args.repeats):.2f} us "
+          "(controller and mixer included)")
 
     for e, sim in sims.items():
         print_profile(e, profile(sim, trajectory, args.repeats))
