@@ -24,7 +24,6 @@ import numpy as np
 
 def make_vec_env(n: int, seed: int):
     """An SB3 VecEnv over n copies of Hover-v0 (quadsim.envs.core.Copies)."""
-    import gymnasium as gym
     from gymnasium.utils import seeding
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
@@ -81,7 +80,6 @@ def make_vec_env(n: int, seed: int):
         def env_is_wrapped(self, wrapper_class, indices=None):
             return [False] * n
 
-    del gym
     return HoverVecEnv()
 
 

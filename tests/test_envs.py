@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import quadsim.envs
-from quadsim.envs import ACTION_LEVELS, ENV_IDS
+from quadsim.envs import ACTION_LEVELS, ENV_IDS  # importing registers the environments
 from quadsim.world import world_from_dict
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is")

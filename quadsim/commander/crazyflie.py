@@ -20,7 +20,7 @@ import time
 import mujoco
 import numpy as np
 
-from quadsim.commander.planner import IDLE, Planner, Setpoint, at_rest
+from quadsim.commander.planner import IDLE, Planner, Setpoint
 from quadsim.control.se3 import SE3
 from quadsim.errors import QuadsimError
 from quadsim.flightlog import Flight, Status, end_message

@@ -12,7 +12,6 @@ infos: "status" (n,) str (quadsim.envs.core: "flying" or how the episode ended),
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
