@@ -1,11 +1,13 @@
-"""Live views: a flight streamed to a rerun viewer (`fly --view`), and MuJoCo's interactive
-viewer on a map's scene (`quadsim view`).
+"""Live views: a flight streamed to a rerun viewer as it is flown (`fly --view`), and
+MuJoCo's interactive viewer on a map's scene (`quadsim view`).
 
-The stream carries what a recording holds (quadsim.recording's entities and blueprint), the
-static scene first and then the flight in chunks of CHUNK seconds of simulated time, so a
-viewer draws it as it arrives; with realtime=True each chunk is sent when the wall clock
-reaches its simulated time. The flight itself is flown by the simulator first (hundreds of
-times faster than real time) and then streamed: what the viewer shows is the flown log.
+LiveStream sends what a recording holds (quadsim.recording's entities and blueprint): the
+static scene first, then the flight in chunks of CHUNK seconds of simulated time while the
+simulator flies it, then the plan and how the flight ended. It rides on the loop's plug-in
+path: `LiveStream.controller(spec, config)` is a controller class that flies the given
+controller (the built-in se3 as its plug-in form, quadsim.control.se3.SE3, which flies the
+same flight bit for bit) and hands every step's state to the stream; with realtime=True it
+holds each step until the wall clock reaches its simulated time.
 """
 
 from __future__ import annotations
@@ -20,13 +22,14 @@ from urllib.parse import urlsplit
 import numpy as np
 
 from quadsim.errors import QuadsimError
-from quadsim.flightlog import Flight
+from quadsim.flightlog import Flight, FlightLog
 from quadsim.world import World
 
 CHUNK = 0.1  # s of simulated time a message
 DEFAULT_PORT = 9876  # rerun's gRPC port when a URL names none
 CONNECT_TIMEOUT = 3.0  # s to reach the viewer before flying
 FLUSH_TIMEOUT = 60.0  # s to hand the stream over at the end
+NAN = float("nan")
 NO_DISPLAY = "there is no display here (DISPLAY and WAYLAND_DISPLAY are unset) to open a viewer on"
 RECORD_INSTEAD = "record instead with 'quadsim fly MAP --record FILE.rrd' and open it where there is one " \
                  "('quadsim replay FILE.rrd')"
@@ -76,32 +79,88 @@ def _check_listening(url: str) -> None:
                            "viewer ('rerun') or a server ('rerun --serve-grpc') there first") from None
 
 
-def stream_flight(rec, world: World, flight: Flight, plan=None, realtime: bool = False) -> None:
-    """Send the scene, the plan and the flight to `rec`, CHUNK s of flight a message (paced at
-    real time with realtime=True), then disconnect (flushing everything)."""
-    from quadsim import recording as r
+class LiveStream:
+    """A flight streamed to `rec` as it is flown (see the module docstring)."""
 
-    try:
+    def __init__(self, rec, world: World, realtime: bool = False):
+        from quadsim import recording as r
+
+        self.rec, self.world, self.realtime, self._r = rec, world, bool(realtime), r
+        self.rows: list[tuple] = []  # per step: t, qpos, qvel, reference, thrust, rotor thrusts
+        self._start = None
+        self.k_thrust = 1.0  # the vehicle's, set when the controller is built
         r._log_world(rec, world)
-        if plan is not None:
-            r._log_plan(rec, plan)
         r._log_vehicle_model(rec, True)
         rec.send_blueprint(r.default_blueprint(world), make_active=True, make_default=True)
-        log, start = flight.log, time.perf_counter()
-        n = len(log)
-        step = max(1, int(round(CHUNK / (log.time[1] - log.time[0])))) if n > 1 else 1
-        for a in range(0, n, step):
-            part = log.rows(np.arange(a, min(a + step, n)))
-            r._log_states(rec, [r._time_column(part.time)], part)
-            if realtime:
-                wait = start + float(part.time[-1]) - time.perf_counter()
-                if wait > 0:
-                    time.sleep(wait)
-        r._log_event(rec, flight)
-        rec.send_recording_name(f"{world.name}: {r.event_text(flight)}")
-        rec.flush(timeout_sec=FLUSH_TIMEOUT)
-    finally:
-        rec.disconnect()
+
+    def controller(self, spec, config):
+        """The controller class Simulator builds as Class(vehicle): `spec` (None or "se3": the
+        built-in law; else a plug-in spec, class or instance) with every step streamed."""
+        from quadsim.control.plugins import build_controller, is_builtin_se3
+        from quadsim.control.se3 import SE3
+
+        live = self
+
+        class Streamed:
+            def __init__(self, vehicle):
+                self.inner = SE3(vehicle, config.gains, config.control_dt) if is_builtin_se3(spec) \
+                    else build_controller(spec, vehicle)
+                live.k_thrust = float(vehicle.k_thrust)
+
+            def reset(self):
+                self.inner.reset()
+                live.rows.clear()
+                live._start = None
+
+            def update(self, t, state, reference):
+                command = self.inner.update(t, state, reference)
+                live.add(t, state, reference, getattr(command, "thrust", NAN))
+                return command
+
+        return Streamed
+
+    def add(self, t, state, reference, thrust: float) -> None:
+        """Buffer one control step (sent every CHUNK s); with realtime, wait for the wall clock."""
+        self.rows.append((t, *state.position.tolist(), *state.quaternion.tolist(), *state.velocity.tolist(),
+                          *state.angular_velocity.tolist(), *reference.position.tolist(),
+                          *reference.velocity.tolist(), *reference.acceleration.tolist(), reference.yaw, thrust,
+                          *state.rotor_thrusts.tolist()))
+        if len(self.rows) >= 2 and self.rows[-1][0] - self.rows[0][0] >= CHUNK - 1e-9:
+            self.send()
+        if self.realtime:
+            if self._start is None:
+                self._start = time.perf_counter() - t
+            wait = self._start + t - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+
+    def send(self) -> None:
+        """The buffered steps, as the recording's time-varying entities."""
+        if not self.rows:
+            return
+        a = np.array(self.rows)
+        self.rows.clear()
+        thrusts, nan = a[:, 25:], np.full((len(a), 3), NAN)
+        log = FlightLog(time=a[:, 0], position=a[:, 1:4], attitude=a[:, 4:8], velocity=a[:, 8:11],
+                        body_rates=a[:, 11:14], desired_position=a[:, 14:17], desired_velocity=a[:, 17:20],
+                        desired_acceleration=a[:, 20:23], desired_yaw=a[:, 23], thrust=a[:, 24],
+                        moments=nan, rotor_commands=np.full_like(thrusts, NAN), rotor_thrusts=thrusts,
+                        rotor_speeds=np.sqrt(np.maximum(thrusts, 0.0) / self.k_thrust))
+        self._r._log_states(self.rec, [self._r._time_column(log.time)], log)
+
+    def finish(self, flight: Flight | None, plan=None) -> None:
+        """Send what is left, the plan and the flight's end, and disconnect (flushing)."""
+        r = self._r
+        try:
+            self.send()
+            if plan is not None:
+                r._log_plan(self.rec, plan)
+            if flight is not None:
+                r._log_event(self.rec, flight)
+                self.rec.send_recording_name(f"{self.world.name}: {r.event_text(flight)}")
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT)
+        finally:
+            self.rec.disconnect()
 
 
 def view_scene(world: World, flight: Flight | None = None, timestep: float | None = None) -> None:

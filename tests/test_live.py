@@ -1,6 +1,7 @@
 """Live view: `fly --view --connect` streams to a real rerun server process, which saves what
 it receives; without a display, --view and `quadsim view` say so in one line."""
 
+import json
 import os
 import signal
 import socket
@@ -48,8 +49,12 @@ def _rows(path, entity):
 def test_fly_view_streams_the_flight_to_a_running_rerun_server(rerun_server, run_cli, tmp_path):
     url, saved, proc = rerun_server
     recorded = tmp_path / "recorded.rrd"
-    code, out, err = run_cli("fly", "map1", "--view", "--connect", url, "--record", recorded, "--quiet")
+    code, out, err = run_cli("fly", "map1", "--view", "--connect", url, "--record", recorded, "--json")
     assert code == 0, err
+    _, plain, _ = run_cli("fly", "map1", "--json")
+    viewed, plain = json.loads(out), json.loads(plain)
+    for key in ("status", "controller", "flight_time", "mean_abs_position_error", "min_clearance"):
+        assert viewed[key] == plain[key], key  # the streamed flight is fly's flight
     time.sleep(0.5)
     os.killpg(proc.pid, signal.SIGINT)  # the server ends its file on Ctrl-C
     proc.wait(20)
@@ -61,17 +66,27 @@ def test_fly_view_streams_the_flight_to_a_running_rerun_server(rerun_server, run
     assert rows >= steps and messages > steps * 0.002 / 0.1  # every control step, a chunk every 0.1 s
 
 
-def test_realtime_paces_the_stream(rerun_server):
-    from quadsim.live import open_stream, stream_flight
+def test_realtime_paces_the_flight_and_streams_it_as_flown(rerun_server):
+    from quadsim.live import LiveStream, open_stream
+    from quadsim.planning.polynomial import PiecewisePolynomial
+    from quadsim.sim import SimConfig, Simulator, open_world
 
     url, saved, proc = rerun_server
-    result = quadsim.fly(quadsim.load_world("map1"))
-    f = result.flight
-    short = f.log.rows(np.arange(int(0.5 / 0.002)))  # the first half second
-    flight = Flight(f.status, f.message, 0.5, short.position[-1], None, short)
+    hold = PiecewisePolynomial(np.array([0.4]), np.zeros((1, 8, 4)))
+    hold.coefficients[0, 0, :3] = [0.0, 0.0, 1.5]  # hover 0.4 s at the open world's centre
+    config, world = SimConfig(settle_time=0.5), open_world()
+    live = LiveStream(open_stream(url), world, realtime=True)
+    sent = []
+    live.send = lambda send=live.send: (sent.append(len(live.rows)), send())  # chunks handed over in flight
     start = time.perf_counter()
-    stream_flight(open_stream(url), result.world, flight, realtime=True)
-    assert time.perf_counter() - start >= 0.45
+    flight = Simulator(world, config, controller=live.controller(None, config)).run(hold)
+    elapsed = time.perf_counter() - start
+    live.finish(flight)
+    assert flight.status == "reached_goal" and flight.end_time == pytest.approx(0.4, abs=0.01)
+    assert elapsed >= flight.end_time - 0.01  # held to the wall clock
+    assert sum(sent) == len(flight.log) and len([n for n in sent if n]) >= 4  # 0.1 s chunks while flying
+    reference = Simulator(world, config).run(hold)  # the built-in se3: the same flight
+    np.testing.assert_array_equal(flight.log.position, reference.log.position)
 
 
 def test_without_a_display_view_and_fly_view_say_so_in_one_line(monkeypatch, run_cli):

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
 from quadsim.cli.common import (add_controller_args, add_plan_args, add_record_rate_arg, controller_from_args,
                                 print_json, record_every_from_args, sim_config_from_args)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from quadsim.control.plugins import controller_label
 from quadsim.errors import QuadsimError
 from quadsim.mission import FlightResult, fly
 from quadsim.sim import FlightError, FlightInterrupted
@@ -58,10 +60,10 @@ def _record(path, result_world, flight, the_plan, every: int) -> None:
     record_flight(path, result_world, flight, the_plan, every=every)
 
 
-def _open_view(connect):
-    from quadsim.live import open_stream
+def _open_view(connect, world, realtime):
+    from quadsim.live import LiveStream, open_stream
 
-    return open_stream(connect)
+    return LiveStream(open_stream(connect), world, realtime)
 
 
 def run(args) -> int:
@@ -74,13 +76,15 @@ def run(args) -> int:
     every = record_every_from_args(args, args.record is not None, needs="--record")
     if (args.connect is not None or args.realtime) and not args.view:
         raise QuadsimError(f"{'--connect' if args.connect is not None else '--realtime'} needs --view")
-    stream = _open_view(args.connect) if args.view else None
     config, controller = sim_config_from_args(args), controller_from_args(args)
     world = load_world(args.map)
+    live = _open_view(args.connect, world, args.realtime) if args.view else None
     try:
         result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal,
-                     config=config, controller=controller)
+                     config=config, controller=controller if live is None else live.controller(controller, config))
     except (FlightInterrupted, FlightError) as e:
+        if live is not None:
+            live.finish(e.flight, e.plan)
         if args.record:
             _record(args.record, e.world, e.flight, e.plan, every)
             print(f"{e.flight.message}: recorded the flight so far to {args.record}", file=sys.stderr)
@@ -91,10 +95,9 @@ def run(args) -> int:
         return EXIT_INTERRUPTED
     if args.record:
         _record(args.record, result.world, result.flight, result.plan, every)
-    if stream is not None:
-        from quadsim.live import stream_flight
-
-        stream_flight(stream, result.world, result.flight, result.plan, realtime=args.realtime)
+    if live is not None:
+        live.finish(result.flight, result.plan)
+        result = dataclasses.replace(result, controller=controller_label(controller))  # not the streaming wrapper's
     if args.json:
         print_json({**result.as_dict(), "record": args.record})
     elif not args.quiet:
