@@ -31,8 +31,10 @@ COMMANDS = {
     "plan": "plan a trajectory (A* + pruning + minimum snap) and print it",
     "profiles": "list the shipped profiles (payload, aero, wind, motors, battery, sensors)",
     "replay": "open a flight recording (.rrd) in the rerun viewer",
+    "run": "run a Crazyflie lab script (cflib high-level commander) in simulation",
     "step": "fly a step response and report rise, overshoot, settling",
     "sweep": "benchmark: fly maps x planners x speeds in parallel, a table row a flight",
+    "view": "open MuJoCo's interactive viewer on a map and fly it there",
     "waypoints": "step through a list of setpoints and report each step",
 }
 

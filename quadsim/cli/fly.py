@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -10,6 +11,7 @@ from quadsim.cli.common import (add_controller_args, add_plan_args, add_plot_arg
                                 profile_from_args, record_every_from_args, sim_config_from_args, writable_arg)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_WRITE_FAILED
 from quadsim.cli.plan import warn_if_capped
+from quadsim.control.plugins import controller_label
 from quadsim.errors import QuadsimError, WriteError
 from quadsim.mission import FlightResult, fly
 from quadsim.sim import FlightError, FlightInterrupted
@@ -30,6 +32,11 @@ def add_parser(sub) -> None:
     add_plot_arg(p, "the map, waypoints, planned and flown paths in 3D beside the tracking errors (Fig. 3)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; the exit code tells the outcome")
+    v = p.add_argument_group("live view")
+    v.add_argument("--view", action="store_true", help="stream the flight to a rerun viewer (spawned; needs a display)")
+    v.add_argument("--connect", metavar="URL", help="with --view: stream to the viewer or server at URL instead "
+                                                   "(rerun+http://HOST:PORT/proxy, e.g. of 'rerun --serve-grpc')")
+    v.add_argument("--realtime", action="store_true", help="with --view: send the flight at real-time pace")
     add_controller_args(p)
     add_profile_args(p)
     p.set_defaults(run=run)
@@ -58,6 +65,12 @@ def _record(path, result_world, flight, the_plan, every: int) -> None:
     record_flight(path, result_world, flight, the_plan, every=every)
 
 
+def _open_view(connect, world, realtime):
+    from quadsim.live import LiveStream, open_stream
+
+    return LiveStream(open_stream(connect), world, realtime)
+
+
 def run(args) -> int:
     if args.record is not None:
         if Path(args.record).suffix != ".rrd":
@@ -65,12 +78,18 @@ def run(args) -> int:
         writable_arg(args.record, "--record")  # now, not after the flight
     every = record_every_from_args(args, args.record is not None, needs="--record")
     check_plot_arg(args.plot)
+    if (args.connect is not None or args.realtime) and not args.view:
+        raise QuadsimError(f"{'--connect' if args.connect is not None else '--realtime'} needs --view")
     config, controller = sim_config_from_args(args), controller_from_args(args)
     world = load_world(args.map)
+    live = _open_view(args.connect, world, args.realtime) if args.view else None
     try:
         result = fly(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal,
-                     config=config, controller=controller, profile=profile_from_args(args))
+                     config=config, controller=controller if live is None else live.controller(controller, config),
+                     profile=profile_from_args(args))
     except (FlightInterrupted, FlightError) as e:
+        if live is not None:
+            live.finish(e.flight, e.plan)
         if args.record:
             _record(args.record, e.world, e.flight, e.plan, every)
             print(f"{e.flight.message}: recorded the flight so far to {args.record}", file=sys.stderr)
@@ -90,6 +109,9 @@ def run(args) -> int:
             failed = (f"error: {e}", EXIT_WRITE_FAILED)
         except KeyboardInterrupt:
             failed = (f"interrupted while recording: {args.record} was not written", EXIT_INTERRUPTED)
+    if live is not None:
+        live.finish(result.flight, result.plan)
+        result = dataclasses.replace(result, controller=controller_label(controller))  # not the streaming wrapper's
     if args.plot:
         from quadsim.plots import plot_flight
 
