@@ -21,7 +21,6 @@ import math
 
 import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
-from scipy.signal import lfilter
 
 from quadsim.profiles.schema import Dryden, Gusts, Wind
 
@@ -72,6 +71,8 @@ def dryden_series(d: Dryden, steady, n: int, dt: float, rng: np.random.Generator
     """(n, 3) world-frame Dryden turbulence. Each axis is the exact discretisation of its filter
     run as a linear recursion (lfilter) over a burn-in of BURN_IN correlation times, which leaves
     it stationary to e^-BURN_IN."""
+    from scipy.signal import lfilter  # ~0.4 s to import: only a Dryden profile pays it
+
     airspeed = d.airspeed if d.airspeed is not None else max(math.sqrt(sum(s * s for s in steady)), 1.0)
     heading = math.atan2(steady[1], steady[0]) if steady[0] or steady[1] else 0.0
     uvw = np.zeros((n, 3))
