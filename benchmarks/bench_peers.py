@@ -32,6 +32,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 SECONDS, RADIUS, SPEED, HEIGHT, RATE = 10.0, 1.0, 1.5, 1.5, 500.0
@@ -332,7 +333,9 @@ def run_worker(python: str, name: str, ns, repeats: int, core: int, timeout: flo
     cmd = [python, os.path.abspath(__file__), "--worker", name, "--repeats", str(repeats),
            "--core", str(core), "--ns", *map(str, ns)]
     try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+        # In a scratch directory: MuJoCo writes MUJOCO_LOG.TXT into the working directory on warnings.
+        with tempfile.TemporaryDirectory() as scratch:
+            p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=scratch)
     except (OSError, subprocess.TimeoutExpired) as e:
         return [{"skipped": f"{name}: {e}"}]
     rows = [json.loads(line) for line in p.stdout.splitlines() if line.startswith("{")]
