@@ -71,8 +71,6 @@ def row(variant, n, wall, cpu, sim_seconds, rms=(float("nan"), float("nan")), **
 
 # -- workers: each yields rows; `repeats` timed runs after one untimed warm-up
 def worker_quadsim(ns, repeats):
-    import numpy as np
-
     from quadsim.sim import SimConfig, Simulator, open_world
     from quadsim.sim.batch import fly_batch
     from quadsim.trajectory import Circle
@@ -93,7 +91,6 @@ def worker_quadsim(ns, repeats):
         for _ in range(repeats):
             w, c, fs = timed(lambda: fly_batch([sim] * n, [circle] * n, engine="numba"))
             yield row("fly_batch, engine numba", n, w, c, sum(len(f.log) for f in fs) / RATE, rms)
-    del np
 
 
 def worker_floors(ns, repeats):
