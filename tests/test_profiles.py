@@ -123,3 +123,16 @@ def test_profiles_command_lists_and_shows(capsys, tmp_path):
     assert main(["profiles", str(bad)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "did you mean 'payload'" in err
+
+
+@pytest.mark.parametrize("layer, inert", [({"wind": {"steady": [3.0, 0.0, 0.0]}}, "the wind"),
+                                          ({"mocap": {"rate": 100.0}}, "the mocap settings")])
+def test_a_setting_that_other_settings_leave_inert_is_a_warning(layer, inert):
+    with pytest.warns(UserWarning, match=f"{inert} .* or it changes nothing|{inert} reach"):
+        load_profile(layer)
+
+
+@pytest.mark.parametrize("name", ["ideal", "lab", "windy", "low_battery"])
+def test_no_shipped_profile_has_an_inert_setting(name, recwarn):
+    load_profile(name)
+    assert not [w for w in recwarn if "changes nothing" in str(w.message)]

@@ -125,9 +125,12 @@ def add_controller_args(p: argparse.ArgumentParser, several: bool = False) -> No
                         f"README 'Your own controller'); default {DEFAULT}"
                         + ("; several, comma-separated, fly every setting with each" if several else ""))
     g.add_argument("--gain-scale", type=positive_float, default=1.0, metavar="K",
-                   help="multiply every controller gain by K (the report flew its first lab at 0.7); default 1")
+                   help="multiply the built-in se3's gains by K (the report flew its first lab at 0.7), and those "
+                        "of the inner loops that fly a plug-in's CTBR and thrust + attitude commands; a plug-in's "
+                        "own gains are its own. Default 1")
     g.add_argument("--integral", type=finite_float, default=0.0, metavar="KI",
-                   help="integral gain on position error, 1/s^3, every axis (default 0: off, as in the report)")
+                   help="the built-in se3's integral gain on position error, 1/s^3, every axis (default 0: off, as in "
+                        "the report); a plug-in's own integral is its own")
     g.add_argument("--control-rate", type=positive_float, default=SimConfig.control_rate, metavar="HZ",
                    help=f"controller rate in Hz (default {SimConfig.control_rate:g})")
     g.add_argument("--engine", choices=ENGINES, default=SimConfig.engine,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from quadsim.cli import EXIT_OK
-from quadsim.cli.common import add_plan_args
+from quadsim.cli.common import add_plan_args, planner_from_args
 
 
 def add_parser(sub) -> None:
@@ -25,6 +25,6 @@ def run(args) -> int:
     if not display_available():  # before planning and flying: one line, at once
         raise QuadsimError(f"quadsim view: {NO_DISPLAY}; {RECORD_INSTEAD}")
     world = load_world(args.map)
-    result = fly(world, speed=args.speed, planner=args.planner, start=args.start, goal=args.goal)
+    result = fly(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal)
     view_scene(result.world, result.flight)
     return EXIT_OK

@@ -46,13 +46,14 @@ class Actuation:
 
     def __call__(self, command, state):
         handler = self.handlers.get(type(command)) or self.reject(command)
-        try:
+        try:  # a field of the wrong type (an array, a string, None) fails in the handler or the mixer
             u1, mx, my, mz, f1, f2, f3, f4 = handler(command, state)
+            if f1 != f1:
+                f1, f2, f3, f4 = mix(self.mc, u1, mx, my, mz)
+            finite = f1 + f2 + f3 + f4 < INF  # NaN anywhere reaches the rotors
         except (TypeError, ValueError) as e:
             raise ControllerError(f"update() returned an unusable {type(command).__name__}: {e}") from None
-        if f1 != f1:
-            f1, f2, f3, f4 = mix(self.mc, u1, mx, my, mz)
-        if not (f1 + f2 + f3 + f4 < INF):  # NaN anywhere reaches the rotors
+        if not finite:
             self.reject(command)
         return u1, mx, my, mz, f1, f2, f3, f4
 

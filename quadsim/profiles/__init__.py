@@ -15,6 +15,7 @@ misspelt effect would otherwise fly silently without it) that suggests the close
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import fields, replace
 from pathlib import Path
 
@@ -63,8 +64,22 @@ def load_profile(*specs) -> Profile:
             name, layer = read_profile_file(spec)
         names.append(name)
         merged = _merge(merged, layer)
-    profile = _build(Profile, merged)
-    return replace(profile, names=tuple(names) or ("ideal",))
+    profile = replace(_build(Profile, merged), names=tuple(names) or ("ideal",))
+    _warn_inert(profile)
+    return profile
+
+
+def _warn_inert(profile: Profile) -> None:
+    """Warn about settings that this profile's other settings leave without effect, so that a
+    sweep over them does not fly the same flight twice in silence."""
+    where = " + ".join(profile.names)
+    if profile.wind.active and not (profile.aero.rotor_drag or any(profile.aero.body_drag)):
+        warnings.warn(f"profile {where}: the wind reaches the vehicle only through drag; set aero.rotor_drag "
+                      "or aero.body_drag, or it changes nothing", stacklevel=3)
+    if profile.mocap.active and not profile.estimator.active and profile.architecture == "onboard":
+        warnings.warn(f"profile {where}: the mocap settings reach the controller only through an estimator "
+                      "or the offboard architecture; set estimator.type or architecture, or they change nothing",
+                      stacklevel=3)
 
 
 def as_profile(spec) -> Profile | None:

@@ -228,7 +228,7 @@ class Simulator:
         if isinstance(failure, _ControllerRaised):  # a failed flight, as a crash is
             cause = failure.__cause__
             return Flight(Status.ERROR, f"{describe(cause, 'the controller raised ')} at t={k * dt:.3f} s",
-                          k * dt, end, None, log)
+                          k * dt, end, None, log, sensed)
         flight = Flight(Status.ERROR, f"{describe(failure, '')} at t={k * dt:.3f} s", k * dt, end, None, log, sensed)
         raise FlightError(flight, self.world) from failure
 

@@ -6,9 +6,13 @@ Each control step, in this order (the same termination and log row as the other 
                ─▶ mocap frame (rate, latency, noise, dropout), IMU sample
                ─▶ estimator (truth, or a Kalman filter of the mocap positions)
                ─▶ controller:  onboard  - the controller on the estimate, every control step
-                               offboard - the position loop on the estimate, once a mocap
-                                          frame, its thrust + attitude over the radio (latency)
-                                          to the onboard attitude loop (IMU rates, every step)
+                               offboard - the built-in se3 split as the report's lab flew it:
+                                          its position loop on the estimate, once a mocap frame,
+                                          its thrust + attitude over the radio (latency) to the
+                                          onboard attitude loop (IMU rates, every step); a
+                                          plug-in flies onboard, as the firmware's controllers
+                                          do: every step, on the lab's position and velocity and
+                                          the vehicle's own attitude and gyro
                ─▶ motors (dead time, noise, weak rotor, battery) ─▶ MuJoCo's ctrl
                ─▶ aerodynamics (rotor drag, body drag, ground effect in the wind) ─▶ xfrc_applied
                ─▶ mj_step
@@ -170,8 +174,8 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     mc, integral = sim.mixer.constants, [0.0, 0.0, 0.0]
     plugin, actuate = sim.controller, sim.actuation
     est = EstimatedState(data)
-    onboard_state = EstimatedState(data)
     qpos0, qvel0 = data.qpos.tolist(), data.qvel.tolist()
+    est_qpos, est_qvel = qpos0, qvel0  # what the lab knows before its first mocap frame
     kf = KalmanFilter(profile.estimator, profile.mocap.position_noise, qpos0[0:3], qvel0[0:3]) if kind != "truth" else None
     seen = (qpos0[0:3], qpos0[3:7])  # the last mocap pose the lab has (the start, before any frame)
     held = ThrustAttitude(vehicle.weight, tuple(qpos0[3:7]))  # what the vehicle flies before the first setpoint
@@ -229,34 +233,33 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
                 est_qvel = [*kf.v, *gyro]
 
         # Control.
-        if offboard:
+        if offboard and plugin is None:  # the lab's split of the built-in se3
             if run_outer:
-                if plugin is None:
-                    u1, quat = se3_thrust_attitude(c, integral, est_qpos, est_qvel, ref)
-                    command = ThrustAttitude(u1, quat)
-                else:
-                    command = _plugin_update(plugin, est, est_qpos, est_qvel, ref_view, rows, k, width, dt)
-                in_flight.append((k + radio, command))
+                u1, quat = se3_thrust_attitude(c, integral, est_qpos, est_qvel, ref)
+                in_flight.append((k + radio, ThrustAttitude(u1, quat)))
             while in_flight and in_flight[0][0] <= k:
                 held = in_flight.pop(0)[1]
-                rd = _rotation(*held.quaternion) if type(held) is ThrustAttitude else None
+                rd = _rotation(*held.quaternion)
             wx, wy, wz = gyro  # onboard: its attitude estimate (the true attitude) and its gyro
-            if rd is not None:  # the built-in attitude loop (quadsim.control.inner), R_d kept per setpoint
-                r = rot
-                ex = 0.5 * (rd[2] * r[1] + rd[5] * r[4] + rd[8] * r[7] - rd[1] * r[2] - rd[4] * r[5] - rd[7] * r[8])
-                ey = 0.5 * (rd[0] * r[2] + rd[3] * r[5] + rd[6] * r[8] - rd[2] * r[0] - rd[5] * r[3] - rd[8] * r[6])
-                ez = 0.5 * (rd[1] * r[0] + rd[4] * r[3] + rd[7] * r[6] - rd[0] * r[1] - rd[3] * r[4] - rd[6] * r[7])
-                mx, my, mz = attitude_moments(wx, wy, wz, wx, wy, wz, ex, ey, ez)
-                u1 = held.thrust
-                out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
-            else:  # a plug-in's other command levels
-                onboard_state.set(qpos, [*qvel[0:3], wx, wy, wz])
-                out = _guarded(k, plugin, actuate, held, onboard_state)
+            # the built-in attitude loop (quadsim.control.inner), R_d kept per setpoint
+            r = rot
+            ex = 0.5 * (rd[2] * r[1] + rd[5] * r[4] + rd[8] * r[7] - rd[1] * r[2] - rd[4] * r[5] - rd[7] * r[8])
+            ey = 0.5 * (rd[0] * r[2] + rd[3] * r[5] + rd[6] * r[8] - rd[2] * r[0] - rd[5] * r[3] - rd[8] * r[6])
+            ez = 0.5 * (rd[1] * r[0] + rd[4] * r[3] + rd[7] * r[6] - rd[0] * r[1] - rd[3] * r[4] - rd[6] * r[7])
+            mx, my, mz = attitude_moments(wx, wy, wz, wx, wy, wz, ex, ey, ez)
+            u1 = held.thrust
+            out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
         elif plugin is None:
             u1, mx, my, mz = se3_wrench(c, integral, est_qpos, est_qvel, ref)
             out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
         else:
-            command = _plugin_update(plugin, est, est_qpos, est_qvel, ref_view, rows, k, width, dt)
+            if offboard:  # a plug-in flies onboard, as the firmware's controllers do: every control
+                # step, on the lab's position and velocity (from its mocap frames) and the vehicle's
+                # own attitude and gyro
+                plugin_qpos, plugin_qvel = [*est_qpos[0:3], *qpos[3:7]], [*est_qvel[0:3], *gyro]
+            else:
+                plugin_qpos, plugin_qvel = est_qpos, est_qvel
+            command = _plugin_update(plugin, est, plugin_qpos, plugin_qvel, ref_view, rows, k, width, dt)
             out = _guarded(k, plugin, actuate, command, est)
         log += pack_command(*out)
         w_now = wind[k] if wind is not None and in_zones(zones, qpos[0], qpos[1], qpos[2]) else ZERO

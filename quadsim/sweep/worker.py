@@ -187,10 +187,10 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
             tp = time.perf_counter()  # planning_time starts here, as in mission.fly
             the_plan = plan(world, speed=task.speed, planner=task.planner)
             t1 = time.perf_counter()
-            key = (task.map_name, task.map_source, task.map_text, task.config, task.controller)
+            key = (task.map_name, task.map_source, task.map_text, task.config, task.controller, task.profile)
             scene = next((s for s in scenes if s[0] == key), None)
-            if scene is None:
-                scene = (key, world, Simulator(world, task.config, task.controller))
+            if scene is None:  # an ideal profile may still set the goal tolerance: the Simulator applies it
+                scene = (key, world, Simulator(world, task.config, task.controller, task.profile))
                 scenes.append(scene)
             build_time += time.perf_counter() - t1
         except PlanningError as e:
