@@ -160,6 +160,9 @@ def test_generate_cli_writes_the_same_file_for_the_same_seed(tmp_path, run_cli):
     (["generate", "forest", "--size", 6, 3, 2, "--density", 4, "--radius", 0.15, 0.25, "-o", "x.json"],
      "no solvable map in 3 draws"),
     (["generate", "maze", "-o", "no/such/dir/x.json"], "does not exist"),
+    (["generate", "forest", "--seed", -1, "-o", "x.json"], "expected a whole number >= 0, got '-1'"),
+    (["generate", "forest", "--radius", 0.3, 0.1, "-o", "x.json"], "the smallest comes first; give --radius 0.1 0.3"),
+    (["generate", "city", "--height", 4, 1, "-o", "x.json"], "the lowest comes first; give --height 1 4"),
 ])
 def test_generate_bad_input_is_one_error_line(tmp_path, run_cli, args, message, monkeypatch):
     monkeypatch.chdir(tmp_path)

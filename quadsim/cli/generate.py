@@ -13,7 +13,7 @@ from quadsim.world import DEFAULT_MARGIN, DEFAULT_RESOLUTION
 
 
 def add_parser(sub) -> None:
-    from quadsim.generate import GENERATORS, MAX_ATTEMPTS
+    from quadsim.generate import GENERATORS, MAX_ATTEMPTS, RANGE_WORDS
 
     p = sub.add_parser("generate", help="write a generated map (forest, maze, windows, hoops, city)",
                        description="Generate a map from a seed (the same seed gives the same map) and write it "
@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
     kinds = p.add_subparsers(dest="kind", metavar="KIND", required=True)
     for kind, module in GENERATORS.items():
         k = kinds.add_parser(kind, help=module.DESCRIPTION, description=module.DESCRIPTION)
-        k.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+        k.add_argument("--seed", type=seed_number, default=0, metavar="N", help="random seed, a whole number >= 0 (default 0)")
         k.add_argument("-o", "--output", required=True, metavar="MAP.json", help="where to write the map")
         k.add_argument("--size", type=positive_float, nargs=3, metavar=("X", "Y", "Z"),
                        default=module.DEFAULT_SIZE, help="bounds in m (default %(default)s)")
@@ -35,7 +35,7 @@ def add_parser(sub) -> None:
             flag = f"--{name}"
             if isinstance(default, tuple):
                 k.add_argument(flag, type=positive_float, nargs=len(default), default=default,
-                               metavar=("MIN", "MAX") if len(default) == 2 else None,
+                               metavar=("MIN", "MAX") if text.startswith(RANGE_WORDS) else None,
                                help=f"{text} (default {' '.join(map(str, default))})")
             elif isinstance(default, bool):
                 k.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
@@ -46,6 +46,16 @@ def add_parser(sub) -> None:
                 k.add_argument(flag, type=positive_float, default=default, metavar="X",
                                help=f"{text} (default {default})")
         k.set_defaults(run=run, options=list(module.OPTIONS))
+
+
+def seed_number(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
+    return value
 
 
 def run(args) -> int:

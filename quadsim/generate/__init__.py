@@ -22,6 +22,7 @@ from quadsim.planning.pipeline import PLANNERS
 from quadsim.world import DEFAULT_MARGIN, DEFAULT_RESOLUTION, World, world_from_dict
 
 MAX_ATTEMPTS = 25
+RANGE_WORDS = ("smallest and largest", "lowest and highest")  # an option's help that makes it a (low, high) pair
 DECIMALS = 4  # coordinates are written to 0.1 mm
 
 # kind -> its module: KIND, DESCRIPTION, DEFAULT_SIZE (m), OPTIONS {name: (default, help)} and
@@ -42,6 +43,13 @@ def generate(kind: str, seed: int, size=None, resolution: float = DEFAULT_RESOLU
         raise QuadsimError(f"generate {kind}: unknown option {', '.join(unknown)}; "
                            f"a {kind} takes {', '.join(module.OPTIONS)}")
     options = {**{name: default for name, (default, _) in module.OPTIONS.items()}, **options}
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise QuadsimError(f"generate {kind}: the seed is a whole number >= 0, got {seed!r}")
+    for name, (default, text) in module.OPTIONS.items():
+        if text.startswith(RANGE_WORDS) and options[name][0] > options[name][1]:
+            low, high = options[name]
+            raise QuadsimError(f"generate {kind}: --{name} {low:g} {high:g}: the {text.split(' and ')[0]} comes "
+                               f"first; give --{name} {high:g} {low:g}")
     size = np.asarray(module.DEFAULT_SIZE if size is None else size, dtype=float)
     rng = np.random.default_rng(seed)
     last = ""
@@ -50,6 +58,9 @@ def generate(kind: str, seed: int, size=None, resolution: float = DEFAULT_RESOLU
         data.update(resolution=resolution, margin=margin)
         upper = np.asarray(data["bounds"]["extents"][1::2])
         data["start"], data["goal"] = (_voxel_centre(data[k], upper, resolution).tolist() for k in ("start", "goal"))
+        if data["start"] == data["goal"]:
+            raise QuadsimError(f"generate {kind}: --size {' '.join(f'{v:g}' for v in size)} puts the start and the "
+                               "goal in one voxel; give a larger size")
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error")
