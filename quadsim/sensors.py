@@ -20,6 +20,12 @@ import numpy as np
 from quadsim.profiles.schema import Estimator, Imu as ImuProfile, Mocap as MocapProfile
 
 
+def steps_of(latency: float, dt: float) -> int:
+    """A latency (s) in whole control steps of dt (s), halves rounded up (Python's round() takes
+    2.5 to 2: a 5 ms latency at 500 Hz would fly as 4 ms)."""
+    return int(math.floor(latency / dt + 0.5))
+
+
 def frame_steps(rate: float | None, control_rate: float, n_steps: int) -> list[int]:
     """Control steps (< n_steps) at which frames are taken: every step when rate is None."""
     if rate is None or rate >= control_rate:
@@ -53,7 +59,7 @@ class Mocap:
 
     def __init__(self, mocap: MocapProfile, control_rate: float, n_steps: int, rng: np.random.Generator):
         steps = frame_steps(mocap.rate, control_rate, n_steps)
-        self.latency = int(round(mocap.latency * control_rate))
+        self.latency = steps_of(mocap.latency, 1.0 / control_rate)
         noise = np.hstack([rng.standard_normal((len(steps), 3)) * mocap.position_noise,
                            rng.standard_normal((len(steps), 3)) * mocap.attitude_noise])
         kept = rng.random(len(steps)) >= mocap.dropout

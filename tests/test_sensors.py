@@ -88,3 +88,10 @@ def test_kalman_velocity_beats_differencing_the_mocap(kind):
 def test_kalman_with_the_accelerometer_tracks_exactly_without_noise():
     v, est, _ = _fly_filter("kalman_imu", noise=0.0)
     assert np.abs(est - v).max() < 1e-2
+
+
+def test_latencies_round_to_the_nearest_control_step_halves_up():
+    from quadsim.sensors import steps_of
+
+    dt = 1.0 / 500.0  # the lab's 5 ms radio is 2.5 steps: 3, not round()'s 2
+    assert [steps_of(s, dt) for s in (0.0, 0.001, 0.003, 0.004, 0.005, 0.0061)] == [0, 1, 2, 2, 3, 3]

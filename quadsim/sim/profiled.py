@@ -44,7 +44,7 @@ from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, aero_wrench
 from quadsim.physics.wind import in_zones, wind_series
 from quadsim.profiles.schema import Profile
 from quadsim.scene import build_spec
-from quadsim.sensors import Imu, KalmanFilter, Mocap
+from quadsim.sensors import Imu, KalmanFilter, Mocap, steps_of
 from quadsim.sim.termination import termination
 
 ZERO = (0.0, 0.0, 0.0)
@@ -168,7 +168,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     kind = profile.estimator.type
     offboard = profile.architecture == "offboard"
     every_step = profile.mocap.rate is None  # no mocap rate: the outer loop runs every control step
-    radio = int(round(profile.radio.latency / dt))
+    radio = steps_of(profile.radio.latency, dt)
     outer_dt = 1.0 / profile.mocap.rate if (offboard and profile.mocap.rate) else dt
     c = controller_constants(vehicle, cfg.gains, outer_dt if offboard else dt)
     mc, integral = sim.mixer.constants, [0.0, 0.0, 0.0]
