@@ -14,7 +14,7 @@ from quadsim.control.inner import attitude_error
 from quadsim.control.se3 import SE3
 from quadsim.errors import ControllerError
 from quadsim.flightlog import Status
-from quadsim.jit import resolve_engine
+from quadsim.jit import numba_available
 from quadsim.sim import SimConfig, Simulator, open_world
 from quadsim.trajectory import Circle
 
@@ -67,7 +67,7 @@ class PositionPD:
 
 
 ENGINES = ["python", pytest.param("numba", marks=pytest.mark.skipif(
-    resolve_engine("auto") != "numba", reason="needs the fast extra"))]
+    not numba_available(), reason="needs the fast extra"))]
 
 
 LEVELS = ["RotorThrusts", "RotorSpeeds", "ThrustMoments", "CTBR", "ThrustAttitude"]

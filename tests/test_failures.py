@@ -24,7 +24,6 @@ from quadsim.errors import LimitError, MapError, WriteError
 from quadsim.limits import MAX_FLIGHT_TIME, MAX_SPEED
 from quadsim.metrics import min_clearance
 from quadsim.recording import record_flight
-from quadsim.sim import Simulator
 from quadsim.sweep import RowTable, read_table
 from quadsim.world import MAX_MAP_BYTES, World, load_world, world_from_dict
 

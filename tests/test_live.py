@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 import quadsim
-from quadsim.flightlog import Flight
 
 
 def _free_port() -> int:

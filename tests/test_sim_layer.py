@@ -11,7 +11,7 @@ import pytest
 from quadsim import layout
 from quadsim.control import mixer, se3
 from quadsim.errors import SimConfigError
-from quadsim.jit import ENGINES, resolve_engine
+from quadsim.jit import ENGINES, numba_available, resolve_engine
 from quadsim.sim import MAX_STEPS, SimConfig, Simulator, open_world, termination
 from quadsim.sim.batch import fly_batch
 from quadsim.trajectory import Circle, Hover
@@ -87,7 +87,7 @@ def test_the_reference_row_and_the_log_row_round_trip():
 
 @pytest.mark.parametrize("engine", ["python", "numba"])
 def test_fly_batch_honours_the_engine_and_flies_plugins(engine):
-    if resolve_engine("auto") == "python" and engine == "numba":
+    if engine == "numba" and not numba_available():
         pytest.skip("needs the fast extra")
     world = open_world()
     circles = [Circle((0.0, 0.0, 1.5), 1.0, 1.5, 0.1 * (i + 1)) for i in range(3)]

@@ -45,7 +45,7 @@ class QuadVectorEnv(VectorEnv):
         return self.copies.observe(), self._infos(status, np.full(n, "", dtype=object), [None] * n)
 
     def step(self, actions):
-        c, n = self.copies, self.num_envs
+        c = self.copies
         restart = np.flatnonzero(self._ended)
         for i in restart.tolist():
             c.reset(i, self.rngs[i])

@@ -274,7 +274,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
 
         # Aerodynamics, from the true state.
         if drag_on or ground:
-            x, y, z = qpos[0], qpos[1], qpos[2]
+            z = qpos[2]
             act = read_act()
             fx = fy = fz = mx = my = mz = 0.0
             if drag_on:
