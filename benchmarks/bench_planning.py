@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 
+from quadsim.errors import PlanningError
 from quadsim.planning.astar import astar
 from quadsim.planning.minsnap import minimum_snap
 from quadsim.planning.occupancy import build_occupancy
@@ -115,7 +116,11 @@ def bench_scaling(repeats: int) -> None:
         res = (volume / target) ** (1 / 3)
         world = forest(res)
         n = 1 if target >= 3e6 else repeats
-        runs = [plan(world, 1.5) for _ in range(n + (1 if n > 1 else 0))][-n:]
+        try:
+            runs = [plan(world, 1.5) for _ in range(n + (1 if n > 1 else 0))][-n:]
+        except PlanningError as e:  # voxels as wide as the gaps: no trajectory certifiably clear
+            print(f"   {np.prod(world.grid_shape()):9d} {res:6.3f}  no plan: {e}")
+            continue
         med = {k: statistics.median(r.timings_ms[k] for r in runs) for k in runs[0].timings_ms}
         print(f"   {np.prod(world.grid_shape()):9d} {res:6.3f} {med['total']:7.0f}ms  "
               + " ".join(f"{med[s]:9.1f}" for s in STAGES) + f" {len(runs[0].waypoints):9d}")
