@@ -29,6 +29,21 @@ def finite_float(text: str) -> float:
     return value
 
 
+def whole_number(text: str, minimum: int = 1) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= {minimum}, got '{text}'")
+    return value
+
+
+def seed_number(text: str) -> int:
+    """A random seed: a whole number >= 0."""
+    return whole_number(text, minimum=0)
+
+
 def positive_float(text: str) -> float:
     value = finite_float(text)
     if value <= 0:
@@ -146,7 +161,8 @@ def add_profile_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--profile", action="append", default=[], metavar="NAME",
                    help="shipped profile name or JSON file; repeat to compose (later ones override): "
                         "--profile lab --profile wind.json (default: ideal)")
-    g.add_argument("--seed", type=int, metavar="N", help="seed of the flight's random generator (default: the profile's)")
+    g.add_argument("--seed", type=seed_number, metavar="N",
+                   help="seed of the flight's random generator, a whole number >= 0 (default: the profile's)")
 
 
 def profile_from_args(args):
@@ -157,8 +173,6 @@ def profile_from_args(args):
 
     profile = load_profile(*args.profile)
     if args.seed is not None:
-        if args.seed < 0:
-            raise QuadsimError(f"--seed {args.seed}: use a non-negative whole number")
         profile = replace(profile, seed=args.seed)
     return profile
 

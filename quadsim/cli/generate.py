@@ -6,8 +6,7 @@ import argparse
 import json
 
 from quadsim.atomic import write_atomically
-from quadsim.cli.common import positive_float
-from quadsim.cli.sweep import whole_number
+from quadsim.cli.common import positive_float, seed_number, whole_number
 from quadsim.errors import QuadsimError
 from quadsim.world import DEFAULT_MARGIN, DEFAULT_RESOLUTION
 
@@ -46,16 +45,6 @@ def add_parser(sub) -> None:
                 k.add_argument(flag, type=positive_float, default=default, metavar="X",
                                help=f"{text} (default {default})")
         k.set_defaults(run=run, options=list(module.OPTIONS))
-
-
-def seed_number(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
-    return value
 
 
 def run(args) -> int:

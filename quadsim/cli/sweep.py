@@ -13,9 +13,8 @@ from quadsim import sweep
 from quadsim.cli import EXIT_WRITE_FAILED
 from quadsim.cli.common import (add_controller_args, add_profile_args, add_record_rate_arg, controllers_from_args,
                                 planner_arg, positive_float, profile_from_args, record_every_from_args,
-                                sim_config_from_args, writable_arg)
+                                sim_config_from_args, whole_number, writable_arg)
 from quadsim.errors import QuadsimError, WriteError
-from quadsim.jit import numba_available
 from quadsim.planning.pipeline import PLANNERS
 from quadsim.planning.plugin import is_spec
 
@@ -53,16 +52,6 @@ def planners_arg(text: str) -> tuple[str, ...]:
     return names
 
 
-def whole_number(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got '{text}'")
-    return value
-
-
 def add_parser(sub) -> None:
     p = sub.add_parser(
         "sweep", help="benchmark: fly maps x planners x speeds in parallel, a table row a flight",
@@ -88,7 +77,7 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=whole_number, default=None, metavar="N",
                    help=f"flights at once (default: the cores, {sweep.default_workers()} here; with --ray, "
                         "the cluster's CPUs)")
-    engine = "numba" if numba_available() else "python"  # workers fly enough to pay for it
+    engine = sweep.batch_engine()
     p.add_argument("--batch", type=whole_number, default=None, metavar="N",
                    help="flights a worker flies together with the batched simulator (same rows, faster); "
                         "1 flies each on its own. Default: what is faster here, chunks of "
