@@ -14,7 +14,6 @@ from pathlib import Path
 
 import pytest
 
-from quadsim.jit import numba_available
 from quadsim import sweep
 from quadsim.sweep import runner, worker
 from quadsim.sweep import (COLUMNS, ERROR, NO_PATH, OK, WALL_TIME_COLUMNS, WALL_TIMEOUT, RowTable, SweepTask,
@@ -190,7 +189,7 @@ def test_a_worker_that_dies_in_a_chunk_takes_only_its_flight(tmp_path):
 
 
 def test_chunk_size_batches_only_where_it_is_faster():
-    engine = "numba" if numba_available() else "python"  # the runner's choice: workers fly enough for numba
+    engine = sweep.batch_engine()
     full = sweep.DEFAULT_BATCH[engine]
     assert sweep.chunk_size(None, None, 2) == full  # a stream of unknown length
     assert sweep.chunk_size(None, 1000 * full, 2) == full

@@ -43,7 +43,7 @@ from quadsim.sweep.summary import SweepSummary, summarize, summary_markdown
 from quadsim.sweep.table import FORMATS, JOURNAL_SUFFIX, RowTable, read_table
 from quadsim.sweep.tasks import (MAX_SPEEDS, RANGE_TOLERANCE, SPEED_DIGITS, SweepTask, make_tasks, parse_speeds,
                                  parse_values, vary_tasks)
-from quadsim.sweep.worker import DEFAULT_FLIGHT_TIMEOUT, fly_task, run_chunk, run_task, run_work
+from quadsim.sweep.worker import DEFAULT_FLIGHT_TIMEOUT, batch_engine, fly_task, run_chunk, run_task, run_work
 
 __all__ = [
     "SweepError", "numba_available", "EXTRAS", "require_extra", "plot_sweep",
@@ -55,5 +55,5 @@ __all__ = [
     "FORMATS", "JOURNAL_SUFFIX", "RowTable", "read_table",
     "MAX_SPEEDS", "RANGE_TOLERANCE", "SPEED_DIGITS", "SweepTask", "make_tasks", "parse_speeds", "parse_values",
     "vary_tasks",
-    "DEFAULT_FLIGHT_TIMEOUT", "fly_task", "run_chunk", "run_task", "run_work",
+    "DEFAULT_FLIGHT_TIMEOUT", "batch_engine", "fly_task", "run_chunk", "run_task", "run_work",
 ]

@@ -14,12 +14,11 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterable, Iterator, Sized
 
 from quadsim.errors import SweepError, WriteError
-from quadsim.jit import numba_available
 from quadsim.sweep.extras import require_extra
 from quadsim.sweep.rows import ERROR, failed_row
 from quadsim.sweep.table import RowTable
 from quadsim.sweep.tasks import SweepTask
-from quadsim.sweep.worker import DEFAULT_FLIGHT_TIMEOUT, die_with_parent, fly_task, run_work
+from quadsim.sweep.worker import DEFAULT_FLIGHT_TIMEOUT, batch_engine, die_with_parent, fly_task, run_work
 
 RAY_CONNECT_TIMEOUT = 5.0  # s to wait for a Ray head at HOST:PORT to answer
 # Flights a chunk flies together, per fly_batch engine (with engine python fly_batch flies one
@@ -44,7 +43,7 @@ def chunk_size(batch: int | None, flights: int | None, workers: int) -> int:
     or single flights (1) when the chunks would be smaller than BATCH_BREAK_EVEN, or, with
     numba, when a worker would fly fewer than JIT_FLIGHTS flights (too few to pay for the
     kernel's compilation)."""
-    engine = "numba" if numba_available() else "python"  # workers fly enough to pay for it
+    engine = batch_engine()
     size = DEFAULT_BATCH[engine] if batch is None else batch
     if flights is not None:
         size = max(min(size, math.ceil(flights / workers)), 1)

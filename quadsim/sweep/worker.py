@@ -34,6 +34,12 @@ from quadsim.world import World, world_from_dict
 DEFAULT_FLIGHT_TIMEOUT = 120.0  # s of wall time; flights take ~0.1-1 s, planning included
 
 
+def batch_engine() -> str:
+    """The engine a sweep's chunks fly: numba when it is installed, since a worker flies
+    enough flights to pay for loading its kernel (a single flight's "auto" could not know)."""
+    return "numba" if numba_available() else "python"
+
+
 PARENT_POLL = 1.0  # s between a worker's looks at whether the sweep that started it still runs
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
@@ -205,11 +211,10 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
     if not planned:
         return rows
     t2 = time.perf_counter()
-    # A chunk exists because the runner found that batching pays over this worker's many flights:
-    # there "auto" is numba, whose load the worker pays once for all its chunks.
+    # A chunk exists because the runner found that batching pays over this worker's many flights.
     auto = all(p.simulator.config.engine == "auto" for p in planned)
     flights = fly_batch([p.simulator for p in planned], [p.plan.trajectory for p in planned],
-                        engine="numba" if auto and numba_available() else None)
+                        engine=batch_engine() if auto else None)
     simulation_time = build_time + time.perf_counter() - t2
     steps = sum(len(f.log.time) for f in flights)
     for p, flown in zip(planned, flights):
