@@ -131,7 +131,10 @@ def test_profile_flags_compose_and_bad_ones_exit_2(tmp_path, capsys):
     assert main(["step", "--profile", str(wind)]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"error: {wind}: unknown key 'wind.stedy' (did you mean 'wind.steady'?)")
-    assert main(["fly", "map1", "--profile", "lab", "--seed", "-1"]) == 2
+    with pytest.raises(SystemExit) as exit_:  # a bad flag value is argparse's usage error: one line, exit 2
+        main(["fly", "map1", "--profile", "lab", "--seed", "-1"])
+    assert exit_.value.code == 2
+    assert capsys.readouterr().err.startswith("error: argument --seed: expected a whole number >= 0, got '-1'")
 
 
 def test_fly_batch_flies_profiled_simulators_as_run_does():
