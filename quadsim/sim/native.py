@@ -1,0 +1,97 @@
+"""MuJoCo's own stepping called from compiled code, so that a whole flight (or every copy of
+a vector environment) runs in one numba call with no Python between its steps.
+
+numba calls `mj_step` through its C address in the libmujoco that the mujoco package loaded,
+on the raw mjModel*/mjData* of the Python objects (`._address`); the addresses are arguments
+of the compiled functions, never constants in them, so the machine code caches on disk like
+the other kernels. The contact count (mjData.ncon), the only field of mjData a flight reads
+that the Python bindings expose as no array, is read at its byte offset in the struct, found
+once per process by a probe: a small model is put in five states with known contact counts
+and the one int32 slot of mjData that holds each count is the offset. When the probe finds no
+single slot (another MuJoCo layout), `available()` is False and callers keep the per-step
+loop. The compiled functions themselves are in quadsim.sim.native_jit (which imports numba).
+
+A MuJoCo *error* (mju_error, not a warning) inside a compiled call cannot become a Python
+exception: it would abort the process. mj_step raises none for a valid model and data; its
+warnings (an unstable state is reset) behave exactly as in Python.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import glob
+import os
+
+import mujoco
+import numpy as np
+
+_PROBE_BODIES = 4
+
+
+@functools.cache
+def _library() -> ctypes.CDLL | None:
+    """The libmujoco the mujoco package loaded (opening it again returns the same handle)."""
+    folder = os.path.dirname(mujoco.__file__)
+    paths = sorted(glob.glob(os.path.join(folder, "libmujoco.so*")) + glob.glob(os.path.join(folder, "libmujoco*.dylib"))
+                   + glob.glob(os.path.join(folder, "mujoco.dll")))
+    return ctypes.CDLL(paths[0]) if paths else None
+
+
+def _probe_model() -> mujoco.MjModel:
+    """A plane and _PROBE_BODIES free spheres: lowering i of them onto the plane gives i contacts."""
+    bodies = "".join(f"<body pos='{i} 0 1'><freejoint/><geom size='0.1'/></body>" for i in range(_PROBE_BODIES))
+    return mujoco.MjModel.from_xml_string(
+        f"<mujoco><worldbody><geom type='plane' size='10 10 0.1'/>{bodies}</worldbody></mujoco>")
+
+
+@functools.cache
+def ncon_offset() -> int | None:
+    """The byte offset of ncon in mjData, or None when no single int32 slot matches."""
+    model = _probe_model()
+    data = mujoco.MjData(model)
+    candidates = None
+    for touching in ((0, 1, 2), (3,), (), (0, 1, 2, 3), (1, 3)):  # distinct counts, not monotone
+        mujoco.mj_resetData(model, data)
+        for i in range(_PROBE_BODIES):
+            data.qpos[7 * i + 2] = 0.05 if i in touching else 1.0
+        mujoco.mj_forward(model, data)
+        if data.ncon != len(touching):
+            return None
+        words = np.frombuffer(ctypes.string_at(data._address, 4096), dtype=np.int32)
+        hits = {int(i) * 4 for i in np.flatnonzero(words == data.ncon)}
+        candidates = hits if candidates is None else candidates & hits
+    return candidates.pop() if candidates and len(candidates) == 1 else None
+
+
+@functools.cache
+def mj_step_address() -> int | None:
+    library = _library()
+    if library is None:
+        return None
+    return ctypes.cast(library.mj_step, ctypes.c_void_p).value
+
+
+@functools.cache
+def available() -> bool:
+    """Whether compiled code can step MuJoCo here: numba, mj_step's address and ncon's offset,
+    and one compiled step of the probe equal to the bindings' mj_step."""
+    from quadsim.jit import numba_available
+
+    if not numba_available() or mj_step_address() is None or ncon_offset() is None:
+        return False
+    model = _probe_model()
+    a, b = mujoco.MjData(model), mujoco.MjData(model)
+    a.qpos[2] = b.qpos[2] = 0.05
+    mujoco.mj_step(model, a, nstep=3)
+    probe = _probe_kernel()
+    ncon = probe(mj_step_address(), model._address, b._address, ncon_offset(), 3)
+    return bool(ncon == a.ncon and np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qvel, b.qvel))
+
+
+@functools.cache
+def _probe_kernel():
+    from quadsim.jit import compile_kernel
+    from quadsim.sim import native_jit
+
+    return compile_kernel(native_jit.probe)

@@ -1,0 +1,45 @@
+"""The compiled side of quadsim.sim.native: numba intrinsics that call MuJoCo's C functions by
+address and read mjData fields, and the functions built on them. Module-level on purpose:
+numba's disk cache keys a function by its source and globals, and these need both stable.
+
+Imported only where numba is installed (quadsim.sim.native.available() says so).
+"""
+
+from __future__ import annotations
+
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+_BYTE_POINTER = ir.IntType(8).as_pointer()
+
+
+@intrinsic
+def call_step(typingctx, fn, model, data):
+    """call_step(fn, model, data): the C function void fn(const mjModel*, mjData*) at address
+    fn (mj_step's), on the model and data at those addresses (all int64)."""
+
+    def codegen(context, builder, signature, args):
+        function_type = ir.FunctionType(ir.VoidType(), [_BYTE_POINTER, _BYTE_POINTER])
+        function = builder.inttoptr(args[0], function_type.as_pointer())
+        builder.call(function, [builder.inttoptr(args[1], _BYTE_POINTER), builder.inttoptr(args[2], _BYTE_POINTER)])
+        return context.get_dummy_value()
+
+    return types.void(types.int64, types.int64, types.int64), codegen
+
+
+@intrinsic
+def read_int32(typingctx, address):
+    """The int32 at an int64 address (ncon: data + quadsim.sim.native.ncon_offset())."""
+
+    def codegen(context, builder, signature, args):
+        return builder.load(builder.inttoptr(args[0], ir.IntType(32).as_pointer()))
+
+    return types.int32(types.int64), codegen
+
+
+def probe(fn, model, data, ncon_at, n):
+    """n steps of `data` by the mj_step at fn; returns ncon afterwards (native.available)."""
+    for _ in range(n):
+        call_step(fn, model, data)
+    return read_int32(data + ncon_at)
