@@ -54,10 +54,7 @@ def assert_same_flight(batch, single):
     assert (batch.status, batch.message, batch.collided_with) == \
         (single.status, single.message, single.collided_with)
     assert batch.end_time == single.end_time
-    # The state that ended the flight comes out of the step in which a contact first acted; the
-    # rollout solves that contact without MuJoCo's warm start, so it may differ in the last bits.
-    # Every logged state before it is identical.
-    assert np.allclose(batch.end_position, single.end_position, rtol=0, atol=1e-9)
+    assert np.array_equal(batch.end_position, single.end_position)
     for field in dataclasses.fields(single.log):
         a, b = getattr(batch.log, field.name), getattr(single.log, field.name)
         assert a.shape == b.shape, field.name
@@ -133,46 +130,38 @@ def test_divergence_integral_gains_and_substeps_match(engine):
     assert coarse.substeps == 2
 
 
-@pytest.mark.parametrize("where", ["_end", "_keep"])
-def test_ctrl_c_while_flights_end_keeps_every_flight_whole(open_sim, monkeypatch, where):
-    """A Ctrl-C inside the bookkeeping of a step in which flights end (after the first ended
-    flight is built, or while the arrays are cut to the flights left): the ended flights are
-    theirs, the others stop "interrupted" with the rows they flew, bit for bit."""
+@pytest.mark.skipif(not numba_available(), reason="the compiled flight loop needs numba")
+def test_ctrl_c_inside_a_flight_keeps_every_flight_whole(open_sim, monkeypatch):
+    """A Ctrl-C between two compiled calls of the third flight: the first two flights are
+    whole, the third stops "interrupted" with the rows it flew, bit for bit, the rest are
+    empty and interrupted."""
+    from quadsim.sim import loop, native
+
     c = (0.0, 0.0, 1.5)
-    trajectories = [Circle(c, 1.0, 1.5, 0.05 + 0.05 * (i % 3)) for i in range(6)]  # pairs end together
-    real_flight, real_regroup = batch._flight, batch._Batch._regroup
-    calls = {"_flight": 0, "_regroup": 0}
+    trajectories = [Circle(c, 1.0, 1.5, 0.25) for _ in range(5)]
+    singles = [open_sim.run(t, engine="numba") for t in trajectories]
+    real, calls = native.flight_kernel(), [0]
 
-    def flight(*args):
-        calls["_flight"] += 1
-        out = real_flight(*args)
-        if where == "_end" and calls["_flight"] == 2:  # the second of a pair that ends together
-            raise KeyboardInterrupt  # built, not handed over: it counts as interrupted
-        return out
+    def interrupted_kernel(*args):
+        calls[0] += 1
+        code = real(*args)
+        if calls[0] == 2 * 3 + 1:  # 3 calls a flight (chunks of 500 steps, 1032 steps)
+            raise KeyboardInterrupt  # as Python raises it when the call returns
+        return code
 
-    def regroup(self):
-        calls["_regroup"] += 1
-        if where == "_keep" and calls["_regroup"] == 2:  # the first is the batch's own set-up
-            raise KeyboardInterrupt
-        real_regroup(self)
-
-    monkeypatch.setattr(batch, "_flight", flight)
-    monkeypatch.setattr(batch._Batch, "_regroup", regroup)
+    monkeypatch.setattr(loop, "NATIVE_CHUNK", 500)
+    monkeypatch.setattr(native, "flight_kernel", lambda: interrupted_kernel)
     with pytest.raises(batch.BatchInterrupted) as stopped:
-        fly_batch([open_sim] * 6, trajectories)
+        fly_batch([open_sim] * 5, trajectories, engine="numba")
     flights = stopped.value.flights
-    singles = [open_sim.run(t) for t in trajectories]
-    assert all(f is not None for f in flights)
-    interrupted = [f for f in flights if f.message.startswith("interrupted by the user")]
-    assert 0 < len(interrupted) < len(flights)
-    for f, single in zip(flights, singles):
-        if f in interrupted:
-            assert f.status is Status.INTERRUPTED and len(f.log) <= len(single.log)
-            for field in dataclasses.fields(single.log):
-                a, b = getattr(f.log, field.name), getattr(single.log, field.name)[:len(f.log)]
-                assert np.array_equal(a, b), field.name
-        else:
-            assert_same_flight(f, single)
+    assert [f.status for f in flights[:2]] == [s.status for s in singles[:2]]
+    for f, single in zip(flights[:2], singles):
+        assert_same_flight(f, single)
+    third = flights[2]
+    assert third.status is Status.INTERRUPTED and len(third.log) == 500
+    for field in dataclasses.fields(singles[2].log):
+        assert np.array_equal(getattr(third.log, field.name), getattr(singles[2].log, field.name)[:500]), field.name
+    assert [(f.status, len(f.log)) for f in flights[3:]] == [(Status.INTERRUPTED, 0)] * 2
 
 
 def test_worlds_are_flown_with_the_given_config():

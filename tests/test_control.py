@@ -257,11 +257,11 @@ def test_numba_cache_folder_follows_every_inlined_source():
     from quadsim.jit import cache_dir
     from quadsim.sim import kernels
 
-    inlined = kernels._inlined()
+    inlined = kernels.inlined_functions()
     full = cache_dir(inlined)
     for i in range(len(inlined)):
         assert cache_dir(inlined[:i] + inlined[i + 1:]) != full
-    assert full == cache_dir(kernels._inlined())
+    assert full == cache_dir(kernels.inlined_functions())
 
 
 def test_a_step_that_never_settles_is_not_reported_as_reached():

@@ -1,9 +1,9 @@
 """The built-in controller's flight step, in plain float arithmetic that numba compiles:
 termination checks, the SE(3) law, the mixer, the motor commands and the log row, in one call.
 
-Single flights (`single_kernel`) and batches (`batch_kernel`) call the same `flight_step`;
-the python engine runs the same termination, law and mixer functions in CPython
-(quadsim.sim.loop). Constants travel as one array: the se3 constants, the mixer's, the
+The compiled flight loop (quadsim.sim.native_jit.fly) and the per-step kernel
+(`single_kernel`) call the same `flight_step`; the python engine runs the same termination,
+law and mixer functions in CPython (quadsim.sim.loop). Constants travel as one array: the se3 constants, the mixer's, the
 termination limits and the integral state, sliced apart here (quadsim.layout names them).
 """
 
@@ -63,47 +63,36 @@ def flight_step(consts, k, ncon, qpos, qvel, act, ref, ctrl, row):
     return FLYING
 
 
-def _inlined():
+def inlined_functions() -> tuple:
+    """flight_step and every function it calls: compiled into the kernels, and digested into
+    their cache folder (quadsim.jit.cache_dir)."""
     from quadsim.control import mixer
     from quadsim.sim import termination as term
 
     return (flight_step, se3_wrench, mix, mixer._headroom, mixer._room, term.termination)
 
 
+def compile_with_flight_step(fn):
+    """fn compiled by quadsim.jit.compile_kernel with inlined_functions() inlined."""
+    from numba.extending import register_jitable
+
+    from quadsim.jit import compile_kernel
+
+    inlined = inlined_functions()
+    for f in inlined:
+        register_jitable(f)
+    return compile_kernel(fn, inlined)
+
+
+def single(consts, k, ncon, qpos, qvel, act, table, ctrl, log):
+    """flight_step on reference row table[k] and log row log[k] (the table needs no row k
+    once the flight ends): the per-step engine, where quadsim.sim.native is not available."""
+    if k >= table.shape[0]:  # the end of the reference: termination ends the flight
+        return termination(consts[MC_END:LIM_END], k, ncon, qpos, qvel)
+    return flight_step(consts, k, ncon, qpos, qvel, act, table[k], ctrl, log[k])
+
+
 @functools.cache
 def single_kernel():
-    """kernel(consts, k, ncon, qpos, qvel, act, table, ctrl, log) -> code: flight_step on
-    reference row table[k] and log row log[k] (the table needs no row k once the flight ends)."""
-    from quadsim.jit import compile_kernel
-    from numba.extending import register_jitable
-
-    for fn in _inlined():
-        register_jitable(fn)
-
-    def single(consts, k, ncon, qpos, qvel, act, table, ctrl, log):
-        if k >= table.shape[0]:  # the end of the reference: termination ends the flight
-            return termination(consts[MC_END:LIM_END], k, ncon, qpos, qvel)
-        return flight_step(consts, k, ncon, qpos, qvel, act, table[k], ctrl, log[k])
-
-    return compile_kernel(single, _inlined())
-
-
-@functools.cache
-def batch_kernel():
-    """kernel(consts (A, CONSTANTS), k, ncon (A,), state (A, nstate), ref (A, R, cols), j,
-    ctrl (A, 4), rows (A, R, log cols), codes (A,)): flight_step of every flight i on
-    state[i] (MuJoCo's mjSTATE_FULLPHYSICS: time, qpos, qvel, act), reference row ref[i, j],
-    log row rows[i, j], its code in codes[i]."""
-    from quadsim.jit import compile_kernel
-    from numba.extending import register_jitable
-
-    for fn in _inlined():
-        register_jitable(fn)
-
-    def batch(consts, k, ncon, state, ref, j, ctrl, rows, codes):
-        act_end = state.shape[1]
-        for i in range(state.shape[0]):
-            codes[i] = flight_step(consts[i], k, ncon[i], state[i, 1:1 + QPOS], state[i, 1 + QPOS:1 + QPOS + QVEL],
-                                   state[i, 1 + QPOS + QVEL:act_end], ref[i, j], ctrl[i], rows[i, j])
-
-    return compile_kernel(batch, _inlined())
+    """single compiled: kernel(consts, k, ncon, qpos, qvel, act, table, ctrl, log) -> code."""
+    return compile_with_flight_step(single)

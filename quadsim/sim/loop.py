@@ -37,12 +37,15 @@ from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERA
                             REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY, LogRow)
 from quadsim.scene import compile_scene
 from quadsim.sim.config import SimConfig
+from quadsim.sim import native
 from quadsim.sim.kernels import kernel_constants, single_kernel
 from quadsim.sim.profiled import fly_profiled, profiled_model, sensed_log
 from quadsim.sim.termination import FLYING, Contacts, limits, outcome, termination
 from quadsim.trajectory import Trajectory
 from quadsim.vehicle import Vehicle, vehicle_from_model
 from quadsim.world import World
+
+NATIVE_CHUNK = 8192  # control steps a compiled call flies (~25 ms): Ctrl-C is seen between calls
 
 
 def open_world(center=(0.0, 0.0, 1.5), half_size: float = 20.0) -> World:
@@ -186,9 +189,10 @@ class Simulator:
         k_goal = int(np.ceil(trajectory.duration / self.config.control_dt)) if stop_at_goal else n
         return limits(self.config, self.world.bounds.tolist(), table[-1, REF_POSITION].tolist(), k_goal, n)
 
-    def run(self, trajectory: Trajectory, stop_at_goal: bool = True) -> Flight:
+    def run(self, trajectory: Trajectory, stop_at_goal: bool = True, engine: str | None = None) -> Flight:
         """Fly `trajectory` from rest at its first point; with stop_at_goal=False the flight
-        runs to the timeout unless it fails first (used by step responses)."""
+        runs to the timeout unless it fails first (used by step responses). engine: this
+        flight's engine in place of config.engine (fly_batch resolves one for a whole batch)."""
         cfg, model = self.config, self.model
         times, table = self.reference_table(trajectory)
         data = mujoco.MjData(model)
@@ -198,7 +202,7 @@ class Simulator:
             fly = functools.partial(fly_profiled, self, self.profile)
         elif self.controller is not None:
             fly = self._fly_plugin
-        elif resolve_engine(cfg.engine, steps=len(table)) == "numba":
+        elif resolve_engine(engine or cfg.engine, steps=len(table)) == "numba":
             fly = self._fly_numba
         else:
             fly = self._fly_python
@@ -268,16 +272,33 @@ class Simulator:
         raise AssertionError("termination ends every flight at the end of its reference")
 
     def _fly_numba(self, data, table, lim, progress) -> int:
-        """The built-in se3 compiled: one kernel call a step (quadsim.sim.kernels)."""
-        model, step, nstep = self.model, mujoco.mj_step, self.substeps
-        kernel = single_kernel()
+        """The built-in se3 compiled: NATIVE_CHUNK control steps and their physics a call
+        (quadsim.sim.native), or, where compiled code cannot step MuJoCo, one kernel call a
+        step (quadsim.sim.kernels)."""
         consts = kernel_constants(controller_constants(self.vehicle, self.config.gains, self.config.control_dt),
                                   self.mixer.constants, lim)
         qpos, qvel, act, ctrl = data.qpos, data.qvel, data.act, data.ctrl
         log = progress[1] = np.empty((len(table), self.row.columns))
+        end = len(table) + 1  # termination ends every flight by step len(table)
+        if native.available():
+            fly, at = native.flight_kernel(), np.zeros(1, dtype=np.int64)
+            pointers = (native.mj_step_address(), self.model._address, data._address, native.ncon_offset())
+            k = 0
+            try:  # between calls Python sees Ctrl-C; at[0] always counts the rows written
+                while k < end:
+                    k1 = min(k + NATIVE_CHUNK, end)
+                    code = fly(*pointers, self.substeps, consts, qpos, qvel, act, table, ctrl, log, k, k1, at)
+                    if code:
+                        return code
+                    k = k1
+            finally:
+                progress[0] = progress[2] = int(at[0])
+            raise AssertionError("termination ends every flight at the end of its reference")
+        model, step, nstep = self.model, mujoco.mj_step, self.substeps
+        kernel = single_kernel()
         k = 0
         try:  # zero-cost until it exits: the step reached, for the caller, however the loop ends
-            for k in range(len(table) + 1):
+            for k in range(end):
                 code = kernel(consts, k, data.ncon, qpos, qvel, act, table, ctrl, log)
                 if code:
                     return code

@@ -95,3 +95,11 @@ def _probe_kernel():
     from quadsim.sim import native_jit
 
     return compile_kernel(native_jit.probe)
+
+
+@functools.cache
+def flight_kernel():
+    """quadsim.sim.native_jit.fly compiled, with the flight step it inlines."""
+    from quadsim.sim import kernels, native_jit
+
+    return kernels.compile_with_flight_step(native_jit.fly)

@@ -11,6 +11,9 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
+from quadsim.sim.kernels import LIM_END, MC_END, flight_step
+from quadsim.sim.termination import FLYING, termination
+
 _BYTE_POINTER = ir.IntType(8).as_pointer()
 
 
@@ -43,3 +46,22 @@ def probe(fn, model, data, ncon_at, n):
     for _ in range(n):
         call_step(fn, model, data)
     return read_int32(data + ncon_at)
+
+
+def fly(fn, model, data, ncon_at, substeps, consts, qpos, qvel, act, table, ctrl, log, k0, k1, at):
+    """Control steps k0 <= k < k1 of a built-in se3 flight (quadsim.sim.kernels.flight_step on
+    reference row table[k], log row log[k]), each followed by `substeps` mj_steps of `data`;
+    qpos, qvel, act and ctrl are `data`'s own arrays. at[0] is kept equal to the rows written.
+    Returns the termination code (FLYING: step k1 is reached and the flight goes on)."""
+    n = table.shape[0]
+    for k in range(k0, k1):
+        ncon = read_int32(data + ncon_at)
+        if k >= n:  # the end of the reference: termination ends the flight
+            return termination(consts[MC_END:LIM_END], k, ncon, qpos, qvel)
+        code = flight_step(consts, k, ncon, qpos, qvel, act, table[k], ctrl, log[k])
+        if code != FLYING:
+            return code
+        at[0] = k + 1
+        for _ in range(substeps):
+            call_step(fn, model, data)
+    return FLYING
