@@ -18,6 +18,9 @@ start, from rest onto a moving reference, is a transient each controller meets i
 The floors, in quadsim's scene (the open world's Crazyflie, hovering at the circle's start):
 a bare `mj_step` Python loop, one `mj_step(nstep=5000)` call, and `mujoco.rollout` of N
 worlds for 5000 steps in calls of 100 steps: physics and nothing else, what a closed loop can approach.
+The rollout runs twice: hovering (the floor the issue names), and replaying quadsim's own
+rotor commands of the circle open loop (the physics of this very flight, which costs MuJoCo
+more a step than a hover: the fair floor for a flying closed loop).
 PyFlyt, whose cost grows linearly with N, runs N <= SLOW_MAX_N only; RotorPy N = 1.
 A contender whose interpreter is missing, or whose package is not installed there, is
 reported as skipped with the reason; one that fails prints its error line.
@@ -99,6 +102,7 @@ def worker_floors(ns, repeats):
     import numpy as np
 
     from quadsim.sim import Simulator, open_world
+    from quadsim.trajectory import Circle
 
     sim = Simulator(open_world())
     model = sim.model
@@ -132,23 +136,29 @@ def worker_floors(ns, repeats):
             yield row(name, 1, w, c, SECONDS)
     roll = mujoco.rollout.Rollout(nthread=0)
     chunk = 100  # steps a rollout call: the whole flight's states of 1024 worlds would take 0.7 GB
-    for n in ns:
-        control = np.full((n, chunk, model.nu), sim.vehicle.hover_thrust)
-        out = np.empty((n, chunk, len(state0)))
-        sens = np.empty((n, chunk, model.nsensordata))
-        datas = [mujoco.MjData(model)]
+    # The physics of the flight itself: quadsim's own rotor commands of the circle, replayed
+    # open loop (a flying Crazyflie costs MuJoCo more a step than a hovering one).
+    circle = Circle((0.0, 0.0, HEIGHT), RADIUS, SPEED, laps=SECONDS * SPEED / (2 * math.pi * RADIUS))
+    flown = sim.run(circle, engine="python").log.rotor_commands[:nstep]
+    for name, commands in (("hovering", np.full((nstep, model.nu), sim.vehicle.hover_thrust)),
+                           ("flown commands", flown)):
+        for n in ns:
+            control = np.ascontiguousarray(np.broadcast_to(commands, (n, nstep, model.nu)))
+            out = np.empty((n, chunk, len(state0)))
+            sens = np.empty((n, chunk, model.nsensordata))
+            datas = [mujoco.MjData(model)]
 
-        def rollout():
-            states = np.tile(state0, (n, 1))
-            for _ in range(nstep // chunk):
-                roll.rollout([model] * n, datas, states, control, nstep=chunk, state=out, sensordata=sens,
-                             skip_checks=True)
-                states = out[:, -1]
+            def rollout():
+                states = np.tile(state0, (n, 1))
+                for j in range(nstep // chunk):
+                    roll.rollout([model] * n, datas, states, control[:, j * chunk:(j + 1) * chunk], nstep=chunk,
+                                 state=out, sensordata=sens, skip_checks=True)
+                    states = out[:, -1]
 
-        rollout()
-        for _ in range(repeats):
-            w, c, _ = timed(rollout)
-            yield row(f"mujoco.rollout, {chunk} steps a call", n, w, c, n * SECONDS)
+            rollout()
+            for _ in range(repeats):
+                w, c, _ = timed(rollout)
+                yield row(f"mujoco.rollout, {chunk} steps a call, {name}", n, w, c, n * SECONDS)
 
 
 def circle_reference(n_steps: int = STEPS):

@@ -21,6 +21,7 @@ import dataclasses
 import functools
 import math
 import struct
+import threading
 import traceback
 from pathlib import Path
 
@@ -119,8 +120,8 @@ class ReferenceView:
 
 class Simulator:
     """A compiled scene with its vehicle and controller; `run(trajectory)` flies it. Each run
-    starts from a fresh MjData (and the controller's reset()), so the same inputs give an
-    identical log.
+    starts from MuJoCo's reset state (and the controller's reset()), so the same inputs give
+    an identical log.
 
     controller: None or "se3" for the built-in SE(3) controller (config.gains, on the engine's
     fast path); else a plug-in (quadsim.control.plugins.build_controller: a name, a
@@ -150,9 +151,19 @@ class Simulator:
             raise QuadsimError(f"physics timestep {self.model.opt.timestep} s must divide the control "
                                f"period {config.control_dt} s")
         self.contacts = Contacts(self.model, self.vehicle.body_id)
+        self._datas = threading.local()  # one MjData a thread, reset by every run
         self.row = LogRow(self.model.nu)
         self.controller = build_controller(controller, self.vehicle)  # None: the built-in se3
         self.actuation = Actuation(self.vehicle, config.gains)
+
+    def _data(self) -> mujoco.MjData:
+        """This thread's MjData of the model. start_hovering resets it (mj_resetData), so a run
+        starts from the state a fresh MjData has, without allocating MuJoCo's arena (~14 MB)
+        each run."""
+        data = getattr(self._datas, "data", None)
+        if data is None:
+            data = self._datas.data = mujoco.MjData(self.model)
+        return data
 
     def reference_table(self, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
         """Control-step times (N,) up to the timeout and the (N, REF_COLUMNS) reference rows
@@ -195,7 +206,7 @@ class Simulator:
         flight's engine in place of config.engine (fly_batch resolves one for a whole batch)."""
         cfg, model = self.config, self.model
         times, table = self.reference_table(trajectory)
-        data = mujoco.MjData(model)
+        data = self._data()
         self.start_hovering(model, data, table)
         lim = self.limits(table, trajectory, stop_at_goal)
         if self.profile is not None:
