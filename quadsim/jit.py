@@ -24,6 +24,7 @@ NUMBA_LOAD_CACHED = 0.35
 NUMBA_LOAD_COMPILE = 1.7
 
 _kernels = []  # every dispatcher compile_kernel made in this process
+_registered = set()  # functions register_inlined has made jitable in this process
 
 
 def numba_available() -> bool:
@@ -66,13 +67,26 @@ def cache_dir(functions) -> Path:
     return _cache_base() / hashlib.sha256(source.encode()).hexdigest()[:16]
 
 
+def register_inlined(functions) -> None:
+    """Make plain-float `functions` callable from compiled kernels, inlined into their caller
+    at numba's level (once per process). Inlined, a call passing array slices costs nothing;
+    called, it pays a reference-count update per array argument (~0.1 us a control step)."""
+    from numba.extending import register_jitable
+
+    for fn in functions:
+        if fn not in _registered:
+            register_jitable(inline="always")(fn)
+            _registered.add(fn)
+
+
 def compile_kernel(fn, inlined=()):
-    """numba.njit(fn) with the functions `inlined` (already register_jitable'd) compiled into
+    """numba.njit(fn) with the functions `inlined` (already register_inlined) compiled into
     it, cached on disk under cache_dir: ~1 s to compile once, ~0.1 s to load afterwards."""
     import numba
 
     previous = numba.config.CACHE_DIR
-    numba.config.CACHE_DIR = str(cache_dir((fn, *inlined)))  # read when caching is set up, below
+    # How the inlined functions are registered shapes the machine code too: it is digested.
+    numba.config.CACHE_DIR = str(cache_dir((fn, *inlined, register_inlined)))  # read when caching is set up
     try:
         kernel = numba.njit(cache=True, nogil=True)(fn)
         _kernels.append(kernel)

@@ -74,13 +74,10 @@ def inlined_functions() -> tuple:
 
 def compile_with_flight_step(fn):
     """fn compiled by quadsim.jit.compile_kernel with inlined_functions() inlined."""
-    from numba.extending import register_jitable
-
-    from quadsim.jit import compile_kernel
+    from quadsim.jit import compile_kernel, register_inlined
 
     inlined = inlined_functions()
-    for f in inlined:
-        register_jitable(f)
+    register_inlined(inlined)
     return compile_kernel(fn, inlined)
 
 

@@ -367,7 +367,7 @@ class Simulator:
         error may fall inside a row), or an array whose first n rows were written."""
         cols = self.row.columns
         if isinstance(log, np.ndarray):
-            rows = log[:n].copy()
+            rows = _first_rows(log, n)
         else:
             log = log if log is not None else bytearray()
             n = len(log) // (8 * cols)
@@ -398,26 +398,33 @@ def flight_log(times, table, rows, row: LogRow, vehicle: Vehicle, actuation: Act
     """The FlightLog of n logged steps: times (>= n,) s and reference table (>= n, REF_COLUMNS)
     as reference_table gives them, rows (n, row.columns) laid out as `row` says. Rows of a
     rotor-level command (u1 and moments NaN) get the wrench their rotor commands make. Takes
-    ownership of rows."""
+    ownership of all three (the log's arrays may be views of them)."""
     n = len(rows)
     command, rotors = rows[:, row.command], rows[:, row.rotor_commands]
     unset = np.isnan(command[:, 0])
     if unset.any():
         command[unset] = actuation.wrench_of(rotors[unset])
     thrusts = rows[:, row.act]
+    times, table = _first_rows(times, n), _first_rows(table, n)
     return FlightLog(
-        time=times[:n].copy(),
+        time=times,
         position=rows[:, 0:3],
         velocity=rows[:, 7:10],
         attitude=rows[:, 3:7],
         body_rates=rows[:, 10:13],
-        desired_position=table[:n, REF_POSITION].copy(),
-        desired_velocity=table[:n, REF_VELOCITY].copy(),
-        desired_acceleration=table[:n, REF_ACCELERATION].copy(),
-        desired_yaw=table[:n, REF_YAW].copy(),
+        desired_position=table[:, REF_POSITION],
+        desired_velocity=table[:, REF_VELOCITY],
+        desired_acceleration=table[:, REF_ACCELERATION],
+        desired_yaw=table[:, REF_YAW],
         thrust=command[:, 0],
         moments=command[:, 1:4],
         rotor_commands=rotors,
         rotor_thrusts=thrusts,
         rotor_speeds=vehicle.rotor_speeds(thrusts),
     )
+
+
+def _first_rows(a: np.ndarray, n: int) -> np.ndarray:
+    """a[:n], as a view when that keeps at most twice the rows alive, else copied (a flight
+    that crashed early must not hold its whole reference table)."""
+    return a[:n] if 2 * n >= len(a) else a[:n].copy()
