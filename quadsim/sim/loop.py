@@ -6,7 +6,8 @@ turns its command into four rotor thrusts, writes them and steps MuJoCo. Three p
 that order and those functions:
 
 - the built-in se3, engine "python": the state as Python floats, the law and mixer inline;
-- the built-in se3, engine "numba": one compiled call a step (quadsim.sim.kernels);
+- the built-in se3, engine "numba": thousands of control steps and their physics in one
+  compiled call (quadsim.sim.native; one kernel call a step where that is not available);
 - a plug-in controller (quadsim.control.protocol): `update(t, state, reference)` on views of
   MuJoCo's arrays and of the reference row, its command turned into rotor thrusts by
   quadsim.control.actuation.
