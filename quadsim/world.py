@@ -467,8 +467,10 @@ def _mesh(k: dict, name, color, where, source):
     if not isinstance(file, str) or not file:
         raise MapError(f"{source}: field '{where}.file' must be the path of an STL or OBJ file, got {_kind(file)}")
     path = Path(file) if Path(file).is_absolute() else Path(source).parent / file
-    if not path.is_file():
+    if not path.exists():
         raise MapError(f"{source}: field '{where}.file': no such file {path} (paths are relative to the map file)")
+    if not path.is_file():
+        raise MapError(f"{source}: field '{where}.file': {path} is not a regular file; give an STL or OBJ file")
     try:
         mesh = trimesh.load(path, force="mesh", process=True)
     except Exception as e:  # trimesh raises many kinds for unreadable files

@@ -326,7 +326,9 @@ def test_a_results_file_that_cannot_be_read_is_one_line(tmp_path, run_cli, name,
     else:
         out.write_bytes(content)
     code, _, err = run_cli("sweep", "map1", "--speeds", "2", "--out", out, "--resume")
-    assert code == EXIT_BAD_INPUT and says in one_error_line(err)
+    line = one_error_line(err)
+    assert code == EXIT_BAD_INPUT and says in line
+    assert line.count(str(out)) == 1 and line.count("choose another file") <= 1  # said once, not wrapped twice
     assert content is None or out.read_bytes() == content
 
 

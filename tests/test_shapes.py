@@ -174,6 +174,7 @@ BAD = [
     ({"type": "sphere", "center": [2, 2, 2]}, r"'shapes\[0\]' \(sphere\) is missing 'radius'"),
     ({"type": "capsule", "from": [1, 1, 1], "to": [1, 1, 1], "radius": 0.1}, "same point as 'from'"),
     ({"type": "mesh", "file": "nowhere.stl"}, r"'shapes\[0\].file': no such file .*nowhere.stl"),
+    ({"type": "mesh", "file": "."}, r"'shapes\[0\].file': .* is not a regular file"),  # the map's folder
     ({"type": "sphere", "name": "floor", "center": [2, 2, 2], "radius": 0.1}, r"'shapes\[0\].name' 'floor'"),
 ]
 

@@ -163,12 +163,15 @@ def test_generate_cli_writes_the_same_file_for_the_same_seed(tmp_path, run_cli):
     (["generate", "forest", "--seed", -1, "-o", "x.json"], "expected a whole number >= 0, got '-1'"),
     (["generate", "forest", "--radius", 0.3, 0.1, "-o", "x.json"], "the smallest comes first; give --radius 0.1 0.3"),
     (["generate", "city", "--height", 4, 1, "-o", "x.json"], "the lowest comes first; give --height 1 4"),
+    # Settings no draw can meet are said at once, without the advice about obstacles.
+    (["generate", "forest", "--margin", 3, "-o", "x.json"], "'margin' 3 m leaves no free space"),
 ])
 def test_generate_bad_input_is_one_error_line(tmp_path, run_cli, args, message, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr("quadsim.generate.MAX_ATTEMPTS", 3)
     code, out, err = run_cli(*args)
     assert code == 2 and err.startswith("error:") and err.count("\n") == 1 and message in err, err
+    assert ("no solvable map" in message) == ("fewer or smaller obstacles" in err)
     assert not (tmp_path / "x.json").exists()
 
 

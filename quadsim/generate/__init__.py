@@ -70,9 +70,23 @@ def generate(kind: str, seed: int, size=None, resolution: float = DEFAULT_RESOLU
                         **data}
             last = "no path from start to goal"
         except (MapError, PlanningError) as e:
+            if not _fails_for_obstacles(data, kind):  # the settings, not this draw: every draw fails
+                raise QuadsimError(f"generate {kind}: {e}") from None
             last = str(e)
     raise QuadsimError(f"generate {kind} --seed {seed}: no solvable map in {MAX_ATTEMPTS} draws "
                        f"(last: {last}); use fewer or smaller obstacles")
+
+
+def _fails_for_obstacles(data: dict, kind: str) -> bool:
+    """Whether the draw `data` becomes a valid map without its obstacles (so its error came
+    from where they fell, and another draw may pass)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            world_from_dict({**data, "blocks": [], "shapes": []}, f"generated {kind} map")
+    except (MapError, PlanningError):
+        return False
+    return True
 
 
 def has_path(world: World) -> bool:

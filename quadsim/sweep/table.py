@@ -62,7 +62,6 @@ class _LineFile:
     def read(self) -> Iterator[dict]:
         """The complete rows; a line still being written (no newline yet) is not one. A file
         that is not a sweep's, or a torn row inside it, is a SweepError naming the line."""
-        foreign = f"{self.path}: not a quadsim sweep's results; choose another file"
         with self.path.open(newline="", encoding="utf-8") as f:
             lines = (line for line in f if line.endswith("\n"))
             if self.csv:
@@ -80,7 +79,8 @@ class _LineFile:
                     try:
                         row = json.loads(line)
                     except ValueError:
-                        raise SweepError(f"{foreign} (line {n} is not JSON)") from None
+                        raise SweepError(f"{self.path}: not a quadsim sweep's results (line {n} is not JSON); "
+                                         "choose another file") from None
                     if not isinstance(row, dict) or tuple(row)[:len(COLUMNS)] != COLUMNS:
                         raise SweepError(f"{self.path}: line {n} is not a quadsim sweep row; choose another file")
                     yield row
@@ -306,6 +306,8 @@ def read_table(path: str | Path) -> Iterator[dict]:
             path = Path(f"{path}{JOURNAL_SUFFIX}")
         if path.exists() and path.stat().st_size > 0:
             yield from (r for r in _LineFile(path).read() if _sort_key(r) not in in_parquet)
+    except SweepError:
+        raise  # already one line naming the file
     except UnicodeDecodeError:
         raise SweepError(f"{path}: not text (a quadsim sweep's results are UTF-8); choose another file") from None
     except OSError as e:
