@@ -15,7 +15,9 @@ from pathlib import Path
 import pytest
 
 from quadsim import sweep
+from quadsim.sim import SimConfig
 from quadsim.sweep import runner, worker
+from quadsim.sweep.tasks import settings_of
 from quadsim.sweep import (COLUMNS, ERROR, NO_PATH, OK, WALL_TIME_COLUMNS, WALL_TIMEOUT, RowTable, SweepTask,
                            make_tasks, parse_speeds, read_table, run_sweep, run_task, summarize)
 
@@ -85,11 +87,29 @@ def test_rows_equal_quadsim_fly_json(reference, run_cli):
                 expected.update({f"{key}_{axis}": v for axis, v in zip("xyz", value)})
             else:
                 expected[key] = value
+        expected["settings"] = settings_of(SimConfig(), None)  # fly's defaults: no profile, default gains
         assert set(expected) == set(COLUMNS)
         row = json_safe(by_key[(planner, speed)])
         assert {k: row[k] for k in COLUMNS if k not in WALL_TIME_COLUMNS} == \
                {k: expected[k] for k in COLUMNS if k not in WALL_TIME_COLUMNS}
         assert code == (0 if row["status"] == OK else 1)
+
+
+def test_resume_refuses_rows_flown_with_other_settings(tmp_path, run_cli):
+    """A resumed sweep with another profile, seed or gain must not count the old rows as its own."""
+    out, tiny = tmp_path / "a.csv", tmp_path / "tiny.json"
+    tiny.write_text(json.dumps(TINY_MAP))
+    base = ("sweep", tiny, "--speeds", "1", "--workers", "1", "--quiet", "--out", out)
+    code, _, err = run_cli(*base)
+    assert code in (0, 1), err
+    before = out.read_bytes()
+    for flags in (("--profile", "lab"), ("--gain-scale", "0.7"), ("--control-rate", "250")):
+        code, _, err = run_cli(*base, "--resume", *flags)
+        assert code == 2 and "flown with other settings" in err and err.count("\n") == 1, err
+        assert out.read_bytes() == before
+    code, _, err = run_cli(*base, "--resume")  # the same flags: nothing left to fly
+    assert code in (0, 1) and out.read_bytes() == before, err
+    assert settings_of(SimConfig(), None) in before.decode()
 
 
 @pytest.mark.parametrize("suffix", [".jsonl", ".parquet"])

@@ -151,12 +151,13 @@ class _Progress:
         self.bar.set_postfix_str(", ".join(f"{k} {v}" for k, v in self.counts.items()), refresh=False)
 
 
-def _results_table(args, inputs) -> sweep.RowTable:
+def _results_table(args, inputs, settings: str) -> sweep.RowTable:
     """--out opened for this sweep, its error naming the CLI's way to resume."""
     from quadsim.sweep.table import TableNotEmpty
 
     try:
-        return sweep.RowTable(args.out, resume=args.resume, inputs=inputs, extra=tuple(k for k, _ in args.vary))
+        return sweep.RowTable(args.out, resume=args.resume, inputs=inputs, extra=tuple(k for k, _ in args.vary),
+                              settings=settings)
     except TableNotEmpty as e:
         raise TableNotEmpty(e.path, e.rows, fix="--resume") from None
 
@@ -178,7 +179,7 @@ def run(args) -> int:
         tasks = sweep.vary_tasks(tasks, args.vary)
     inputs = sorted({t.map_source for t in tasks})
     _check_outputs(args, inputs)  # now, not after the sweep
-    with _results_table(args, inputs) as table:
+    with _results_table(args, inputs, tasks[0].settings) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not
                                   batch=args.batch)

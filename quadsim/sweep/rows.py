@@ -28,8 +28,9 @@ COLUMNS = (
     "flight_time", "path_length", "mean_speed", "max_speed", "min_clearance", "peak_rotor_saturation",
     *(f"{name}_{axis}" for name in VECTOR_COLUMNS for axis in "xyz"),
     "planned_path_length", "planned_time", "planned_mean_speed", "speed_capped", *WALL_TIME_COLUMNS, "record",
+    "settings",  # quadsim.sweep.tasks.settings_of: the profile and simulation settings flown
 )
-TEXT_COLUMNS = ("map", "planner", "controller", "status", "message", "collided_with", "record")
+TEXT_COLUMNS = ("map", "planner", "controller", "status", "message", "collided_with", "record", "settings")
 INT_COLUMNS = ("repeat", "speed_capped")  # speed_capped: 1 when the planner slowed an infeasible request
 
 
@@ -51,7 +52,7 @@ def failed_row(task: SweepTask, status: str, message: str, wall_time: float | No
     """The row of a flight that produced no result: metrics empty, the reason in `message`."""
     row = dict.fromkeys(COLUMNS)
     row.update(map=task.map_name, planner=task.planner, controller=task.controller, speed=task.speed, repeat=task.repeat,
-               status=status, message=_one_line(message), wall_time=wall_time)
+               status=status, message=_one_line(message), wall_time=wall_time, settings=task.settings)
     row.update(task.varied)  # the --vary columns
     return row
 

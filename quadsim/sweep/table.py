@@ -166,12 +166,13 @@ class RowTable:
 
     inputs: the files the sweep reads (its maps), which the table refuses to write over.
     extra: the --vary columns (dotted profile keys) each row carries after COLUMNS, part of its
-    key and of its sort order.
+    key and of its sort order. settings: the sweep's (quadsim.sweep.tasks.settings_of); a
+    resumed table whose rows hold other settings is refused. None: not checked.
     done: keys (map, planner, controller, speed, repeat, *extra values) of the rows already in the file.
     """
 
     def __init__(self, path: str | Path, resume: bool = False, inputs: Sequence[str | Path] = (),
-                 extra: tuple[str, ...] = ()):
+                 extra: tuple[str, ...] = (), settings: str | None = None):
         self.path = Path(path)
         if self.path.suffix not in FORMATS:
             raise SweepError(f"{self.path}: a results file ends in {', '.join(FORMATS)}")
@@ -189,6 +190,11 @@ class RowTable:
             if rows and extra_columns(rows[0]) != tuple(extra):
                 raise SweepError(f"{self.path}: its --vary columns {list(extra_columns(rows[0]))} are not this "
                                  f"sweep's {list(extra)}; choose another file")
+            flown = {r["settings"] for r in rows}
+            if settings is not None and flown - {settings}:
+                raise SweepError(f"{self.path}: its rows were flown with other settings ({', '.join(sorted(flown))}) "
+                                 f"than this sweep's ({settings}): the profile, --seed, gains or rates differ; "
+                                 "give those flags as they were, or choose another file")
             self.done = {_sort_key(r) for r in rows}
             if self.lines.path.exists():
                 self.lines.drop_partial_tail()

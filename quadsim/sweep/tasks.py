@@ -3,6 +3,8 @@ repeats, and the speed specs ('1,2,4' or '1:8:0.5') that `parse_speeds` reads.""
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 import re
 from dataclasses import dataclass
@@ -93,6 +95,7 @@ class SweepTask:
     controller: str = DEFAULT_CONTROLLER
     profile: Profile | None = None
     varied: tuple[tuple[str, float], ...] = ()  # (profile key, value) set by --vary, a row column each
+    settings: str = ""  # settings_of(config, profile) of the sweep, before --vary: the row's "settings"
 
     @property
     def key(self) -> tuple:
@@ -105,6 +108,16 @@ class SweepTask:
         who = "" if self.controller == DEFAULT_CONTROLLER else "_" + re.sub(r"[^A-Za-z0-9.]+", "-", self.controller)
         varied = "".join(f"_{k}={v:g}" for k, v in self.varied)
         return f"{self.map_name}_{planner}{who}_v{self.speed:g}{varied}_r{self.repeat}.rrd"
+
+
+def settings_of(config: SimConfig, profile: Profile | None) -> str:
+    """What a sweep's rows depend on beyond their key columns, as a row's "settings" cell: the
+    profile's names and seed, and a digest of its values and of the simulation settings
+    (gains, rates, tolerances; not the engine, which flies the same flight). A resumed sweep
+    must have the same."""
+    p = profile if profile is not None else Profile()
+    values = repr((dataclasses.replace(config, engine="auto"), dataclasses.replace(p, names=())))
+    return f"{'+'.join(p.names)} seed {p.seed} #{hashlib.sha256(values.encode()).hexdigest()[:12]}"
 
 
 def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Sequence[str] = ("default",),
@@ -143,8 +156,9 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
             raise SweepError(f"{path}: another map in the sweep is also named '{world.name}' "
                              f"({loaded[world.name][0]}); rename one, rows are keyed by map name")
         loaded[world.name] = (str(path), path.read_text())
-    folder = None if record_dir is None else str(record_dir)
-    return [SweepTask(name, source, text, planner, float(v), r, config, folder, record_every, controller, profile)
+    folder, settings = None if record_dir is None else str(record_dir), settings_of(config, profile)
+    return [SweepTask(name, source, text, planner, float(v), r, config, folder, record_every, controller, profile,
+                      settings=settings)
             for name, (source, text) in loaded.items() for planner in planners for controller in controllers
             for v in speeds for r in range(repeat)]
 

@@ -82,7 +82,8 @@ def _result_row(task: SweepTask, result: FlightResult) -> dict:
         folder.mkdir(parents=True, exist_ok=True)  # here, so it exists on whichever node flew
         record = str(record_flight(folder / task.record_name, result.world, result.flight, result.plan,
                                    every=task.record_every))
-    return {**row_from_result({**result.as_dict(), "record": record}, task.repeat), **dict(task.varied)}
+    return {**row_from_result({**result.as_dict(), "record": record, "settings": task.settings}, task.repeat),
+            **dict(task.varied)}
 
 
 class _WallTimeout(BaseException):
