@@ -26,6 +26,14 @@ def test_the_example_flies_to_the_goal_through_the_cli(run_cli):
     assert result["min_clearance"] >= quadsim.load_world("map1").margin
 
 
+def test_plan_says_the_waypoints_came_from_the_user_planner(run_cli):
+    code, out, err = run_cli("plan", "map1", "--planner", SPEC)
+    assert code == 0, err
+    assert "(user planner: " in out and "A* path" not in out
+    code, out, _ = run_cli("plan", "map1")
+    assert code == 0 and "(A* path: " in out
+
+
 def test_plan_takes_a_function_returning_waypoints_or_a_trajectory(tiny_map):
     world = quadsim.load_world(tiny_map)
     corner = np.array([[0.5, 2.6, 1.0], [3.5, 2.6, 1.0]])  # around the first wall's open end

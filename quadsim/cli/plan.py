@@ -11,6 +11,7 @@ from quadsim.cli.common import add_plan_args, json_safe, planner_from_args, writ
 from quadsim.errors import QuadsimError
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
 from quadsim.planning.pipeline import STAGES, plan
+from quadsim.planning.plugin import is_spec
 from quadsim.world import load_world, resolve_map_path
 
 
@@ -97,7 +98,8 @@ def _print_text(result, args) -> None:
 
     print(f"map          {args.map}")
     print(f"planner      {result.planner}  (speed {args.speed:g} m/s)")
-    print(f"waypoints    {len(result.waypoints)}  (A* path: {len(result.path)} points, "
+    searched = "user planner" if is_spec(result.planner) else "A* path"
+    print(f"waypoints    {len(result.waypoints)}  ({searched}: {len(result.path)} points, "
           f"{result.astar_cost:.2f} m)")
     for i, w in enumerate(result.waypoints):
         duration = f"  -> {result.segment_durations[i]:6.3f} s" if i < len(result.segment_durations) else ""

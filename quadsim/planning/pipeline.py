@@ -332,12 +332,13 @@ def _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, s
 
 def _user_plan(world, speed, user, label, config, clock, t_begin) -> Plan:
     """A user planner's plan: its waypoints timed, min-snapped and fitted to the vehicle like the
-    default planner's (no repair: there is no A* path to insert from), or its trajectory as is."""
-    for stage in STAGES[:2]:
-        clock.lap(stage)
+    default planner's (no repair: there is no A* path to insert from), or its trajectory as is.
+    Its call is timed as the "astar" stage, the search it replaces."""
     ends = np.stack([world.start, world.goal])
     grid = _free_voxels(build_occupancy(world), ends)
+    clock.lap("occupancy")
     kind, out = user_waypoints_or_trajectory(user, label, world, speed)
+    clock.lap("astar")  # the user's search stands in for A*
     clock.lap("prune")
     if kind == "trajectory":
         for stage in STAGES[3:-1]:
