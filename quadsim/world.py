@@ -99,17 +99,31 @@ class World:
 
     def block_distances(self, points: np.ndarray) -> np.ndarray:
         """(N, B) Euclidean distance from each of (N, 3) points to each block (0 inside)."""
-        points = np.atleast_2d(points)
-        lo, hi = self.blocks[:, 0::2], self.blocks[:, 1::2]  # (B, 3)
-        d = np.maximum(np.maximum(lo[None] - points[:, None], points[:, None] - hi[None]), 0.0)
-        return np.sqrt((d * d).sum(-1))
+        return _box_distances(np.atleast_2d(points), self.blocks[:, 0::2], self.blocks[:, 1::2])
 
     def distance_to_blocks(self, points: np.ndarray) -> np.ndarray:
-        """(N,) distance from each of (N, 3) points to the nearest block, metres (inf if none)."""
+        """(N,) distance from each of (N, 3) points to the nearest block, metres (inf if none).
+
+        Exact, and equal bit for bit to the minimum over every block: with many blocks, the
+        points go in runs of _RUN (trajectory samples in order, so a run is local); a run
+        takes the blocks no farther from its bounding box than the worst distance its
+        _SEED nearest boxes give, which no other block can beat."""
         points = np.atleast_2d(points)
         if len(self.blocks) == 0:
             return np.full(len(points), np.inf)
-        return self.block_distances(points).min(axis=1)
+        if len(self.blocks) <= _INDEXED_FROM:
+            return self.block_distances(points).min(axis=1)
+        out = np.empty(len(points))
+        lo, hi = self.blocks[:, 0::2], self.blocks[:, 1::2]
+        for i in range(0, len(points), _RUN):
+            run = points[i:i + _RUN]
+            box_gap = np.maximum(np.maximum(lo - run.max(axis=0), run.min(axis=0) - hi), 0.0)
+            reach = np.sqrt((box_gap * box_gap).sum(-1))  # (B,) no point of the run is nearer a block
+            seeds = np.argpartition(reach, _SEED)[:_SEED]
+            worst = _box_distances(run, lo[seeds], hi[seeds]).min(axis=1).max()
+            near = np.flatnonzero(reach <= worst)
+            out[i:i + _RUN] = _box_distances(run, lo[near], hi[near]).min(axis=1)
+        return out
 
     def obstacle_distances(self, points: np.ndarray) -> np.ndarray:
         """(N, B + S) distance from each of (N, 3) points to each block, then each shape (0 inside)."""
@@ -120,14 +134,26 @@ class World:
     def distance_to_obstacles(self, points: np.ndarray) -> np.ndarray:
         """(N,) distance from each of (N, 3) points to the nearest block or shape, m (inf if none)."""
         points = np.atleast_2d(points)
-        if len(self.blocks) + len(self.shapes) == 0:
-            return np.full(len(points), np.inf)
-        return self.obstacle_distances(points).min(axis=1)
+        d = self.distance_to_blocks(points)
+        for shape in self.shapes:
+            d = np.minimum(d, shape.distance(points))
+        return d
 
     def obstacle_label(self, index: int) -> str:
         """Column `index` of `obstacle_distances` in words, for messages: "block 3", "hoop 'h'"."""
         n = len(self.blocks)
         return f"block {index}" if index < n else f"{self.shapes[index - n].type} '{self.shapes[index - n].name}'"
+
+
+_INDEXED_FROM = 64  # blocks from which distance_to_blocks prunes them by runs of points
+_RUN = 256  # points a run
+_SEED = 8  # nearest boxes of a run that bound its search
+
+
+def _box_distances(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N, B) Euclidean distance from (N, 3) points to the (B, 3) lo-hi boxes (0 inside)."""
+    d = np.maximum(np.maximum(lo[None] - points[:, None], points[:, None] - hi[None]), 0.0)
+    return np.sqrt((d * d).sum(-1))
 
 
 def require_world(world, caller: str) -> None:

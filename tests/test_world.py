@@ -169,3 +169,18 @@ def test_check_warns_when_nothing_is_free(tmp_path, run_cli):
                                 "blocks": [{"extents": [0, 1, 0, 1, 0, 1]}]}))
     code, out, err = run_cli("check", path)
     assert code == 0 and "free space  0.0%" in out and "no voxel is free" in err
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(65, 400), st.sampled_from([1, 7, 300, 2000]))
+def test_nearest_block_distance_equals_the_minimum_over_every_block(seed, blocks, points):
+    """The pruned search over many blocks (runs of points) gives the brute-force minimum, bit for
+    bit, for scattered and for trajectory-like (ordered, local) points."""
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(0, 20, (blocks, 3))
+    boxes = np.stack([lo, lo + rng.uniform(0.05, 2.0, (blocks, 3))], axis=2).reshape(blocks, 6)
+    world = world_from_dict({"bounds": {"extents": [-1, 23, -1, 23, -1, 23]}, "blocks": [{"extents": b.tolist()} for b in boxes]})
+    walk = np.cumsum(rng.normal(0, 0.05, (points, 3)), axis=0) + rng.uniform(0, 20, 3)
+    for p in (rng.uniform(-1, 23, (points, 3)), walk):
+        assert np.array_equal(world.distance_to_blocks(p), world.block_distances(p).min(axis=1))
+        assert np.array_equal(world.distance_to_obstacles(p), world.obstacle_distances(p).min(axis=1))
