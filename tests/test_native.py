@@ -41,9 +41,12 @@ def test_the_probe_finds_ncon_and_steps_like_the_bindings():
         "<mujoco><worldbody><geom type='plane' size='5 5 .1'/><body pos='0 0 0.05'><freejoint/>"
         "<geom type='box' size='.1 .1 .1'/></body></worldbody></mujoco>")
     data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    assert data.ncon == 4  # a box resting on a plane: one contact a corner
-    assert ctypes.c_int32.from_address(data._address + native.ncon_offset()).value == 4
+    slot = ctypes.c_int32.from_address(data._address + native.ncon_offset())
+    for z, contacts in ((0.05, 4), (1.0, 0), (0.05, 4)):  # no reset between: not a high-water mark
+        data.qpos[2] = z
+        mujoco.mj_forward(model, data)
+        assert data.ncon == contacts  # a box resting on a plane: one contact a corner
+        assert slot.value == contacts
 
 
 @pytest.mark.parametrize("case", ["circle", "crash", "substeps", "timeout"])

@@ -6,8 +6,10 @@ on the raw mjModel*/mjData* of the Python objects (`._address`); the addresses a
 of the compiled functions, never constants in them, so the machine code caches on disk like
 the other kernels. The contact count (mjData.ncon), the only field of mjData a flight reads
 that the Python bindings expose as no array, is read at its byte offset in the struct, found
-once per process by a probe: a small model is put in five states with known contact counts
-and the one int32 slot of mjData that holds each count is the offset. When the probe finds no
+once per process by a probe: a small model is put in five states with known contact counts,
+rising and falling (so that the high-water mark maxuse_con, which equals the count after a
+reset, cannot pass for it), and the one int32 slot after the solver statistics that holds
+each count is the offset. When the probe finds no
 single slot (another MuJoCo layout), `available()` is False and callers keep the per-step
 loop. The compiled functions themselves are in quadsim.sim.native_jit (which imports numba).
 
@@ -27,6 +29,7 @@ import mujoco
 import numpy as np
 
 _PROBE_BODIES = 4
+_SCANNED = 1024  # bytes of mjData after solver_fwdinv searched for ncon (mujoco 4.0.1: its byte 296)
 
 
 @functools.cache
@@ -39,8 +42,10 @@ def _library() -> ctypes.CDLL | None:
 
 
 def _probe_model() -> mujoco.MjModel:
-    """A plane and _PROBE_BODIES free spheres: lowering i of them onto the plane gives i contacts."""
-    bodies = "".join(f"<body pos='{i} 0 1'><freejoint/><geom size='0.1'/></body>" for i in range(_PROBE_BODIES))
+    """A plane and _PROBE_BODIES free boxes: lowering i of them onto the plane gives 4 i contacts
+    (a corner each) in i islands, so neither the island count nor a high-water mark equals it."""
+    bodies = "".join(f"<body pos='{i} 0 1'><freejoint/><geom type='box' size='0.1 0.1 0.1'/></body>"
+                     for i in range(_PROBE_BODIES))
     return mujoco.MjModel.from_xml_string(
         f"<mujoco><worldbody><geom type='plane' size='10 10 0.1'/>{bodies}</worldbody></mujoco>")
 
@@ -50,16 +55,24 @@ def ncon_offset() -> int | None:
     """The byte offset of ncon in mjData, or None when no single int32 slot matches."""
     model = _probe_model()
     data = mujoco.MjData(model)
+    # The scan starts where the last field before the sizes ends (solver_fwdinv, which the
+    # bindings expose as a view into the struct; the diagnostics and then ncon follow it),
+    # and stays well inside the struct.
+    fwdinv = getattr(data, "solver_fwdinv", None)
+    if not isinstance(fwdinv, np.ndarray):
+        return None
+    start = fwdinv.ctypes.data + fwdinv.nbytes - data._address
     candidates = None
-    for touching in ((0, 1, 2), (3,), (), (0, 1, 2, 3), (1, 3)):  # distinct counts, not monotone
-        mujoco.mj_resetData(model, data)
+    # Counts that go down as well as up, with no reset between them: mjData's high-water marks
+    # (maxuse_con: 3, 3, 3, 4, 4) then differ from the count itself (3, 1, 0, 4, 2).
+    for touching in ((0, 1, 2), (3,), (), (0, 1, 2, 3), (1, 3)):
         for i in range(_PROBE_BODIES):
-            data.qpos[7 * i + 2] = 0.05 if i in touching else 1.0
+            data.qpos[7 * i + 2] = 0.09 if i in touching else 1.0
         mujoco.mj_forward(model, data)
-        if data.ncon != len(touching):
+        if data.ncon != 4 * len(touching):
             return None
-        words = np.frombuffer(ctypes.string_at(data._address, 4096), dtype=np.int32)
-        hits = {int(i) * 4 for i in np.flatnonzero(words == data.ncon)}
+        words = np.frombuffer(ctypes.string_at(data._address + start, _SCANNED), dtype=np.int32)
+        hits = {start + int(i) * 4 for i in np.flatnonzero(words == data.ncon)}
         candidates = hits if candidates is None else candidates & hits
     return candidates.pop() if candidates and len(candidates) == 1 else None
 
@@ -82,7 +95,7 @@ def available() -> bool:
         return False
     model = _probe_model()
     a, b = mujoco.MjData(model), mujoco.MjData(model)
-    a.qpos[2] = b.qpos[2] = 0.05
+    a.qpos[2] = b.qpos[2] = 0.09
     mujoco.mj_step(model, a, nstep=3)
     probe = _probe_kernel()
     ncon = probe(mj_step_address(), model._address, b._address, ncon_offset(), 3)
