@@ -6,7 +6,8 @@ turns its command into four rotor thrusts, writes them and steps MuJoCo. Three p
 that order and those functions:
 
 - the built-in se3, engine "python": the state as Python floats, the law and mixer inline;
-- the built-in se3, engine "numba": one compiled call a step (quadsim.sim.kernels);
+- the built-in se3, engine "numba": thousands of control steps and their physics in one
+  compiled call (quadsim.sim.native; one kernel call a step where that is not available);
 - a plug-in controller (quadsim.control.protocol): `update(t, state, reference)` on views of
   MuJoCo's arrays and of the reference row, its command turned into rotor thrusts by
   quadsim.control.actuation.
@@ -21,6 +22,7 @@ import dataclasses
 import functools
 import math
 import struct
+import threading
 import traceback
 from pathlib import Path
 
@@ -37,12 +39,15 @@ from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERA
                             REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY, LogRow)
 from quadsim.scene import compile_scene
 from quadsim.sim.config import SimConfig
+from quadsim.sim import native
 from quadsim.sim.kernels import kernel_constants, single_kernel
 from quadsim.sim.profiled import fly_profiled, profiled_model, sensed_log
 from quadsim.sim.termination import FLYING, Contacts, limits, outcome, termination
 from quadsim.trajectory import Trajectory
 from quadsim.vehicle import Vehicle, vehicle_from_model
 from quadsim.world import World
+
+NATIVE_CHUNK = 8192  # control steps a compiled call flies (~25 ms): Ctrl-C is seen between calls
 
 
 def open_world(center=(0.0, 0.0, 1.5), half_size: float = 20.0) -> World:
@@ -116,8 +121,8 @@ class ReferenceView:
 
 class Simulator:
     """A compiled scene with its vehicle and controller; `run(trajectory)` flies it. Each run
-    starts from a fresh MjData (and the controller's reset()), so the same inputs give an
-    identical log.
+    starts from MuJoCo's reset state (and the controller's reset()), so the same inputs give
+    an identical log.
 
     controller: None or "se3" for the built-in SE(3) controller (config.gains, on the engine's
     fast path); else a plug-in (quadsim.control.plugins.build_controller: a name, a
@@ -147,9 +152,19 @@ class Simulator:
             raise QuadsimError(f"physics timestep {self.model.opt.timestep} s must divide the control "
                                f"period {config.control_dt} s")
         self.contacts = Contacts(self.model, self.vehicle.body_id)
+        self._datas = threading.local()  # one MjData a thread, reset by every run
         self.row = LogRow(self.model.nu)
         self.controller = build_controller(controller, self.vehicle)  # None: the built-in se3
         self.actuation = Actuation(self.vehicle, config.gains)
+
+    def _data(self) -> mujoco.MjData:
+        """This thread's MjData of the model. start_hovering resets it (mj_resetData), so a run
+        starts from the state a fresh MjData has, without allocating MuJoCo's arena (~14 MB)
+        each run."""
+        data = getattr(self._datas, "data", None)
+        if data is None:
+            data = self._datas.data = mujoco.MjData(self.model)
+        return data
 
     def reference_table(self, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
         """Control-step times (N,) up to the timeout and the (N, REF_COLUMNS) reference rows
@@ -186,19 +201,20 @@ class Simulator:
         k_goal = int(np.ceil(trajectory.duration / self.config.control_dt)) if stop_at_goal else n
         return limits(self.config, self.world.bounds.tolist(), table[-1, REF_POSITION].tolist(), k_goal, n)
 
-    def run(self, trajectory: Trajectory, stop_at_goal: bool = True) -> Flight:
+    def run(self, trajectory: Trajectory, stop_at_goal: bool = True, engine: str | None = None) -> Flight:
         """Fly `trajectory` from rest at its first point; with stop_at_goal=False the flight
-        runs to the timeout unless it fails first (used by step responses)."""
+        runs to the timeout unless it fails first (used by step responses). engine: this
+        flight's engine in place of config.engine (fly_batch resolves one for a whole batch)."""
         cfg, model = self.config, self.model
         times, table = self.reference_table(trajectory)
-        data = mujoco.MjData(model)
+        data = self._data()
         self.start_hovering(model, data, table)
         lim = self.limits(table, trajectory, stop_at_goal)
         if self.profile is not None:
             fly = functools.partial(fly_profiled, self, self.profile)
         elif self.controller is not None:
             fly = self._fly_plugin
-        elif resolve_engine(cfg.engine, steps=len(table)) == "numba":
+        elif resolve_engine(engine or cfg.engine, steps=len(table)) == "numba":
             fly = self._fly_numba
         else:
             fly = self._fly_python
@@ -268,16 +284,33 @@ class Simulator:
         raise AssertionError("termination ends every flight at the end of its reference")
 
     def _fly_numba(self, data, table, lim, progress) -> int:
-        """The built-in se3 compiled: one kernel call a step (quadsim.sim.kernels)."""
-        model, step, nstep = self.model, mujoco.mj_step, self.substeps
-        kernel = single_kernel()
+        """The built-in se3 compiled: NATIVE_CHUNK control steps and their physics a call
+        (quadsim.sim.native), or, where compiled code cannot step MuJoCo, one kernel call a
+        step (quadsim.sim.kernels)."""
         consts = kernel_constants(controller_constants(self.vehicle, self.config.gains, self.config.control_dt),
                                   self.mixer.constants, lim)
         qpos, qvel, act, ctrl = data.qpos, data.qvel, data.act, data.ctrl
         log = progress[1] = np.empty((len(table), self.row.columns))
+        end = len(table) + 1  # termination ends every flight by step len(table)
+        if native.available():
+            fly, at = native.flight_kernel(), np.zeros(1, dtype=np.int64)
+            pointers = (native.mj_step_address(), self.model._address, data._address, native.ncon_offset())
+            k = 0
+            try:  # between calls Python sees Ctrl-C; at[0] always counts the rows written
+                while k < end:
+                    k1 = min(k + NATIVE_CHUNK, end)
+                    code = fly(*pointers, self.substeps, consts, qpos, qvel, act, table, ctrl, log, k, k1, at)
+                    if code:
+                        return code
+                    k = k1
+            finally:
+                progress[0] = progress[2] = int(at[0])
+            raise AssertionError("termination ends every flight at the end of its reference")
+        model, step, nstep = self.model, mujoco.mj_step, self.substeps
+        kernel = single_kernel()
         k = 0
         try:  # zero-cost until it exits: the step reached, for the caller, however the loop ends
-            for k in range(len(table) + 1):
+            for k in range(end):
                 code = kernel(consts, k, data.ncon, qpos, qvel, act, table, ctrl, log)
                 if code:
                     return code
@@ -335,7 +368,7 @@ class Simulator:
         error may fall inside a row), or an array whose first n rows were written."""
         cols = self.row.columns
         if isinstance(log, np.ndarray):
-            rows = log[:n].copy()
+            rows = _first_rows(log, n)
         else:
             log = log if log is not None else bytearray()
             n = len(log) // (8 * cols)
@@ -366,26 +399,33 @@ def flight_log(times, table, rows, row: LogRow, vehicle: Vehicle, actuation: Act
     """The FlightLog of n logged steps: times (>= n,) s and reference table (>= n, REF_COLUMNS)
     as reference_table gives them, rows (n, row.columns) laid out as `row` says. Rows of a
     rotor-level command (u1 and moments NaN) get the wrench their rotor commands make. Takes
-    ownership of rows."""
+    ownership of all three (the log's arrays may be views of them)."""
     n = len(rows)
     command, rotors = rows[:, row.command], rows[:, row.rotor_commands]
     unset = np.isnan(command[:, 0])
     if unset.any():
         command[unset] = actuation.wrench_of(rotors[unset])
     thrusts = rows[:, row.act]
+    times, table = _first_rows(times, n), _first_rows(table, n)
     return FlightLog(
-        time=times[:n].copy(),
+        time=times,
         position=rows[:, 0:3],
         velocity=rows[:, 7:10],
         attitude=rows[:, 3:7],
         body_rates=rows[:, 10:13],
-        desired_position=table[:n, REF_POSITION].copy(),
-        desired_velocity=table[:n, REF_VELOCITY].copy(),
-        desired_acceleration=table[:n, REF_ACCELERATION].copy(),
-        desired_yaw=table[:n, REF_YAW].copy(),
+        desired_position=table[:, REF_POSITION],
+        desired_velocity=table[:, REF_VELOCITY],
+        desired_acceleration=table[:, REF_ACCELERATION],
+        desired_yaw=table[:, REF_YAW],
         thrust=command[:, 0],
         moments=command[:, 1:4],
         rotor_commands=rotors,
         rotor_thrusts=thrusts,
         rotor_speeds=vehicle.rotor_speeds(thrusts),
     )
+
+
+def _first_rows(a: np.ndarray, n: int) -> np.ndarray:
+    """a[:n], as a view when that keeps at most twice the rows alive, else copied (a flight
+    that crashed early must not hold its whole reference table)."""
+    return a[:n] if 2 * n >= len(a) else a[:n].copy()

@@ -62,7 +62,6 @@ class _LineFile:
     def read(self) -> Iterator[dict]:
         """The complete rows; a line still being written (no newline yet) is not one. A file
         that is not a sweep's, or a torn row inside it, is a SweepError naming the line."""
-        foreign = f"{self.path}: not a quadsim sweep's results; choose another file"
         with self.path.open(newline="", encoding="utf-8") as f:
             lines = (line for line in f if line.endswith("\n"))
             if self.csv:
@@ -80,7 +79,8 @@ class _LineFile:
                     try:
                         row = json.loads(line)
                     except ValueError:
-                        raise SweepError(f"{foreign} (line {n} is not JSON)") from None
+                        raise SweepError(f"{self.path}: not a quadsim sweep's results (line {n} is not JSON); "
+                                         "choose another file") from None
                     if not isinstance(row, dict) or tuple(row)[:len(COLUMNS)] != COLUMNS:
                         raise SweepError(f"{self.path}: line {n} is not a quadsim sweep row; choose another file")
                     yield row
@@ -166,12 +166,13 @@ class RowTable:
 
     inputs: the files the sweep reads (its maps), which the table refuses to write over.
     extra: the --vary columns (dotted profile keys) each row carries after COLUMNS, part of its
-    key and of its sort order.
+    key and of its sort order. settings: the sweep's (quadsim.sweep.tasks.settings_of); a
+    resumed table whose rows hold other settings is refused. None: not checked.
     done: keys (map, planner, controller, speed, repeat, *extra values) of the rows already in the file.
     """
 
     def __init__(self, path: str | Path, resume: bool = False, inputs: Sequence[str | Path] = (),
-                 extra: tuple[str, ...] = ()):
+                 extra: tuple[str, ...] = (), settings: str | None = None):
         self.path = Path(path)
         if self.path.suffix not in FORMATS:
             raise SweepError(f"{self.path}: a results file ends in {', '.join(FORMATS)}")
@@ -189,6 +190,11 @@ class RowTable:
             if rows and extra_columns(rows[0]) != tuple(extra):
                 raise SweepError(f"{self.path}: its --vary columns {list(extra_columns(rows[0]))} are not this "
                                  f"sweep's {list(extra)}; choose another file")
+            flown = {r["settings"] for r in rows}
+            if settings is not None and flown - {settings}:
+                raise SweepError(f"{self.path}: its rows were flown with other settings ({', '.join(sorted(flown))}) "
+                                 f"than this sweep's ({settings}): the profile, --seed, gains or rates differ; "
+                                 "give those flags as they were, or choose another file")
             self.done = {_sort_key(r) for r in rows}
             if self.lines.path.exists():
                 self.lines.drop_partial_tail()
@@ -306,6 +312,8 @@ def read_table(path: str | Path) -> Iterator[dict]:
             path = Path(f"{path}{JOURNAL_SUFFIX}")
         if path.exists() and path.stat().st_size > 0:
             yield from (r for r in _LineFile(path).read() if _sort_key(r) not in in_parquet)
+    except SweepError:
+        raise  # already one line naming the file
     except UnicodeDecodeError:
         raise SweepError(f"{path}: not text (a quadsim sweep's results are UTF-8); choose another file") from None
     except OSError as e:
