@@ -96,12 +96,14 @@ class LiveStream:
     def controller(self, spec, config):
         """The controller class Simulator builds as Class(vehicle): `spec` (None or "se3": the
         built-in law; else a plug-in spec, class or instance) with every step streamed."""
-        from quadsim.control.plugins import build_controller, is_builtin_se3
+        from quadsim.control.plugins import build_controller, controller_limits, is_builtin_se3
         from quadsim.control.se3 import SE3
 
         live = self
 
         class Streamed:
+            feasibility_limits = controller_limits(spec)  # planned for the streamed controller
+
             def __init__(self, vehicle):
                 self.inner = SE3(vehicle, config.gains, config.control_dt) if is_builtin_se3(spec) \
                     else build_controller(spec, vehicle)

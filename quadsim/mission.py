@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from quadsim.flightlog import Flight
 from quadsim.metrics import FlightMetrics, flight_metrics
-from quadsim.control.plugins import controller_label
+from quadsim.control.plugins import controller_label, controller_limits
 from quadsim.planning.pipeline import Plan, plan
 from quadsim.limits import check_speed
 from quadsim.profiles import as_profile
@@ -47,6 +47,9 @@ class FlightResult:
             "planned_time": self.plan.total_time,
             "planned_mean_speed": self.plan.mean_speed,
             "speed_capped": self.plan.speed_capped,
+            "binding": self.plan.feasibility.binding,
+            "controller_limits": None if self.plan.controller_limits is None else
+            self.plan.controller_limits.declared(),
             "planning_time": self.planning_time,
             "simulation_time": self.simulation_time,
             "wall_time": self.planning_time + self.simulation_time,
@@ -59,14 +62,16 @@ def fly(world: World, speed: float = 1.5, planner: str = "default", start=None, 
     "se3": the built-in; a name, 'FILE.py:Class' or 'module:Class' spec, a class or an
     instance: see Simulator), and measure the flight. A failed flight is a result (see
     `result.flight.status`); no path raises PlanningError, a bad controller ControllerError,
-    Ctrl-C FlightInterrupted (with the partial flight, the world and the plan). `profile`: the
+    Ctrl-C FlightInterrupted (with the partial flight, the world and the plan). The plan keeps
+    within the controller's declared `feasibility_limits` (quadsim.control.protocol), if any:
+    `result.plan.speed_capped` says when that slowed the request. `profile`: the
     world the flight meets (quadsim.profiles.as_profile: a name such as "lab", a file, a dict,
     a list of them, or a Profile; None is ideal)."""
     require_world(world, "fly")
     speed = check_speed(speed)  # a float from here on: numpy scalars too print as JSON
     flown_world = world.with_endpoints(start, goal)  # validated once, planned and flown
     t0 = time.perf_counter()
-    the_plan = plan(flown_world, speed=speed, planner=planner)
+    the_plan = plan(flown_world, speed=speed, planner=planner, limits=controller_limits(controller))
     t1 = time.perf_counter()
     simulator = Simulator(flown_world, config, controller, as_profile(profile))
     try:

@@ -39,6 +39,7 @@ from math import cos, degrees, pi, radians, sin, tan
 from quadsim.control.firmware import (ATTITUDE_RATE, INT16_MAX, POSITION_RATE, UINT16_MAX, FirmwareUnits,
                                       RateGate, clamp, legacy_euler_degrees)
 from quadsim.control.protocol import ThrustMoments
+from quadsim.planning.feasibility import FeasibilityLimits
 from quadsim.vehicle import Vehicle
 
 
@@ -81,6 +82,8 @@ VEL_MAX = 1.0  # m/s, PID_POS_VEL_X_MAX / _Y_ / _Z_
 RP_LIMIT_OVERHEAD = 1.10
 VEL_MAX_OVERHEAD = 1.10
 THRUST_SCALE = 1000.0  # PWM per unit of the z-velocity PID's output
+# Of the roll/pitch clamp, what the planner may use; the rest is left for the velocity loop's corrections.
+TILT_SHARE = 0.75
 
 
 class LowPass2:
@@ -149,6 +152,10 @@ class PID:
     command is held, as the firmware holds its control struct. Call it at 500 Hz or faster."""
 
     velocity_feedforward = False  # the firmware ignores the reference velocity in modeAbs
+    # What the cascade can follow, for the planner (quadsim.control.protocol). Its position loop asks
+    # for at most VEL_MAX (x 1.1) per axis and never sees the reference velocity, so a reference
+    # faster than VEL_MAX runs away from it; its velocity loop tilts at most ROLL_PITCH_MAX.
+    feasibility_limits = FeasibilityLimits(max_tilt=radians(ROLL_PITCH_MAX * TILT_SHARE), max_speed=VEL_MAX)
 
     def __init__(self, vehicle: Vehicle):
         self.units = FirmwareUnits(vehicle)

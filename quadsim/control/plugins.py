@@ -36,6 +36,16 @@ def controller_label(controller) -> str:
     return cls.__name__
 
 
+def controller_limits(controller):
+    """The `feasibility_limits` a controller declares (quadsim.control.protocol), read from its
+    class or instance without building it, or None (the built-in se3, or no declaration).
+    ControllerError for a spec that names no class (as controller_class)."""
+    if is_builtin_se3(controller):
+        return None
+    found = controller_class(controller) if isinstance(controller, str) else controller
+    return getattr(found, "feasibility_limits", None)
+
+
 def controller_class(spec: str):
     """The class a spec names: a built-in name, 'FILE.py:Class' or 'module:Class'."""
     text = spec.strip()

@@ -12,6 +12,16 @@ thrusts, and the mixer's saturation applies to every level.
 
 Units are SI; world frame z up, body frame x forward, y left, z up (FLU); quaternions are
 [w, x, y, z] (MuJoCo's order), rotating body vectors into the world frame.
+
+Optionally, a controller declares what it can follow as a class attribute
+
+    feasibility_limits = FeasibilityLimits(max_tilt=..., max_speed=...)   # quadsim.planning.feasibility
+
+(tilt, speed, body rate, rotor headroom: a controller that clamps its attitude or velocity
+setpoint declares the clamp, less a margin for its own corrections). `quadsim fly`, `sweep`
+and `quadsim.fly` then plan within the tighter of these and the planner's limits, so a
+request that asks for more is slowed where it must be, and the result says so
+(`speed_capped`, `planned_mean_speed`). Without the attribute, the planner's limits alone apply.
 """
 
 from __future__ import annotations
@@ -94,7 +104,8 @@ COMMAND_TYPES = (RotorThrusts, RotorSpeeds, ThrustMoments, CTBR, ThrustAttitude)
 @runtime_checkable
 class Controller(Protocol):
     """Built as `Class(vehicle)` (a quadsim.vehicle.Vehicle: mass, gravity, inertia, arm_length,
-    thrust_max, allocation_matrix(), ...), so that it hard-codes nothing about the airframe."""
+    thrust_max, allocation_matrix(), ...), so that it hard-codes nothing about the airframe.
+    May declare `feasibility_limits` (see the module's docstring)."""
 
     def reset(self) -> None: ...
 

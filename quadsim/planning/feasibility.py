@@ -10,15 +10,16 @@ normalised, x_C = [cos psi, sin psi, 0], x_B = y_B x z_B; yaw acceleration is ta
 
 A trajectory is feasible when, at samples every piece, every rotor stays between its floor and
 ceiling (fractions of its limit: the ceiling below 1 leaves the attitude loop room to correct
-errors, the floor above 0 keeps the vehicle steerable while it pulls down), and the tilt and
-body-rate norm stay within their limits. Each constraint's utilisation is 0 at hover and 1 at
+errors, the floor above 0 keeps the vehicle steerable while it pulls down), and the tilt,
+body-rate norm and speed stay within their limits. Each constraint's utilisation is 0 at hover and 1 at
 its limit, so a trajectory is feasible when the largest is <= 1. Retiming by a factor k
-divides acceleration by k^2, jerk by k^3 and snap by k^4 along the same curve, which is how
+divides velocity by k, acceleration by k^2, jerk by k^3 and snap by k^4 along the same curve, which is how
 `global_time_scale` finds the smallest uniform slow-down that makes a trajectory feasible.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -32,7 +33,7 @@ from quadsim.scene import VEHICLE_XML
 from quadsim.trajectory import FlatOutputs
 from quadsim.vehicle import Vehicle, vehicle_from_model
 
-CONSTRAINTS = ("rotor_max", "rotor_min", "tilt", "body_rate")
+CONSTRAINTS = ("rotor_max", "rotor_min", "tilt", "body_rate", "speed")
 SAMPLES_PER_PIECE = 48
 _OTHER_RATE = 500.0  # Hz, samples of a trajectory that is not piecewise polynomial
 _SCALE_STEPS = 12
@@ -43,20 +44,48 @@ _MAX_SCALE = 1e6  # a slow-down beyond this means the limits cannot be met even 
 class FeasibilityLimits:
     """rotor_max_fraction, rotor_min_fraction: each rotor's ceiling and floor, fractions of its
     thrust limit. max_tilt: rad between body z and world z. max_body_rate: rad/s, norm of w.
-    The default ceiling (0.85) keeps 15% of every rotor for the attitude loop to correct errors
-    with (the controller itself caps collective demand at 0.9); the floor (0.1) keeps a tenth."""
+    max_speed: m/s, norm of the velocity (none by default: a controller that caps its velocity
+    setpoint declares it, quadsim.control.protocol). The default ceiling (0.85) keeps 15% of
+    every rotor for the attitude loop to correct errors with (the controller itself caps
+    collective demand at 0.9); the floor (0.1) keeps a tenth."""
 
     rotor_max_fraction: float = 0.85
     rotor_min_fraction: float = 0.1
     max_tilt: float = math.radians(60.0)
     max_body_rate: float = 20.0
+    max_speed: float = math.inf
 
     def __post_init__(self):
         if not 0 <= self.rotor_min_fraction < self.rotor_max_fraction <= 1:
             raise ValueError("FeasibilityLimits needs 0 <= rotor_min_fraction < rotor_max_fraction <= 1, "
                              f"got {self.rotor_min_fraction} and {self.rotor_max_fraction}")
-        if not (0 < self.max_tilt < math.pi and self.max_body_rate > 0):
-            raise ValueError("FeasibilityLimits.max_tilt must be in (0, pi) rad and max_body_rate > 0 rad/s")
+        if not (0 < self.max_tilt < math.pi and self.max_body_rate > 0 and self.max_speed > 0):
+            raise ValueError("FeasibilityLimits.max_tilt must be in (0, pi) rad, max_body_rate > 0 rad/s "
+                             "and max_speed > 0 m/s")
+
+    def declared(self) -> dict[str, float]:
+        """The limits that differ from the defaults (SI: rad, rad/s, m/s), by field name."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if getattr(self, f.name) != f.default}
+
+    def describe(self) -> str:
+        """The declared limits in words: 'max_tilt 15 deg, max_speed 1 m/s' ('' for the defaults)."""
+        units = {"max_tilt": (180.0 / math.pi, " deg"), "max_body_rate": (1.0, " rad/s"), "max_speed": (1.0, " m/s")}
+        parts = []
+        for name, value in self.declared().items():
+            factor, unit = units.get(name, (1.0, ""))
+            parts.append(f"{name} {value * factor:.3g}{unit}")
+        return ", ".join(parts)
+
+    def tightened(self, other: "FeasibilityLimits | None") -> "FeasibilityLimits":
+        """The tighter of each limit of these and `other` (a planner's and a controller's); None: these."""
+        if other is None:
+            return self
+        return FeasibilityLimits(rotor_max_fraction=min(self.rotor_max_fraction, other.rotor_max_fraction),
+                                 rotor_min_fraction=max(self.rotor_min_fraction, other.rotor_min_fraction),
+                                 max_tilt=min(self.max_tilt, other.max_tilt),
+                                 max_body_rate=min(self.max_body_rate, other.max_body_rate),
+                                 max_speed=min(self.max_speed, other.max_speed))
 
 
 DEFAULT_LIMITS = FeasibilityLimits()
@@ -92,13 +121,14 @@ class Feasibility:
     """utilisation: the largest, over samples and constraints (feasible when <= 1). binding: the
     constraint that reaches it (one of CONSTRAINTS). peaks: the largest rotor thrust (N), the
     smallest (N), the largest rotor thrust as a fraction of its limit, the largest tilt (rad) and
-    body-rate norm (rad/s). piece_utilisation: (m,) the largest per piece. The searches read only
+    body-rate norm (rad/s) and speed (m/s). piece_utilisation: (m,) the largest per piece. The searches read only
     `utilisation` of most evaluations, so the rest is computed when asked for."""
 
     utilisation: float
     samples: _Samples
     util: np.ndarray  # (N, constraints)
     state: FlatState
+    speed: np.ndarray  # (N,) m/s
     thrust_max: np.ndarray
 
     @property
@@ -115,7 +145,8 @@ class Feasibility:
         return {"rotor_thrust": float(thrusts.max()), "rotor_thrust_min": float(thrusts.min()),
                 "rotor_fraction": float(np.max(thrusts / self.thrust_max)),
                 "tilt": float(self.state.tilt.max()),
-                "body_rate": float(np.linalg.norm(self.state.body_rates, axis=1).max())}
+                "body_rate": float(np.linalg.norm(self.state.body_rates, axis=1).max()),
+                "speed": float(self.speed.max())}
 
     @cached_property
     def piece_utilisation(self) -> np.ndarray:
@@ -250,12 +281,14 @@ def _assess_samples(samples: _Samples, vehicle: Vehicle, limits: FeasibilityLimi
     ceiling = limits.rotor_max_fraction * vehicle.thrust_max
     floor = limits.rotor_min_fraction * vehicle.thrust_max
     thrusts = state.rotor_thrusts
+    speed = np.linalg.norm(f.velocity, axis=1)
     util = np.stack([np.max((thrusts - hover) / (ceiling - hover), axis=1),
                      np.max((hover - thrusts) / (hover - floor), axis=1),
                      state.tilt / limits.max_tilt,
-                     np.linalg.norm(state.body_rates, axis=1) / limits.max_body_rate], axis=1)
+                     np.linalg.norm(state.body_rates, axis=1) / limits.max_body_rate,
+                     speed / limits.max_speed], axis=1)
     util = np.where(np.isfinite(util), util, np.inf)  # (N, constraints)
-    return Feasibility(float(util.max()), samples, util, state, vehicle.thrust_max)
+    return Feasibility(float(util.max()), samples, util, state, speed, vehicle.thrust_max)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

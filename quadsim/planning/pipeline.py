@@ -128,6 +128,8 @@ class Plan:
     repairs: repair rounds run (0 if none were needed or the planner does not repair).
     time_stretch: the uniform slow-down factor (>= 1) of the last feasibility step (1: none).
     speed_capped: the requested speed was infeasible and the trajectory was slowed.
+    controller_limits: the flying controller's limits the plan was fitted within (besides the
+        planner's), or None.
     requested_speed: m/s, what was asked for.
     astar_cost: m, length of the A* voxel-centre chain (what A* minimised).
     timings_ms: wall time of each stage in STAGES, plus "total"; "safety" includes repairs,
@@ -149,6 +151,7 @@ class Plan:
     astar_cost: float
     timings_ms: dict[str, float]
     planner: str
+    controller_limits: FeasibilityLimits | None = None
 
     @property
     def total_time(self) -> float:
@@ -183,9 +186,12 @@ class Plan:
         """The warning line for a capped plan, or None."""
         if not self.speed_capped:
             return None
-        return (f"the requested speed {self.requested_speed:g} m/s is beyond what the vehicle can fly "
+        declared = "" if self.controller_limits is None else self.controller_limits.describe()
+        within = f"; the controller's limits: {declared}" if declared else ""
+        who = "the vehicle and its controller" if declared else "the vehicle"
+        return (f"the requested speed {self.requested_speed:g} m/s is beyond what {who} can fly "
                 f"here; planner '{self.planner}' slowed the trajectory to a mean of {self.mean_speed:.2f} m/s "
-                f"({self.total_time:.2f} s; binding: {self.feasibility.binding})")
+                f"({self.total_time:.2f} s; binding: {self.feasibility.binding}{within})")
 
 
 def _summary(trajectory) -> tuple[float, float, float]:
@@ -200,7 +206,7 @@ def _summary(trajectory) -> tuple[float, float, float]:
 
 
 def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callable = "default",
-         start=None, goal=None) -> Plan:
+         start=None, goal=None, limits: FeasibilityLimits | None = None) -> Plan:
     """Plan a collision-free minimum-snap trajectory from start to goal that the vehicle can fly.
 
     speed: m/s, at most quadsim.limits.MAX_SPEED, and slow enough that the trajectory lasts at
@@ -212,6 +218,10 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     planner: a name in PLANNERS, a PlannerConfig, a user planner's spec ('FILE.py:function',
         'module:function') or the function itself (see quadsim.planning.plugin).
     start, goal: (3,) m overriding the world's (validated like the map's own).
+    limits: what the controller that will fly the plan can follow (its `feasibility_limits`,
+        quadsim.control.protocol): the trajectory is fitted within the tighter of each of these
+        and the planner's own limits. A planner that does not fit to the vehicle ("report")
+        flies as timed, and reports its feasibility against them.
     Raises MapError for bad input, QuadsimError for a bad planner and PlanningError when no path
     or no clear trajectory exists.
     """
@@ -219,6 +229,8 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     user = planner if callable(planner) and not isinstance(planner, PlannerConfig) else \
         load_planner(planner) if isinstance(planner, str) and is_spec(planner) else None
     config = PLANNERS["default"] if user is not None else _config(planner)
+    if limits is not None:
+        config = dataclasses.replace(config, limits=config.limits.tightened(limits))
     speed = check_speed(speed)
     require_world(world, "plan")
     if start is not None or goal is not None:
@@ -236,7 +248,7 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     clock = _Clock(timings)
     if user is not None:
         label = planner if isinstance(planner, str) else getattr(user, "__name__", "user planner")
-        return _user_plan(world, speed, user, label, config, clock, t_begin)
+        return _user_plan(world, speed, user, label, config, clock, t_begin, limits)
 
     ends = np.stack([world.start, world.goal])
     grid = _free_voxels(build_occupancy(world), ends)
@@ -296,7 +308,7 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     feasibility = assess(trajectory, default_vehicle(), config.limits)
     clock.lap("feasibility")
     return _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, speed,
-                 found.cost, timings, config.name, t_begin, config.certified)
+                 found.cost, timings, config.name, t_begin, config.certified, limits)
 
 
 def _fit_to_vehicle(trajectory: MinSnapTrajectory, speed: float, config: PlannerConfig, verify,
@@ -316,7 +328,7 @@ def _fit_to_vehicle(trajectory: MinSnapTrajectory, speed: float, config: Planner
 
 
 def _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, speed, cost, timings,
-          name, t_begin, certified: bool = True) -> Plan:
+          name, t_begin, certified: bool = True, controller_limits: FeasibilityLimits | None = None) -> Plan:
     check_flight_time(trajectory.duration, f"speed {speed:g} m/s")  # as fitted to the vehicle, or the user's
     polynomial = isinstance(trajectory, PiecewisePolynomial)
     clearance = certify(trajectory, world) if polynomial else None
@@ -327,10 +339,10 @@ def _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, s
     return Plan(path=path, waypoints=waypoints, segment_durations=durations, trajectory=trajectory,
                 safety=safety, clearance=clearance, feasibility=feasibility, repairs=rounds,
                 time_stretch=stretch, speed_capped=capped, requested_speed=float(speed), astar_cost=cost,
-                timings_ms=timings, planner=name)
+                timings_ms=timings, planner=name, controller_limits=controller_limits)
 
 
-def _user_plan(world, speed, user, label, config, clock, t_begin) -> Plan:
+def _user_plan(world, speed, user, label, config, clock, t_begin, controller_limits) -> Plan:
     """A user planner's plan: its waypoints timed, min-snapped and fitted to the vehicle like the
     default planner's (no repair: there is no A* path to insert from), or its trajectory as is."""
     for stage in STAGES[:2]:
@@ -345,7 +357,7 @@ def _user_plan(world, speed, user, label, config, clock, t_begin) -> Plan:
         feasibility = assess(out, default_vehicle(), config.limits)
         clock.lap("feasibility")
         return _plan(ends, out, grid, world, feasibility, 0, 1.0, False, speed, 0.0, clock.timings,
-                     label, t_begin)
+                     label, t_begin, controller_limits=controller_limits)
     points = _with_ends(out, world)
     durations = segment_durations(points, speed, config.timing, config.alpha)
     clock.lap("timing")
@@ -363,7 +375,7 @@ def _user_plan(world, speed, user, label, config, clock, t_begin) -> Plan:
     clock.lap("feasibility")
     cost = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
     return _plan(points, trajectory, grid, world, feasibility, 0, stretch, capped, speed, cost,
-                 clock.timings, label, t_begin)
+                 clock.timings, label, t_begin, controller_limits=controller_limits)
 
 
 def _with_ends(points: np.ndarray, world: World) -> np.ndarray:

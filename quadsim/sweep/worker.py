@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
+from quadsim.control.plugins import controller_limits
 from quadsim.jit import numba_available
 from quadsim.sim.batch import fly_batch
 from quadsim.errors import PlanningError, WriteError
@@ -191,7 +192,8 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
         try:  # as mission.fly: plan, then the flown world and its Simulator
             world = _task_world(task)
             tp = time.perf_counter()  # planning_time starts here, as in mission.fly
-            the_plan = plan(world, speed=task.speed, planner=task.planner)
+            the_plan = plan(world, speed=task.speed, planner=task.planner,
+                            limits=controller_limits(task.controller))
             t1 = time.perf_counter()
             key = (task.map_name, task.map_source, task.map_text, task.config, task.controller, task.profile)
             scene = next((s for s in scenes if s[0] == key), None)
