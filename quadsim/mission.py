@@ -47,9 +47,6 @@ class FlightResult:
             "planned_time": self.plan.total_time,
             "planned_mean_speed": self.plan.mean_speed,
             "speed_capped": self.plan.speed_capped,
-            "binding": self.plan.feasibility.binding,
-            "controller_limits": None if self.plan.controller_limits is None else
-            self.plan.controller_limits.declared(),
             "planning_time": self.planning_time,
             "simulation_time": self.simulation_time,
             "wall_time": self.planning_time + self.simulation_time,

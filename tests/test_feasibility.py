@@ -90,3 +90,29 @@ def test_the_time_scale_is_the_smallest_that_is_feasible():
 def test_limits_are_checked():
     with pytest.raises(ValueError, match="rotor_min_fraction"):
         FeasibilityLimits(rotor_max_fraction=0.1, rotor_min_fraction=0.2)
+
+
+def test_a_speed_limit_binds_as_the_peak_speed_and_slows_by_its_ratio():
+    """The speed constraint against the peak of densely sampled velocities: its utilisation is
+    peak / max_speed, and retiming by k divides the speed by k, so the slow-down is that ratio."""
+    traj = _random_trajectory(5, speed=2.0)
+    t = np.linspace(0.0, traj.duration, 20001)
+    peak = float(np.linalg.norm(traj.sample(t).velocity, axis=1).max())
+    limit = peak / 3.0
+    f = assess(traj, limits=FeasibilityLimits(max_speed=limit))
+    assert f.binding == "speed" and f.peaks["speed"] == pytest.approx(peak, rel=1e-3)
+    assert f.utilisation == pytest.approx(3.0, rel=1e-3)
+    assert global_time_scale(traj, limits=FeasibilityLimits(max_speed=limit)) == pytest.approx(3.0, rel=5e-3)
+    with pytest.raises(ValueError, match="max_speed"):
+        FeasibilityLimits(max_speed=0.0)
+
+
+def test_tightened_limits_take_the_stricter_of_each():
+    planner = FeasibilityLimits(rotor_max_fraction=0.9, max_tilt=np.radians(70.0))
+    controller = FeasibilityLimits(rotor_min_fraction=0.2, max_tilt=np.radians(15.0), max_speed=1.0)
+    both = planner.tightened(controller)
+    assert both == FeasibilityLimits(rotor_max_fraction=0.9, rotor_min_fraction=0.2, max_tilt=np.radians(15.0),
+                                     max_speed=1.0)
+    assert planner.tightened(None) is planner
+    assert controller.describe() == "rotor_min_fraction 0.2, max_tilt 15 deg, max_speed 1 m/s"
+    assert FeasibilityLimits().describe() == ""

@@ -297,17 +297,35 @@ def test_answers_a_half_metre_step_stably(controller, axis):
 MAPS = [path.stem for path in shipped_maps()]
 
 
-@pytest.mark.parametrize("name", MAPS)
-def test_mellinger_flies_every_shipped_map_at_1_5_m_s(name):
-    result = quadsim.fly(quadsim.load_world(name), speed=1.5, controller="mellinger")
-    assert result.flight.status is Status.REACHED_GOAL, result.flight.message
-    error = np.linalg.norm(result.flight.log.position - result.flight.log.desired_position, axis=1)
-    assert error.max() < 0.03
+@pytest.mark.parametrize("controller", ["mellinger", "pid"])
+def test_flies_every_shipped_map_to_the_goal_asked_for_1_5_m_s(controller):
+    """Every shipped map, one test a controller (the maps share its cost). The Mellinger flies
+    the planner's trajectory as asked, within 3 cm. The PID is planned within its declared
+    limits (the firmware's 1 m/s velocity cap, 15 of its 20 degrees): slowed where the request
+    asks for more, and, since the firmware's position loop discards the reference velocity,
+    trailing it by at most the cap over the position gain, VEL_MAX / kp = 0.5 m."""
+    outcomes = {}
+    for name in MAPS:
+        result = quadsim.fly(quadsim.load_world(name), speed=1.5, controller=controller)
+        log, the_plan = result.flight.log, result.plan
+        error = np.linalg.norm(log.position - log.desired_position, axis=1).max()
+        outcomes[name] = (result.flight.status, round(float(error), 3))
+        assert the_plan.requested_speed == 1.5
+        if controller == "pid":
+            assert the_plan.controller_limits is PID.feasibility_limits
+            assert the_plan.max_speed <= pid.VEL_MAX * 1.01 and the_plan.speed_capped, name
+            assert the_plan.feasibility.peaks["tilt"] <= math.radians(15.0) * 1.01, name
+    bound = 0.03 if controller == "mellinger" else pid.VEL_MAX / pid.POS_X.kp * 1.1
+    assert all(status is Status.REACHED_GOAL and error < bound for status, error in outcomes.values()), outcomes
 
 
-@pytest.mark.parametrize("name", MAPS)
-def test_pid_with_velocity_feedforward_flies_every_shipped_map_at_0_5_m_s(name):
-    """At 0.5 m/s the planned trajectories need at most 13 degrees of tilt, inside the
-    firmware's 20; at 1.5 m/s they need 20-35 and the PID cascade cannot follow them."""
-    result = quadsim.fly(quadsim.load_world(name), speed=0.5, controller=PIDVelocityFeedforward)
-    assert result.flight.status is Status.REACHED_GOAL, result.flight.message
+def test_pid_with_velocity_feedforward_flies_every_shipped_map_closer_than_the_firmware():
+    """The departure adds the reference velocity to the position loop's output: planned within
+    the same limits, it keeps within 0.25 m of the reference, where the firmware's cascade
+    trails it by up to 0.5 m."""
+    outcomes = {}
+    for name in MAPS:
+        result = quadsim.fly(quadsim.load_world(name), speed=1.5, controller=PIDVelocityFeedforward)
+        error = np.linalg.norm(result.flight.log.position - result.flight.log.desired_position, axis=1).max()
+        outcomes[name] = (result.flight.status, round(float(error), 3))
+    assert all(status is Status.REACHED_GOAL and error < 0.25 for status, error in outcomes.values()), outcomes

@@ -48,8 +48,7 @@ def run(args) -> int:
         print_json({"map": world.name, "script": args.script, "planner": None, "controller": "se3", "speed": None,
                     "status": str(flight.status), "message": flight.message, "collided_with": flight.collided_with,
                     **metrics.as_dict(), "planned_path_length": None, "planned_time": None,
-                    "planned_mean_speed": None, "speed_capped": None, "binding": None,
-                    "controller_limits": None, "planning_time": 0.0,
+                    "planned_mean_speed": None, "speed_capped": None, "planning_time": 0.0,
                     "simulation_time": wall, "wall_time": wall, "final_position": end, "record": args.record})
     elif not args.quiet:
         ex, ey, ez = metrics.mean_abs_position_error

@@ -18,8 +18,9 @@ Optionally, a controller declares what it can follow as a class attribute
     feasibility_limits = FeasibilityLimits(max_tilt=..., max_speed=...)   # quadsim.planning.feasibility
 
 (tilt, speed, body rate, rotor headroom: a controller that clamps its attitude or velocity
-setpoint declares the clamp, less a margin for its own corrections). `quadsim fly`, `sweep`
-and `quadsim.fly` then plan within the tighter of these and the planner's limits, so a
+setpoint declares the clamp, less a margin for its own corrections; fields left at their
+defaults declare nothing). `quadsim fly`, `sweep` and `quadsim.fly` then plan within each
+declared limit where it is stricter than the planner's own, so a
 request that asks for more is slowed where it must be, and the result says so
 (`speed_capped`, `planned_mean_speed`). Without the attribute, the planner's limits alone apply.
 """

@@ -78,14 +78,15 @@ class FeasibilityLimits:
         return ", ".join(parts)
 
     def tightened(self, other: "FeasibilityLimits | None") -> "FeasibilityLimits":
-        """The tighter of each limit of these and `other` (a planner's and a controller's); None: these."""
+        """These limits with each that `other` declares (sets away from its default: a
+        controller's) taken where it is stricter; None: these."""
         if other is None:
             return self
-        return FeasibilityLimits(rotor_max_fraction=min(self.rotor_max_fraction, other.rotor_max_fraction),
-                                 rotor_min_fraction=max(self.rotor_min_fraction, other.rotor_min_fraction),
-                                 max_tilt=min(self.max_tilt, other.max_tilt),
-                                 max_body_rate=min(self.max_body_rate, other.max_body_rate),
-                                 max_speed=min(self.max_speed, other.max_speed))
+        changes = {}
+        for name, value in other.declared().items():
+            stricter = max if name == "rotor_min_fraction" else min
+            changes[name] = stricter(getattr(self, name), value)
+        return dataclasses.replace(self, **changes)
 
 
 DEFAULT_LIMITS = FeasibilityLimits()

@@ -219,8 +219,8 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
         'module:function') or the function itself (see quadsim.planning.plugin).
     start, goal: (3,) m overriding the world's (validated like the map's own).
     limits: what the controller that will fly the plan can follow (its `feasibility_limits`,
-        quadsim.control.protocol): the trajectory is fitted within the tighter of each of these
-        and the planner's own limits. A planner that does not fit to the vehicle ("report")
+        quadsim.control.protocol): the trajectory is fitted within each limit it declares, where
+        stricter than the planner's own (FeasibilityLimits.tightened). A planner that does not fit to the vehicle ("report")
         flies as timed, and reports its feasibility against them.
     Raises MapError for bad input, QuadsimError for a bad planner and PlanningError when no path
     or no clear trajectory exists.
