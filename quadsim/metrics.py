@@ -63,3 +63,15 @@ def flight_metrics(flight: Flight, world: World, vehicle: Vehicle) -> FlightMetr
         mean_abs_position_error=tuple(np.abs(log.position - log.desired_position).mean(axis=0).tolist()),
         mean_abs_velocity_error=tuple(np.abs(log.velocity - log.desired_velocity).mean(axis=0).tolist()),
     )
+
+
+def path_deviation(positions: np.ndarray, trajectory, rate: float = 1000.0) -> np.ndarray:
+    """(N,) m: each of `positions` ((N, 3) m, world)'s distance to the nearest point of the
+    trajectory's curve sampled at `rate` Hz, whenever it is there. Unlike the tracking error
+    (to where the reference is now), a controller that trails its reference along the curve
+    scores near zero: it is what the planner's clearance assumes."""
+    from scipy.spatial import cKDTree
+
+    t = np.linspace(0.0, trajectory.duration, max(int(trajectory.duration * rate), 1) + 1)
+    distance, _ = cKDTree(trajectory.sample(t).position).query(positions)
+    return distance

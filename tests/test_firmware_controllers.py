@@ -16,9 +16,10 @@ from quadsim.control.mellinger import Mellinger, MellingerGains, flat_body_rates
 from quadsim.control.pid import PID, FirmwarePid, LoopGains, LowPass2, PIDVelocityFeedforward
 from quadsim.experiments import step_metrics
 from quadsim.flightlog import Status
+from quadsim.metrics import path_deviation
 from quadsim.scene import compile_scene
 from quadsim.sim import SimConfig, Simulator, open_world
-from quadsim.trajectory import Hover, Setpoints
+from quadsim.trajectory import Circle, Hover, Setpoints
 from quadsim.vehicle import vehicle_from_model
 from quadsim.world import shipped_maps
 
@@ -303,20 +304,33 @@ def test_flies_every_shipped_map_to_the_goal_asked_for_1_5_m_s(controller):
     the planner's trajectory as asked, within 3 cm. The PID is planned within its declared
     limits (the firmware's 1 m/s velocity cap, 15 of its 20 degrees): slowed where the request
     asks for more, and, since the firmware's position loop discards the reference velocity,
-    trailing it by at most the cap over the position gain, VEL_MAX / kp = 0.5 m."""
+    trailing it by at most the cap over the position gain, VEL_MAX / kp = 0.5 m, but along the
+    planned curve: its cascade (a velocity loop of ~4.6 1/s in x, y and ~7 1/s in z under a
+    2 1/s position loop) cuts corners by less than the map's margin, the room the planner's
+    certified clearance leaves between the curve and the obstacles."""
     outcomes = {}
     for name in MAPS:
-        result = quadsim.fly(quadsim.load_world(name), speed=1.5, controller=controller)
+        world = quadsim.load_world(name)
+        result = quadsim.fly(world, speed=1.5, controller=controller)
         log, the_plan = result.flight.log, result.plan
         error = np.linalg.norm(log.position - log.desired_position, axis=1).max()
-        outcomes[name] = (result.flight.status, round(float(error), 3))
+        off_path = path_deviation(log.position, the_plan.trajectory).max() / world.margin
+        outcomes[name] = (result.flight.status, round(float(error), 3), round(float(off_path), 2))
         assert the_plan.requested_speed == 1.5
         if controller == "pid":
             assert the_plan.controller_limits is PID.feasibility_limits
             assert the_plan.max_speed <= pid.VEL_MAX * 1.01 and the_plan.speed_capped, name
             assert the_plan.feasibility.peaks["tilt"] <= math.radians(15.0) * 1.01, name
     bound = 0.03 if controller == "mellinger" else pid.VEL_MAX / pid.POS_X.kp * 1.1
-    assert all(status is Status.REACHED_GOAL and error < bound for status, error in outcomes.values()), outcomes
+    assert all(status is Status.REACHED_GOAL and error < bound and off_path < 1.0
+               for status, error, off_path in outcomes.values()), outcomes
+
+
+def test_path_deviation_is_the_distance_to_the_curve_not_to_the_reference():
+    circle = Circle(center=(0.0, 0.0, 1.0), radius=0.8, speed=2.5, laps=1)
+    on_curve = circle.sample(np.linspace(0.0, circle.duration, 37)).position[::-1]  # in the wrong order
+    assert path_deviation(on_curve, circle).max() < 1.5e-3  # 2.5 mm between samples at 1 kHz
+    assert path_deviation(np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.3]]), circle) == pytest.approx([0.8, 0.854], abs=2e-3)
 
 
 def test_pid_with_velocity_feedforward_flies_every_shipped_map_closer_than_the_firmware():
