@@ -67,3 +67,12 @@ def test_sweep_rows_of_the_pid_are_planned_within_its_limits(tmp_path, run_cli):
 
 def test_pid_declares_the_firmware_velocity_cap_and_three_quarters_of_its_tilt_clamp():
     assert PID.feasibility_limits == FeasibilityLimits(max_tilt=math.radians(15.0), max_speed=1.0)
+
+
+def test_limits_that_are_not_feasibility_limits_are_one_error_line(tmp_path, run_cli):
+    path = tmp_path / "bad.py"
+    path.write_text(SLOW.replace("FeasibilityLimits(max_speed=0.8)", "{'max_speed': 0.8}"))
+    code, out, err = run_cli("fly", "map1", "--controller", f"{path}:Slow")
+    assert code == 2 and out == ""
+    assert err.strip().splitlines() == [f"error: controller '{path}:Slow': feasibility_limits must be a "
+                                        "quadsim.planning.feasibility.FeasibilityLimits (or absent), not dict"]

@@ -19,13 +19,15 @@ Thrust and moments leave in the firmware's units and are converted by
 Where this departs from the firmware, and why:
 - It reads quadsim's state (true, or whatever estimator feeds it) instead of the firmware's
   estimator and gyro, and tracks the reference as the high-level commander hands it over
-  (position, yaw; mode.x/y/z = modeAbs). As in the firmware, the reference velocity and
-  acceleration are not used by default: the position loop's output replaces the velocity
-  setpoint, so the vehicle trails a moving reference by about v / 2 s (kp = 2 1/s), and the
-  velocity correction is capped at 1.1 m/s and the tilt at 20 degrees.
+  (position, velocity, yaw; mode.x/y/z = modeAbs, crtp_commander_high_level.c). As in the
+  firmware, the reference velocity and acceleration are not used: in modeAbs the position
+  loop's output overwrites the velocity setpoint (positionController(), position_controller_pid.c
+  @2e72179 lines 216-231; its kff terms multiply each loop's own setpoint and default to 0), so
+  the vehicle trails a moving reference by v / kp (kp = 2 1/s), the velocity setpoint is
+  capped at 1.1 m/s a axis (line 196) and the tilt at 20 degrees (lines 254-255). PID declares
+  these to the planner as `feasibility_limits`, so that quadsim plans what it can follow.
   `PIDVelocityFeedforward` adds the reference velocity to the position loop's output (not in
-  the firmware): the smallest change that lets the cascade follow a trajectory through a
-  maze, within the same tilt limit.
+  the firmware), within the same limits.
 - Of the power distribution, the upper cap is kept (`FirmwareUnits.command`: the thrust gives
   way so no motor exceeds full scale); below zero, quadsim's mixer saturation applies.
 - Floats throughout: no int16 truncation of r/2, p/2 in the mixing.

@@ -40,10 +40,17 @@ def controller_limits(controller):
     """The `feasibility_limits` a controller declares (quadsim.control.protocol), read from its
     class or instance without building it, or None (the built-in se3, or no declaration).
     ControllerError for a spec that names no class (as controller_class)."""
+    from quadsim.planning.feasibility import FeasibilityLimits
+
     if is_builtin_se3(controller):
         return None
     found = controller_class(controller) if isinstance(controller, str) else controller
-    return getattr(found, "feasibility_limits", None)
+    limits = getattr(found, "feasibility_limits", None)
+    if limits is not None and not isinstance(limits, FeasibilityLimits):
+        raise ControllerError(f"controller '{controller_label(controller)}': feasibility_limits must be a "
+                              f"quadsim.planning.feasibility.FeasibilityLimits (or absent), not "
+                              f"{type(limits).__name__}")
+    return limits
 
 
 def controller_class(spec: str):
