@@ -1,5 +1,6 @@
 """Profiles in the loop: the physics against numbers computed independently, seeds, failures."""
 
+import hashlib
 import math
 from dataclasses import replace
 
@@ -204,3 +205,58 @@ def test_every_estimator_and_architecture_tracks_a_circle(estimator, architectur
     assert len(error) > 1500 and error[len(error) // 2:].mean() < 0.02  # flown to its end, tracked past the start
     estimate_error = np.abs(flight.sensed.estimated_velocity - flight.log.velocity)[500:].mean()
     assert estimate_error == 0.0 if estimator == "truth" else 0 < estimate_error < 0.05
+
+
+# Same seed, same flight, bit for bit, across changes to the profiled loop: digests of flights
+# through every branch of it (offboard and onboard, each estimator, motor dead time and noise,
+# dropout, IMU bias, body drag, wind zones, a plug-in), saved from the loop as it flew them.
+# A change that moves one must be a deliberate one, with the digest updated in its own commit.
+PROFILED_FLIGHTS = {
+    "map1 lab": ("map1", ["lab"]),
+    "map1 windy": ("map1", ["windy"]),
+    "map1 low_battery": ("map1", ["low_battery"]),
+    "circle lab kalman_imu onboard": ("circle", ["lab", {"estimator": "kalman_imu", "architecture": "onboard"}]),
+    "circle lab truth, every effect": ("circle", ["lab", "windy", {
+        "estimator": "truth", "motors": {"delay": 0.004, "noise_std": 5.0, "thrust_scale": [1, 0.98, 1, 1]},
+        "mocap": {"dropout": 0.2}, "imu": {"gyro_bias": [0.01, -0.02, 0.0]}, "aero": {"body_drag": [0.01, 0.01, 0.02]},
+        "battery": {"voltage_start": 4.1, "sag_rate": 0.01, "compensated": True},
+        "wind": {"zones": [{"extents": [-1, 0.2, -1, 1, 0, 3]}]}}]),
+    "circle lab plug-in": ("circle plug-in", ["lab"]),
+}
+PROFILED_DIGESTS = {  # log digest, sensed digest, rows, status
+    "map1 lab": "72bccd99b19090e9cd78adadc8c759a7 3253 reached_goal",
+    "map1 windy": "dae781df07350f92916f432dd5feede1 3253 reached_goal",
+    "map1 low_battery": "faa574b29d834421a471a5fc151dea02 5754 timeout",
+    "circle lab kalman_imu onboard": "9407d159f570e8c59e000b5dafa45a63 525 timeout",
+    "circle lab truth, every effect": "30249b71f9e3d377314dd8a8579ad7b3 525 timeout",
+    "circle lab plug-in": "01dcd458801b8ccc82cd8e9e27628eaf 525 timeout",
+}
+
+
+def profiled_flight(what: str, profiles):
+    import reference_logs as ref
+
+    from quadsim.control.se3 import SE3
+    from quadsim.trajectory import Circle
+
+    profile = load_profile(*profiles)
+    if what == "map1":
+        world = ref.load_world(ref.ROOT / "maps" / "map1.json")
+        return Simulator(world, SimConfig(), profile=profile).run(ref.planned("map1", 1.5))
+    controller = SE3 if what.endswith("plug-in") else None
+    sim = Simulator(open_world(), SimConfig(settle_time=0.0), controller=controller, profile=profile)
+    return sim.run(Circle(center=(0.0, 0.0, 1.5), radius=0.5, speed=1.5, laps=0.5), stop_at_goal=False)
+
+
+def profiled_digest(flight) -> str:
+    import reference_logs as ref
+
+    h = ref.digest(flight)
+    sensed = flight.sensed
+    tail = np.concatenate([sensed.estimated_position, sensed.estimated_velocity, sensed.wind, sensed.mocap_position])
+    return h["sha256"][:16] + hashlib.sha256(tail.tobytes()).hexdigest()[:16] + f" {h['rows']} {h['status']}"
+
+
+@pytest.mark.parametrize("case", PROFILED_FLIGHTS)
+def test_profiled_flights_fly_as_saved(case):
+    assert profiled_digest(profiled_flight(*PROFILED_FLIGHTS[case])) == PROFILED_DIGESTS[case]
