@@ -53,9 +53,9 @@ def perturb_quaternion(q, rx: float, ry: float, rz: float):
 
 
 class Mocap:
-    """update(k, qpos) once a control step with the true [x, y, z, qw, qx, qy, qz]; returns the
-    frame (position (3,), quaternion (4,), capture step) that reaches the controller at step k,
-    or None when none does."""
+    """update(k, qpos) with the true [x, y, z, qw, qx, qy, qz] at control step k, at least at every
+    step in `events` (in increasing k); returns the frame (position (3,), quaternion (4,), capture
+    step) that reaches the controller at step k, or None when none does (always None off `events`)."""
 
     def __init__(self, mocap: MocapProfile, control_rate: float, n_steps: int, rng: np.random.Generator):
         steps = frame_steps(mocap.rate, control_rate, n_steps)
@@ -65,6 +65,8 @@ class Mocap:
         kept = rng.random(len(steps)) >= mocap.dropout
         self.frames = {k: noise[j].tolist() for j, k in enumerate(steps) if kept[j]}
         self.pending: list = []
+        # The steps at which update() does anything (a frame taken or arriving): the loop calls it only then.
+        self.events = frozenset(self.frames) | {k + self.latency for k in self.frames}
 
     def update(self, k: int, qpos):
         n = self.frames.get(k)
@@ -79,55 +81,61 @@ class Mocap:
 
 
 class Imu:
-    """read(k, gyro, accel) -> (gyro (3,), accel (3,)) body frame, noisy and biased."""
+    """gyro(k, wx, wy, wz) (rad/s) and accel(k, ax, ay, az) (m/s^2): the body-frame samples of
+    control step k, noisy and biased. Both noise series are drawn up front, so reading one and
+    not the other leaves the flight's random stream as it is."""
 
     def __init__(self, imu: ImuProfile, n_steps: int, rng: np.random.Generator):
         self.gyro_bias, self.accel_bias = tuple(imu.gyro_bias), tuple(imu.accel_bias)
-        self.noise = np.hstack([rng.standard_normal((n_steps, 3)) * imu.gyro_noise,
-                                rng.standard_normal((n_steps, 3)) * imu.accel_noise]).tolist()
+        self.gyro_noise = (rng.standard_normal((n_steps, 3)) * imu.gyro_noise).tolist()
+        self.accel_noise = (rng.standard_normal((n_steps, 3)) * imu.accel_noise).tolist()
 
-    def read(self, k: int, gyro, accel):
-        n, bg, ba = self.noise[k], self.gyro_bias, self.accel_bias
-        return ((gyro[0] + bg[0] + n[0], gyro[1] + bg[1] + n[1], gyro[2] + bg[2] + n[2]),
-                (accel[0] + ba[0] + n[3], accel[1] + ba[1] + n[4], accel[2] + ba[2] + n[5]))
+    def gyro(self, k: int, wx: float, wy: float, wz: float) -> tuple[float, float, float]:
+        n, b = self.gyro_noise[k], self.gyro_bias
+        return wx + b[0] + n[0], wy + b[1] + n[1], wz + b[2] + n[2]
+
+    def accel(self, k: int, ax: float, ay: float, az: float) -> tuple[float, float, float]:
+        n, b = self.accel_noise[k], self.accel_bias
+        return ax + b[0] + n[0], ay + b[1] + n[1], az + b[2] + n[2]
 
 
 class KalmanFilter:
     """Position and velocity (world frame) from mocap positions, three independent axes.
 
-    predict(dt, accel) moves the estimate on by dt seconds, with `accel` (world m/s^2, gravity
-    removed) as a known input (zero: constant velocity); white acceleration of standard
-    deviation `acceleration_std` is the process noise. update(position) folds in a measurement
-    of standard deviation `position_std` (m). A control step folds in the frame that arrived,
-    reads the estimate, then predicts to the next step."""
+    predict(accel) moves the estimate on by one control step of dt seconds, with `accel` (world
+    m/s^2, gravity removed) as a known input (zero: constant velocity); white acceleration of
+    standard deviation `acceleration_std` is the process noise. update(position) folds in a
+    measurement of standard deviation `position_std` (m). A control step folds in the frame that
+    arrived, reads the estimate, then predicts to the next step. The three axes start with the
+    same covariance and see the same noises at the same steps, so they share one covariance
+    (and one gain): computed once, it is what each axis would compute alone."""
 
-    def __init__(self, estimator: Estimator, position_std: float, position, velocity=(0.0, 0.0, 0.0)):
-        self.q = estimator.acceleration_std ** 2
+    def __init__(self, estimator: Estimator, position_std: float, dt: float, position, velocity=(0.0, 0.0, 0.0)):
+        q = estimator.acceleration_std ** 2
         self.r = max(position_std, 1e-6) ** 2
         self.p, self.v = list(position), list(velocity)
-        self.cov = [[self.r, 0.0, self.r] for _ in range(3)]  # per axis [P_pp, P_pv, P_vv]
+        self.cov = (self.r, 0.0, self.r)  # [P_pp, P_pv, P_vv] of every axis
+        self.dt, self.h, self.dt2, self.two_dt = dt, 0.5 * dt * dt, dt * dt, 2 * dt
+        self.q11, self.q12, self.q22 = 0.25 * q * dt ** 4, 0.5 * q * dt ** 3, q * dt * dt
 
-    def predict(self, dt: float, accel=(0.0, 0.0, 0.0)) -> None:
-        q, p, v, cov = self.q, self.p, self.v, self.cov
-        q11, q12, q22 = 0.25 * q * dt ** 4, 0.5 * q * dt ** 3, q * dt * dt
-        h = 0.5 * dt * dt
-        for i in range(3):
-            a, vi = accel[i], v[i]
-            p[i] += vi * dt + h * a
-            v[i] = vi + a * dt
-            c = cov[i]
-            pv, vv = c[1], c[2]
-            c[0] += 2 * dt * pv + dt * dt * vv + q11
-            c[1] = pv + dt * vv + q12
-            c[2] = vv + q22
+    def predict(self, accel=(0.0, 0.0, 0.0)) -> None:
+        p, v, dt, h = self.p, self.v, self.dt, self.h
+        ax, ay, az = accel
+        vx, vy, vz = v
+        p[0] += vx * dt + h * ax
+        p[1] += vy * dt + h * ay
+        p[2] += vz * dt + h * az
+        v[0], v[1], v[2] = vx + ax * dt, vy + ay * dt, vz + az * dt
+        pp, pv, vv = self.cov
+        self.cov = (pp + (self.two_dt * pv + self.dt2 * vv + self.q11), pv + dt * vv + self.q12, vv + self.q22)
 
     def update(self, position) -> None:
         p, v = self.p, self.v
+        pp, pv, vv = self.cov
+        s = pp + self.r
+        k0, k1 = pp / s, pv / s
         for i in range(3):
-            pp, pv, vv = self.cov[i]
-            s = pp + self.r
-            k0, k1 = pp / s, pv / s
             y = position[i] - p[i]
             p[i] += k0 * y
             v[i] += k1 * y
-            self.cov[i] = [(1 - k0) * pp, (1 - k0) * pv, vv - k1 * pv]
+        self.cov = ((1 - k0) * pp, (1 - k0) * pv, vv - k1 * pv)

@@ -47,7 +47,7 @@ def test_perturb_quaternion_rotates_by_the_vector():
 
 def test_imu_adds_bias_and_noise():
     imu = Imu(ImuProfile(gyro_noise=0.01, gyro_bias=(0.1, 0, 0), accel_noise=0.05), 10_000, np.random.default_rng(2))
-    samples = np.array([sum(imu.read(k, (0, 0, 0), (0, 0, 9.81)), ()) for k in range(10_000)])
+    samples = np.array([imu.gyro(k, 0.0, 0.0, 0.0) + imu.accel(k, 0.0, 0.0, 9.81) for k in range(10_000)])
     np.testing.assert_allclose(samples.mean(axis=0), [0.1, 0, 0, 0, 0, 9.81], atol=3e-3)
     np.testing.assert_allclose(samples.std(axis=0), [0.01] * 3 + [0.05] * 3, rtol=0.05)
 
@@ -62,7 +62,7 @@ def _fly_filter(kind: str, noise: float, seed: int = 3):
     v = np.column_stack([-0.5 * w * np.sin(w * t), 0.5 * w * np.cos(w * t), 0 * t])
     a = np.column_stack([-0.5 * w * w * np.cos(w * t), -0.5 * w * w * np.sin(w * t), 0 * t])
     mocap = Mocap(MocapProfile(rate=100.0, position_noise=noise), RATE, n, np.random.default_rng(seed))
-    kf = KalmanFilter(Estimator(type=kind), noise, p[0], v[0])
+    kf = KalmanFilter(Estimator(type=kind), noise, dt, p[0], v[0])
     est, fd, last = [], [], None
     for k in range(n):  # the estimate is of time k dt: fold in what arrived, read it, move it on
         frame = mocap.update(k, (*p[k], 1.0, 0.0, 0.0, 0.0))
@@ -72,7 +72,7 @@ def _fly_filter(kind: str, noise: float, seed: int = 3):
                 fd.append((np.subtract(frame[0], last[0]) / ((frame[2] - last[2]) * dt), k))
             last = frame
         est.append(list(kf.v))
-        kf.predict(dt, a[k].tolist() if kind == "kalman_imu" else (0.0, 0.0, 0.0))
+        kf.predict(a[k].tolist() if kind == "kalman_imu" else (0.0, 0.0, 0.0))
     return v, np.array(est), fd
 
 

@@ -26,28 +26,56 @@ GROUND_EFFECT_MAX_GAIN = 4.0 / 15.0  # gym-pybullet-drones' cap, the gain at h_c
 def aero_wrench(rot, v, wind, w, rotor_positions, rotor_speeds, k_d, k_z, body_drag):
     """Body-frame force (N) and moment about the centre of mass (N m) of rotor drag, induced
     inflow and parasitic drag: (fx, fy, fz, mx, my, mz). rot: R (body to world) row-major,
-    9 floats; v, wind: world m/s; w: body rad/s; rotor_positions: body-frame hubs relative to the
-    centre of mass, m;
-    rotor_speeds rad/s; k_d, k_z kg/rad; body_drag (c_x, c_y, c_z) N/(m/s)^2."""
+    9 floats; v, wind: world m/s; w: body rad/s; rotor_positions: the four body-frame hubs
+    relative to the centre of mass, m; rotor_speeds: the four rotors' rad/s; k_d, k_z kg/rad;
+    body_drag (c_x, c_y, c_z) N/(m/s)^2. Written out rotor by rotor (it runs every step), the
+    sums in rotor order."""
     ax, ay, az = v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]
     bx = rot[0] * ax + rot[3] * ay + rot[6] * az
     by = rot[1] * ax + rot[4] * ay + rot[7] * az
     bz = rot[2] * ax + rot[5] * ay + rot[8] * az
     wx, wy, wz = w
-    fx = fy = fz = mx = my = mz = 0.0
-    for (rx, ry, rz), om in zip(rotor_positions, rotor_speeds):  # v_i = b + w x r_i, H_i = -om K v_i
-        hx = -om * k_d * (bx + wy * rz - wz * ry)
-        hy = -om * k_d * (by + wz * rx - wx * rz)
-        hz = -om * k_z * (bz + wx * ry - wy * rx)
-        fx, fy, fz = fx + hx, fy + hy, fz + hz
-        mx += ry * hz - rz * hy
-        my += rz * hx - rx * hz
-        mz += rx * hy - ry * hx
+    (x1, y1, z1), (x2, y2, z2), (x3, y3, z3), (x4, y4, z4) = rotor_positions
+    o1, o2, o3, o4 = rotor_speeds
+    # v_i = b + w x r_i, H_i = -o_i K v_i
+    h1x, h1y, h1z = -o1 * k_d * (bx + wy * z1 - wz * y1), -o1 * k_d * (by + wz * x1 - wx * z1), -o1 * k_z * (bz + wx * y1 - wy * x1)
+    h2x, h2y, h2z = -o2 * k_d * (bx + wy * z2 - wz * y2), -o2 * k_d * (by + wz * x2 - wx * z2), -o2 * k_z * (bz + wx * y2 - wy * x2)
+    h3x, h3y, h3z = -o3 * k_d * (bx + wy * z3 - wz * y3), -o3 * k_d * (by + wz * x3 - wx * z3), -o3 * k_z * (bz + wx * y3 - wy * x3)
+    h4x, h4y, h4z = -o4 * k_d * (bx + wy * z4 - wz * y4), -o4 * k_d * (by + wz * x4 - wx * z4), -o4 * k_z * (bz + wx * y4 - wy * x4)
+    fx = 0.0 + h1x + h2x + h3x + h4x
+    fy = 0.0 + h1y + h2y + h3y + h4y
+    fz = 0.0 + h1z + h2z + h3z + h4z
+    mx = 0.0 + (y1 * h1z - z1 * h1y) + (y2 * h2z - z2 * h2y) + (y3 * h3z - z3 * h3y) + (y4 * h4z - z4 * h4y)
+    my = 0.0 + (z1 * h1x - x1 * h1z) + (z2 * h2x - x2 * h2z) + (z3 * h3x - x3 * h3z) + (z4 * h4x - x4 * h4z)
+    mz = 0.0 + (x1 * h1y - y1 * h1x) + (x2 * h2y - y2 * h2x) + (x3 * h3y - y3 * h3x) + (x4 * h4y - y4 * h4x)
     cx, cy, cz = body_drag
     if cx or cy or cz:
         s = sqrt(bx * bx + by * by + bz * bz)
         fx, fy, fz = fx - s * cx * bx, fy - s * cy * by, fz - s * cz * bz
     return fx, fy, fz, mx, my, mz
+
+
+def add_ground_effect(fz, mx, my, rot, z, thrusts, rotor_positions, floor, scale, h_clip):
+    """(fz, mx, my) plus the ground effect of the four rotors (body frame, N and N m), in rotor
+    order: rotor i, its hub at height h_i above `floor` (m; z the centre of mass's height, rot
+    R row-major), thrusting `thrusts[i]` (N), adds thrusts[i] scale / max(h_i, h_clip)^2 along
+    its axis, scale = C r^2 / 16: ground_effect_gain's C (r / 4h)^2, written out."""
+    (x1, y1, z1), (x2, y2, z2), (x3, y3, z3), (x4, y4, z4) = rotor_positions
+    t1, t2, t3, t4 = thrusts
+    r6, r7, r8 = rot[6], rot[7], rot[8]
+    clip2 = h_clip * h_clip
+    h = z + r6 * x1 + r7 * y1 + r8 * z1 - floor
+    e = t1 * scale / (h * h if h > h_clip else clip2)
+    fz, mx, my = fz + e, mx + y1 * e, my - x1 * e
+    h = z + r6 * x2 + r7 * y2 + r8 * z2 - floor
+    e = t2 * scale / (h * h if h > h_clip else clip2)
+    fz, mx, my = fz + e, mx + y2 * e, my - x2 * e
+    h = z + r6 * x3 + r7 * y3 + r8 * z3 - floor
+    e = t3 * scale / (h * h if h > h_clip else clip2)
+    fz, mx, my = fz + e, mx + y3 * e, my - x3 * e
+    h = z + r6 * x4 + r7 * y4 + r8 * z4 - floor
+    e = t4 * scale / (h * h if h > h_clip else clip2)
+    return fz + e, mx + y4 * e, my - x4 * e
 
 
 def ground_effect_gain(height: float, prop_radius: float, coeff: float) -> float:

@@ -40,7 +40,7 @@ from quadsim.errors import ControllerError
 from quadsim.flightlog import SensedLog
 from quadsim.layout import REF_COLUMNS
 from quadsim.physics.actuation import Motors, add_payload
-from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, aero_wrench
+from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, add_ground_effect, aero_wrench
 from quadsim.physics.wind import in_zones, wind_series
 from quadsim.profiles.schema import Profile
 from quadsim.scene import build_spec
@@ -154,11 +154,13 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     motors = Motors(profile.motors, profile.battery, vehicle, dt, n, rng)
     motors_on = not motors.passthrough
     mocap = Mocap(profile.mocap, cfg.control_rate, n, rng)
+    mocap_events = mocap.events
     imu, imu_on = Imu(profile.imu, n, rng), profile.imu.active
     aero, ground = profile.aero, profile.aero.ground_effect
     drag_on = aero.rotor_drag or any(aero.body_drag)
     k_d, k_z = (aero.k_d, aero.k_z) if aero.rotor_drag else (0.0, 0.0)
-    rotors = [tuple(map(float, r)) for r in vehicle.rotor_positions]
+    rotors = tuple(tuple(map(float, r)) for r in vehicle.rotor_positions)
+    body_drag = tuple(aero.body_drag)
     k_f, body, floor = float(vehicle.k_thrust), vehicle.body_id, float(sim.world.bounds[4])
     ge_scale = aero.ground_effect_coeff * aero.prop_radius ** 2 / 16.0
     h_clip = 0.25 * aero.prop_radius * sqrt(aero.ground_effect_coeff / GROUND_EFFECT_MAX_GAIN)
@@ -176,7 +178,9 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     est = EstimatedState(data)
     qpos0, qvel0 = data.qpos.tolist(), data.qvel.tolist()
     est_qpos, est_qvel = qpos0, qvel0  # what the lab knows before its first mocap frame
-    kf = KalmanFilter(profile.estimator, profile.mocap.position_noise, qpos0[0:3], qvel0[0:3]) if kind != "truth" else None
+    kf = KalmanFilter(profile.estimator, profile.mocap.position_noise, dt, qpos0[0:3], qvel0[0:3]) if kind != "truth" else None
+    use_accel = kind == "kalman_imu"
+    gravity = vehicle.gravity
     seen = (qpos0[0:3], qpos0[3:7])  # the last mocap pose the lab has (the start, before any frame)
     held = ThrustAttitude(vehicle.weight, tuple(qpos0[3:7]))  # what the vehicle flies before the first setpoint
     rd = _rotation(*held.quaternion)
@@ -185,7 +189,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
 
     qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
     read_qpos, read_qvel, read_act = qpos_mv.tolist, qvel_mv.tolist, act_mv.tolist
-    read_sensors, ctrl = memoryview(data.sensordata).tolist, memoryview(data.ctrl)
+    sensor_mv, ctrl = memoryview(data.sensordata), memoryview(data.ctrl)
     pack_command = struct.Struct("8d").pack
     next_ref = struct.Struct(f"{REF_COLUMNS}d").iter_unpack(table).__next__
     rows = memoryview(table.reshape(-1))
@@ -214,11 +218,11 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         rot = _rotation(qpos[3], qpos[4], qpos[5], qpos[6])
 
         # Sensing and estimation.
-        frame = mocap.update(k, qpos)
-        sensor_data = read_sensors()
-        gyro, accel = sensor_data[gyro_adr:gyro_adr + 3], sensor_data[accel_adr:accel_adr + 3]
+        frame = mocap.update(k, qpos) if k in mocap_events else None
+        wx, wy, wz = sensor_mv[gyro_adr:gyro_adr + 3].tolist()
         if imu_on:
-            gyro, accel = imu.read(k, gyro, accel)
+            wx, wy, wz = imu.gyro(k, wx, wy, wz)
+        gyro = (wx, wy, wz)
         if frame is not None:
             seen = (frame[0], frame[1])
             held_frame = frame[0]
@@ -240,8 +244,8 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
             while in_flight and in_flight[0][0] <= k:
                 held = in_flight.pop(0)[1]
                 rd = _rotation(*held.quaternion)
-            wx, wy, wz = gyro  # onboard: its attitude estimate (the true attitude) and its gyro
-            # the built-in attitude loop (quadsim.control.inner), R_d kept per setpoint
+            # onboard: its attitude estimate (the true attitude) and its gyro (wx, wy, wz); the
+            # built-in attitude loop (quadsim.control.inner), R_d kept per setpoint
             r = rot
             ex = 0.5 * (rd[2] * r[1] + rd[5] * r[4] + rd[8] * r[7] - rd[1] * r[2] - rd[4] * r[5] - rd[7] * r[8])
             ey = 0.5 * (rd[0] * r[2] + rd[3] * r[5] + rd[6] * r[8] - rd[2] * r[0] - rd[5] * r[3] - rd[8] * r[6])
@@ -274,21 +278,16 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
 
         # Aerodynamics, from the true state.
         if drag_on or ground:
-            z = qpos[2]
             act = read_act()
             fx = fy = fz = mx = my = mz = 0.0
             if drag_on:
-                w_k = w_now
-                speeds = [sqrt(a / k_f) if a > 0 else 0.0 for a in act]
-                fx, fy, fz, mx, my, mz = aero_wrench(rot, qvel[0:3], w_k, qvel[3:6], rotors, speeds, k_d, k_z,
-                                                     aero.body_drag)
-            if ground:  # ground_effect_gain, inlined: C (r / 4h)^2 with h >= h_clip
-                for (rx, ry, rz), a in zip(rotors, act):
-                    h = z + rot[6] * rx + rot[7] * ry + rot[8] * rz - floor
-                    extra = a * ge_scale / (h * h if h > h_clip else h_clip * h_clip)
-                    fz += extra
-                    mx += ry * extra
-                    my -= rx * extra
+                a1, a2, a3, a4 = act
+                speeds = (sqrt(a1 / k_f) if a1 > 0 else 0.0, sqrt(a2 / k_f) if a2 > 0 else 0.0,
+                          sqrt(a3 / k_f) if a3 > 0 else 0.0, sqrt(a4 / k_f) if a4 > 0 else 0.0)
+                fx, fy, fz, mx, my, mz = aero_wrench(rot, qvel[0:3], w_now, qvel[3:6], rotors, speeds, k_d, k_z,
+                                                     body_drag)
+            if ground:
+                fz, mx, my = add_ground_effect(fz, mx, my, rot, qpos[2], act, rotors, floor, ge_scale, h_clip)
             xfrc[0] = rot[0] * fx + rot[1] * fy + rot[2] * fz
             xfrc[1] = rot[3] * fx + rot[4] * fy + rot[5] * fz
             xfrc[2] = rot[6] * fx + rot[7] * fy + rot[8] * fz
@@ -297,14 +296,16 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
             xfrc[5] = rot[6] * mx + rot[7] * my + rot[8] * mz
 
         if kf is not None:
-            if kind == "kalman_imu":  # the accelerometer's specific force, to the world, plus gravity
+            if use_accel:  # the accelerometer's specific force, to the world, plus gravity
                 r = _rotation(*seen[1])
-                ax_, ay_, az_ = accel
-                kf.predict(dt, (r[0] * ax_ + r[1] * ay_ + r[2] * az_,
-                                r[3] * ax_ + r[4] * ay_ + r[5] * az_,
-                                r[6] * ax_ + r[7] * ay_ + r[8] * az_ - vehicle.gravity))
+                ax_, ay_, az_ = sensor_mv[accel_adr:accel_adr + 3].tolist()
+                if imu_on:
+                    ax_, ay_, az_ = imu.accel(k, ax_, ay_, az_)
+                kf.predict((r[0] * ax_ + r[1] * ay_ + r[2] * az_,
+                            r[3] * ax_ + r[4] * ay_ + r[5] * az_,
+                            r[6] * ax_ + r[7] * ay_ + r[8] * az_ - gravity))
             else:
-                kf.predict(dt, ZERO)
+                kf.predict(ZERO)
         step(model, data, nstep)
     raise AssertionError("termination ends every flight at the end of its reference")
 
