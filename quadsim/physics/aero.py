@@ -38,10 +38,11 @@ def aero_wrench(rot, v, wind, w, rotor_positions, rotor_speeds, k_d, k_z, body_d
     (x1, y1, z1), (x2, y2, z2), (x3, y3, z3), (x4, y4, z4) = rotor_positions
     o1, o2, o3, o4 = rotor_speeds
     # v_i = b + w x r_i, H_i = -o_i K v_i
-    h1x, h1y, h1z = -o1 * k_d * (bx + wy * z1 - wz * y1), -o1 * k_d * (by + wz * x1 - wx * z1), -o1 * k_z * (bz + wx * y1 - wy * x1)
-    h2x, h2y, h2z = -o2 * k_d * (bx + wy * z2 - wz * y2), -o2 * k_d * (by + wz * x2 - wx * z2), -o2 * k_z * (bz + wx * y2 - wy * x2)
-    h3x, h3y, h3z = -o3 * k_d * (bx + wy * z3 - wz * y3), -o3 * k_d * (by + wz * x3 - wx * z3), -o3 * k_z * (bz + wx * y3 - wy * x3)
-    h4x, h4y, h4z = -o4 * k_d * (bx + wy * z4 - wz * y4), -o4 * k_d * (by + wz * x4 - wx * z4), -o4 * k_z * (bz + wx * y4 - wy * x4)
+    c1, c2, c3, c4 = -o1 * k_d, -o2 * k_d, -o3 * k_d, -o4 * k_d
+    h1x, h1y, h1z = c1 * (bx + wy * z1 - wz * y1), c1 * (by + wz * x1 - wx * z1), -o1 * k_z * (bz + wx * y1 - wy * x1)
+    h2x, h2y, h2z = c2 * (bx + wy * z2 - wz * y2), c2 * (by + wz * x2 - wx * z2), -o2 * k_z * (bz + wx * y2 - wy * x2)
+    h3x, h3y, h3z = c3 * (bx + wy * z3 - wz * y3), c3 * (by + wz * x3 - wx * z3), -o3 * k_z * (bz + wx * y3 - wy * x3)
+    h4x, h4y, h4z = c4 * (bx + wy * z4 - wz * y4), c4 * (by + wz * x4 - wx * z4), -o4 * k_z * (bz + wx * y4 - wy * x4)
     fx = 0.0 + h1x + h2x + h3x + h4x
     fy = 0.0 + h1y + h2y + h3y + h4y
     fz = 0.0 + h1z + h2z + h3z + h4z

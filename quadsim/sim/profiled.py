@@ -183,7 +183,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     gravity = vehicle.gravity
     seen = (qpos0[0:3], qpos0[3:7])  # the last mocap pose the lab has (the start, before any frame)
     held = ThrustAttitude(vehicle.weight, tuple(qpos0[3:7]))  # what the vehicle flies before the first setpoint
-    rd = _rotation(*held.quaternion)
+    d0, d1, d2, d3, d4, d5, d6, d7, d8 = _rotation(*held.quaternion)  # R_d of the held setpoint
     attitude_moments = InnerLoops(vehicle, cfg.gains)._rate_moments  # the attitude loop's J(-K_R e_R - K_w w) + w x Jw
     in_flight: list = []  # (arrival step, command) on the radio
 
@@ -216,6 +216,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         log += act_mv
         ref = next_ref()
         rot = _rotation(qpos[3], qpos[4], qpos[5], qpos[6])
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = rot
 
         # Sensing and estimation.
         frame = mocap.update(k, qpos) if k in mocap_events else None
@@ -243,13 +244,12 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
                 in_flight.append((k + radio, ThrustAttitude(u1, quat)))
             while in_flight and in_flight[0][0] <= k:
                 held = in_flight.pop(0)[1]
-                rd = _rotation(*held.quaternion)
+                d0, d1, d2, d3, d4, d5, d6, d7, d8 = _rotation(*held.quaternion)
             # onboard: its attitude estimate (the true attitude) and its gyro (wx, wy, wz); the
             # built-in attitude loop (quadsim.control.inner), R_d kept per setpoint
-            r = rot
-            ex = 0.5 * (rd[2] * r[1] + rd[5] * r[4] + rd[8] * r[7] - rd[1] * r[2] - rd[4] * r[5] - rd[7] * r[8])
-            ey = 0.5 * (rd[0] * r[2] + rd[3] * r[5] + rd[6] * r[8] - rd[2] * r[0] - rd[5] * r[3] - rd[8] * r[6])
-            ez = 0.5 * (rd[1] * r[0] + rd[4] * r[3] + rd[7] * r[6] - rd[0] * r[1] - rd[3] * r[4] - rd[6] * r[7])
+            ex = 0.5 * (d2 * r1 + d5 * r4 + d8 * r7 - d1 * r2 - d4 * r5 - d7 * r8)
+            ey = 0.5 * (d0 * r2 + d3 * r5 + d6 * r8 - d2 * r0 - d5 * r3 - d8 * r6)
+            ez = 0.5 * (d1 * r0 + d4 * r3 + d7 * r6 - d0 * r1 - d3 * r4 - d6 * r7)
             mx, my, mz = attitude_moments(wx, wy, wz, wx, wy, wz, ex, ey, ez)
             u1 = held.thrust
             out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
@@ -288,12 +288,12 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
                                                      body_drag)
             if ground:
                 fz, mx, my = add_ground_effect(fz, mx, my, rot, qpos[2], act, rotors, floor, ge_scale, h_clip)
-            xfrc[0] = rot[0] * fx + rot[1] * fy + rot[2] * fz
-            xfrc[1] = rot[3] * fx + rot[4] * fy + rot[5] * fz
-            xfrc[2] = rot[6] * fx + rot[7] * fy + rot[8] * fz
-            xfrc[3] = rot[0] * mx + rot[1] * my + rot[2] * mz
-            xfrc[4] = rot[3] * mx + rot[4] * my + rot[5] * mz
-            xfrc[5] = rot[6] * mx + rot[7] * my + rot[8] * mz
+            xfrc[0] = r0 * fx + r1 * fy + r2 * fz
+            xfrc[1] = r3 * fx + r4 * fy + r5 * fz
+            xfrc[2] = r6 * fx + r7 * fy + r8 * fz
+            xfrc[3] = r0 * mx + r1 * my + r2 * mz
+            xfrc[4] = r3 * mx + r4 * my + r5 * mz
+            xfrc[5] = r6 * mx + r7 * my + r8 * mz
 
         if kf is not None:
             if use_accel:  # the accelerometer's specific force, to the world, plus gravity
