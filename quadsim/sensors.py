@@ -81,22 +81,37 @@ class Mocap:
 
 
 class Imu:
-    """gyro(k, wx, wy, wz) (rad/s) and accel(k, ax, ay, az) (m/s^2): the body-frame samples of
-    control step k, noisy and biased. Both noise series are drawn up front, so reading one and
-    not the other leaves the flight's random stream as it is."""
+    """gyro(k, wx, wy, wz) (rad/s) and accel(k, ax, ay, az) (m/s^2): the body-frame samples
+    read at control step k, given the true ones of step k: those of `latency` earlier (the
+    first one before the start), noisy and biased. Both noise series are drawn up front, so
+    reading one and not the other leaves the flight's random stream as it is."""
 
-    def __init__(self, imu: ImuProfile, n_steps: int, rng: np.random.Generator):
+    def __init__(self, imu: ImuProfile, control_dt: float, n_steps: int, rng: np.random.Generator):
         self.gyro_bias, self.accel_bias = tuple(imu.gyro_bias), tuple(imu.accel_bias)
         self.gyro_noise = (rng.standard_normal((n_steps, 3)) * imu.gyro_noise).tolist()
         self.accel_noise = (rng.standard_normal((n_steps, 3)) * imu.accel_noise).tolist()
+        self.delay = steps_of(imu.latency, control_dt)
+        self.gyro_line, self.accel_line = [], []  # the last `delay` true samples, oldest first
 
     def gyro(self, k: int, wx: float, wy: float, wz: float) -> tuple[float, float, float]:
+        if self.delay:
+            wx, wy, wz = _delayed(self.gyro_line, self.delay, (wx, wy, wz))
         n, b = self.gyro_noise[k], self.gyro_bias
         return wx + b[0] + n[0], wy + b[1] + n[1], wz + b[2] + n[2]
 
     def accel(self, k: int, ax: float, ay: float, az: float) -> tuple[float, float, float]:
+        if self.delay:
+            ax, ay, az = _delayed(self.accel_line, self.delay, (ax, ay, az))
         n, b = self.accel_noise[k], self.accel_bias
         return ax + b[0] + n[0], ay + b[1] + n[1], az + b[2] + n[2]
+
+
+def _delayed(line: list, delay: int, sample):
+    """The sample `delay` calls before this one (the first one, until there is one)."""
+    if not line:
+        line.extend([sample] * delay)
+    line.append(sample)
+    return line.pop(0)
 
 
 class KalmanFilter:

@@ -207,6 +207,29 @@ def test_every_estimator_and_architecture_tracks_a_circle(estimator, architectur
     assert estimate_error == 0.0 if estimator == "truth" else 0 < estimate_error < 0.05
 
 
+
+def saturated_fraction(sim, flight) -> float:
+    """Fraction of control steps in which some rotor is commanded to its thrust limit."""
+    commands = flight.log.rotor_commands
+    at_limit = (commands >= sim.vehicle.thrust_max.min()) | (commands <= sim.vehicle.thrust_min.max())
+    return float(at_limit.any(axis=1).mean())
+
+
+def test_the_lab_attitude_loop_reads_the_gyro_of_the_step_it_flies():
+    """Regression: the onboard attitude loop read MuJoCo's gyro after mj_step, the previous physics
+    step's rate beside the current attitude; those 2 ms left the report's gains so little margin
+    that a rotor sat at its limit in 69% of map1's steps. An explicit imu.latency puts it back."""
+    import reference_logs as ref
+
+    world = ref.load_world(ref.ROOT / "maps" / "map1.json")
+    fractions = []
+    for latency in (0.0, 0.002):
+        sim = Simulator(world, SimConfig(), profile=load_profile("lab", {"imu": {"latency": latency}}))
+        flight = sim.run(ref.planned("map1", 1.5))
+        assert flight.status is Status.REACHED_GOAL
+        fractions.append(saturated_fraction(sim, flight))
+    assert fractions[0] < 0.1 and fractions[1] > 0.5
+
 # Same seed, same flight, bit for bit, across changes to the profiled loop: digests of flights
 # through every branch of it (offboard and onboard, each estimator, motor dead time and noise,
 # dropout, IMU bias, body drag, wind zones, a plug-in), saved from the loop as it flew them.
@@ -218,18 +241,18 @@ PROFILED_FLIGHTS = {
     "circle lab kalman_imu onboard": ("circle", ["lab", {"estimator": "kalman_imu", "architecture": "onboard"}]),
     "circle lab truth, every effect": ("circle", ["lab", "windy", {
         "estimator": "truth", "motors": {"delay": 0.004, "noise_std": 5.0, "thrust_scale": [1, 0.98, 1, 1]},
-        "mocap": {"dropout": 0.2}, "imu": {"gyro_bias": [0.01, -0.02, 0.0]}, "aero": {"body_drag": [0.01, 0.01, 0.02]},
+        "mocap": {"dropout": 0.2}, "imu": {"gyro_bias": [0.01, -0.02, 0.0], "latency": 0.002}, "aero": {"body_drag": [0.01, 0.01, 0.02]},
         "battery": {"voltage_start": 4.1, "sag_rate": 0.01, "compensated": True},
         "wind": {"zones": [{"extents": [-1, 0.2, -1, 1, 0, 3]}]}}]),
     "circle lab plug-in": ("circle plug-in", ["lab"]),
 }
 PROFILED_DIGESTS = {  # log digest, sensed digest, rows, status
-    "map1 lab": "72bccd99b19090e9cd78adadc8c759a7 3253 reached_goal",
+    "map1 lab": "6db250b564dbe27924366d06b9f8c807 3253 reached_goal",
     "map1 windy": "dae781df07350f92916f432dd5feede1 3253 reached_goal",
     "map1 low_battery": "faa574b29d834421a471a5fc151dea02 5754 timeout",
-    "circle lab kalman_imu onboard": "9407d159f570e8c59e000b5dafa45a63 525 timeout",
-    "circle lab truth, every effect": "30249b71f9e3d377314dd8a8579ad7b3 525 timeout",
-    "circle lab plug-in": "01dcd458801b8ccc82cd8e9e27628eaf 525 timeout",
+    "circle lab kalman_imu onboard": "ac85f5f610b5d5d370a736c562639d5d 525 timeout",
+    "circle lab truth, every effect": "3b40798e7601ae1444278493c9292e95 525 timeout",
+    "circle lab plug-in": "8417732bfa7b525a29ecb064160b28f8 525 timeout",
 }
 
 

@@ -46,7 +46,7 @@ def test_perturb_quaternion_rotates_by_the_vector():
 
 
 def test_imu_adds_bias_and_noise():
-    imu = Imu(ImuProfile(gyro_noise=0.01, gyro_bias=(0.1, 0, 0), accel_noise=0.05), 10_000, np.random.default_rng(2))
+    imu = Imu(ImuProfile(gyro_noise=0.01, gyro_bias=(0.1, 0, 0), accel_noise=0.05), 1 / RATE, 10_000, np.random.default_rng(2))
     samples = np.array([imu.gyro(k, 0.0, 0.0, 0.0) + imu.accel(k, 0.0, 0.0, 9.81) for k in range(10_000)])
     np.testing.assert_allclose(samples.mean(axis=0), [0.1, 0, 0, 0, 0, 9.81], atol=3e-3)
     np.testing.assert_allclose(samples.std(axis=0), [0.01] * 3 + [0.05] * 3, rtol=0.05)
@@ -95,3 +95,9 @@ def test_latencies_round_to_the_nearest_control_step_halves_up():
 
     dt = 1.0 / 500.0  # the lab's 5 ms radio is 2.5 steps: 3, not round()'s 2
     assert [steps_of(s, dt) for s in (0.0, 0.001, 0.003, 0.004, 0.005, 0.0061)] == [0, 1, 2, 2, 3, 3]
+
+
+def test_imu_latency_delays_both_samples_by_whole_control_steps():
+    imu = Imu(ImuProfile(latency=0.004), 1 / RATE, 10, np.random.default_rng(0))
+    got = [(imu.gyro(k, k, 0.0, 0.0)[0], imu.accel(k, 0.0, 0.0, 10.0 + k)[2]) for k in range(6)]
+    assert got == [(0, 10), (0, 10), (0, 10), (1, 11), (2, 12), (3, 13)]  # two steps late, the first held before

@@ -148,10 +148,12 @@ class Imu:
     gyro_bias: Vec3 = vec((0.0, 0.0, 0.0), "rad/s")
     accel_noise: float = num(0.0, "m/s^2", 0.0, doc="standard deviation a sample")
     accel_bias: Vec3 = vec((0.0, 0.0, 0.0), "m/s^2")
+    latency: float = num(0.0, "s", 0.0, doc="age of a gyro and accelerometer sample when the loop reads it")
 
     @property
     def active(self) -> bool:
-        return self.gyro_noise > 0 or self.accel_noise > 0 or any(self.gyro_bias) or any(self.accel_bias)
+        return (self.gyro_noise > 0 or self.accel_noise > 0 or any(self.gyro_bias) or any(self.accel_bias)
+                or self.latency > 0)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,10 @@ Each control step, in this order (the same termination and log row as the other 
                ─▶ aerodynamics (rotor drag, body drag, ground effect in the wind) ─▶ xfrc_applied
                ─▶ mj_step
 
+The gyro is the body's angular velocity at the control step (MuJoCo's sensordata, read after
+mj_step, holds the previous physics step's: a 2 ms lag nobody chose, which the report's attitude
+gains cannot take), late only by `imu.latency`; the accelerometer is MuJoCo's, the specific
+force of the last physics step (the current one is known only once mj_step has run).
 The aerodynamic wrench is computed once a control step and held over its physics substeps
 (one substep at the default rates). Every random draw comes from one numpy Generator seeded
 with the profile's seed, made at the start of each run: the same seed flies the same flight
@@ -155,7 +159,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     motors_on = not motors.passthrough
     mocap = Mocap(profile.mocap, cfg.control_rate, n, rng)
     mocap_events = mocap.events
-    imu, imu_on = Imu(profile.imu, n, rng), profile.imu.active
+    imu, imu_on = Imu(profile.imu, dt, n, rng), profile.imu.active
     aero, ground = profile.aero, profile.aero.ground_effect
     drag_on = aero.rotor_drag or any(aero.body_drag)
     k_d, k_z = (aero.k_d, aero.k_z) if aero.rotor_drag else (0.0, 0.0)
@@ -165,7 +169,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     ge_scale = aero.ground_effect_coeff * aero.prop_radius ** 2 / 16.0
     h_clip = 0.25 * aero.prop_radius * sqrt(aero.ground_effect_coeff / GROUND_EFFECT_MAX_GAIN)
     xfrc = memoryview(data.xfrc_applied[body])
-    gyro_adr, accel_adr = int(model.sensor("gyro").adr[0]), int(model.sensor("accelerometer").adr[0])
+    accel_adr = int(model.sensor("accelerometer").adr[0])
 
     kind = profile.estimator.type
     offboard = profile.architecture == "offboard"
@@ -220,7 +224,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
 
         # Sensing and estimation.
         frame = mocap.update(k, qpos) if k in mocap_events else None
-        wx, wy, wz = sensor_mv[gyro_adr:gyro_adr + 3].tolist()
+        wx, wy, wz = qvel[3], qvel[4], qvel[5]  # the gyro, now: the imu site has the body's axes
         if imu_on:
             wx, wy, wz = imu.gyro(k, wx, wy, wz)
         gyro = (wx, wy, wz)
