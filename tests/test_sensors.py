@@ -101,3 +101,22 @@ def test_imu_latency_delays_both_samples_by_whole_control_steps():
     imu = Imu(ImuProfile(latency=0.004), 1 / RATE, 10, np.random.default_rng(0))
     got = [(imu.gyro(k, k, 0.0, 0.0)[0], imu.accel(k, 0.0, 0.0, 10.0 + k)[2]) for k in range(6)]
     assert got == [(0, 10), (0, 10), (0, 10), (1, 11), (2, 12), (3, 13)]  # two steps late, the first held before
+
+
+def test_the_loops_gyro_is_mujocos_gyro_of_the_current_state():
+    """The profiled loop reads the gyro as qvel[3:6] (the imu site has the body's axes): the
+    value MuJoCo's gyro sensor gives once its sensors are computed for that state."""
+    import mujoco
+
+    from quadsim.sim import Simulator, open_world
+
+    model = Simulator(open_world()).model
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(4)
+    adr = model.sensor("gyro").adr[0]
+    for _ in range(5):
+        q = rng.normal(size=4)
+        data.qpos[3:7] = q / np.linalg.norm(q)
+        data.qvel[:] = rng.normal(0, 3, 6)
+        mujoco.mj_forward(model, data)
+        np.testing.assert_allclose(data.sensordata[adr:adr + 3], data.qvel[3:6], rtol=1e-12, atol=1e-12)

@@ -227,7 +227,6 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         wx, wy, wz = qvel[3], qvel[4], qvel[5]  # the gyro, now: the imu site has the body's axes
         if imu_on:
             wx, wy, wz = imu.gyro(k, wx, wy, wz)
-        gyro = (wx, wy, wz)
         if frame is not None:
             seen = (frame[0], frame[1])
             held_frame = frame[0]
@@ -239,7 +238,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
                 est_qpos, est_qvel = qpos, qvel
             else:
                 est_qpos = [*kf.p, *seen[1]]
-                est_qvel = [*kf.v, *gyro]
+                est_qvel = [*kf.v, wx, wy, wz]
 
         # Control.
         if offboard and plugin is None:  # the lab's split of the built-in se3
@@ -264,7 +263,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
             if offboard:  # a plug-in flies onboard, as the firmware's controllers do: every control
                 # step, on the lab's position and velocity (from its mocap frames) and the vehicle's
                 # own attitude and gyro
-                plugin_qpos, plugin_qvel = [*est_qpos[0:3], *qpos[3:7]], [*est_qvel[0:3], *gyro]
+                plugin_qpos, plugin_qvel = [*est_qpos[0:3], *qpos[3:7]], [*est_qvel[0:3], wx, wy, wz]
             else:
                 plugin_qpos, plugin_qvel = est_qpos, est_qvel
             command = _plugin_update(plugin, est, plugin_qpos, plugin_qvel, ref_view, rows, k, width, dt)
