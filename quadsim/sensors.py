@@ -86,6 +86,8 @@ class Imu:
     first one before the start), noisy and biased. Both noise series are drawn up front, so
     reading one and not the other leaves the flight's random stream as it is."""
 
+    __slots__ = ("gyro_bias", "accel_bias", "gyro_noise", "accel_noise", "delay", "gyro_line", "accel_line")
+
     def __init__(self, imu: ImuProfile, control_dt: float, n_steps: int, rng: np.random.Generator):
         self.gyro_bias, self.accel_bias = tuple(imu.gyro_bias), tuple(imu.accel_bias)
         self.gyro_noise = (rng.standard_normal((n_steps, 3)) * imu.gyro_noise).tolist()
@@ -124,6 +126,8 @@ class KalmanFilter:
     arrived, reads the estimate, then predicts to the next step. The three axes start with the
     same covariance and see the same noises at the same steps, so they share one covariance
     (and one gain): computed once, it is what each axis would compute alone."""
+
+    __slots__ = ("r", "p", "v", "cov", "dt", "h", "dt2", "two_dt", "q11", "q12", "q22")
 
     def __init__(self, estimator: Estimator, position_std: float, dt: float, position, velocity=(0.0, 0.0, 0.0)):
         q = estimator.acceleration_std ** 2

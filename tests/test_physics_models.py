@@ -74,6 +74,25 @@ def test_ground_effect_follows_gym_pybullet_drones():
     assert ground_effect_gain(0.05, r, c) > ground_effect_gain(0.1, r, c) > ground_effect_gain(1.0, r, c) > 0
 
 
+
+def test_the_loops_ground_effect_is_each_rotors_gain_times_its_thrust_at_its_hub():
+    from scipy.spatial.transform import Rotation
+
+    from quadsim.physics.aero import add_ground_effect
+
+    r, c, floor = 0.0231348, 11.36859, 0.1
+    h_clip = 0.25 * r * math.sqrt(c / GROUND_EFFECT_MAX_GAIN)
+    rotors = ((0.0325, -0.0325, 0.004), (-0.0325, -0.0325, 0.0), (-0.0325, 0.0325, -0.002), (0.0325, 0.0325, 0.0))
+    rng = np.random.default_rng(6)
+    for z in (floor + 0.005, floor + 0.02, floor + 0.3):
+        R = Rotation.from_rotvec(rng.normal(0, 0.3, 3)).as_matrix()
+        thrusts = rng.uniform(0.02, 0.14, 4)
+        hubs = z + R[2] @ np.array(rotors).T - floor  # each hub's height above the floor
+        extra = thrusts * [ground_effect_gain(h, r, c) for h in hubs]
+        want = (1.0 + extra.sum(), 2.0 + extra @ [p[1] for p in rotors], 3.0 - extra @ [p[0] for p in rotors])
+        got = add_ground_effect(1.0, 2.0, 3.0, *R[2], z, thrusts.tolist(), rotors, floor, c * r * r / 16, h_clip)
+        np.testing.assert_allclose(got, want, rtol=1e-12)
+
 def test_dryden_turbulence_has_its_intensity_and_correlation_time():
     d = Dryden(intensity=(0.5, 0.3, 0.2), length_scale=(4.0, 4.0, 1.0), airspeed=2.0)
     dt, n = 0.01, 200_000

@@ -30,10 +30,11 @@ def aero_wrench(rot, v, wind, w, rotor_positions, rotor_speeds, k_d, k_z, body_d
     relative to the centre of mass, m; rotor_speeds: the four rotors' rad/s; k_d, k_z kg/rad;
     body_drag (c_x, c_y, c_z) N/(m/s)^2. Written out rotor by rotor (it runs every step), the
     sums in rotor order."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = rot
     ax, ay, az = v[0] - wind[0], v[1] - wind[1], v[2] - wind[2]
-    bx = rot[0] * ax + rot[3] * ay + rot[6] * az
-    by = rot[1] * ax + rot[4] * ay + rot[7] * az
-    bz = rot[2] * ax + rot[5] * ay + rot[8] * az
+    bx = r0 * ax + r3 * ay + r6 * az
+    by = r1 * ax + r4 * ay + r7 * az
+    bz = r2 * ax + r5 * ay + r8 * az
     wx, wy, wz = w
     (x1, y1, z1), (x2, y2, z2), (x3, y3, z3), (x4, y4, z4) = rotor_positions
     o1, o2, o3, o4 = rotor_speeds
@@ -56,14 +57,13 @@ def aero_wrench(rot, v, wind, w, rotor_positions, rotor_speeds, k_d, k_z, body_d
     return fx, fy, fz, mx, my, mz
 
 
-def add_ground_effect(fz, mx, my, rot, z, thrusts, rotor_positions, floor, scale, h_clip):
+def add_ground_effect(fz, mx, my, r6, r7, r8, z, thrusts, rotor_positions, floor, scale, h_clip):
     """(fz, mx, my) plus the ground effect of the four rotors (body frame, N and N m), in rotor
-    order: rotor i, its hub at height h_i above `floor` (m; z the centre of mass's height, rot
-    R row-major), thrusting `thrusts[i]` (N), adds thrusts[i] scale / max(h_i, h_clip)^2 along
+    order: rotor i, its hub at height h_i above `floor` (m; z the centre of mass's height, r6-r8
+    the last row of R), thrusting `thrusts[i]` (N), adds thrusts[i] scale / max(h_i, h_clip)^2 along
     its axis, scale = C r^2 / 16: ground_effect_gain's C (r / 4h)^2, written out."""
     (x1, y1, z1), (x2, y2, z2), (x3, y3, z3), (x4, y4, z4) = rotor_positions
     t1, t2, t3, t4 = thrusts
-    r6, r7, r8 = rot[6], rot[7], rot[8]
     clip2 = h_clip * h_clip
     h = z + r6 * x1 + r7 * y1 + r8 * z1 - floor
     e = t1 * scale / (h * h if h > h_clip else clip2)

@@ -255,10 +255,10 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
             ez = 0.5 * (d1 * r0 + d4 * r3 + d7 * r6 - d0 * r1 - d3 * r4 - d6 * r7)
             mx, my, mz = attitude_moments(wx, wy, wz, wx, wy, wz, ex, ey, ez)
             u1 = held.thrust
-            out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
+            f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
         elif plugin is None:
             u1, mx, my, mz = se3_wrench(c, integral, est_qpos, est_qvel, ref)
-            out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
+            f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
         else:
             if offboard:  # a plug-in flies onboard, as the firmware's controllers do: every control
                 # step, on the lab's position and velocity (from its mocap frames) and the vehicle's
@@ -267,17 +267,17 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
             else:
                 plugin_qpos, plugin_qvel = est_qpos, est_qvel
             command = _plugin_update(plugin, est, plugin_qpos, plugin_qvel, ref_view, rows, k, width, dt)
-            out = _guarded(k, plugin, actuate, command, est)
-        log += pack_command(*out)
+            u1, mx, my, mz, f1, f2, f3, f4 = _guarded(k, plugin, actuate, command, est)
+        log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
         w_now = wind[k] if wind is not None and in_zones(zones, qpos[0], qpos[1], qpos[2]) else ZERO
         if kf is None:
             sensed += pack_sensed(qpos[0], qpos[1], qpos[2], qvel[0], qvel[1], qvel[2], *w_now, *held_frame)
         else:
             sensed += pack_sensed(*kf.p, *kf.v, *w_now, *held_frame)
         if motors_on:
-            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = motors.command(k, out[4:8])
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = motors.command(k, (f1, f2, f3, f4))
         else:
-            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = out[4], out[5], out[6], out[7]
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = f1, f2, f3, f4
 
         # Aerodynamics, from the true state.
         if drag_on or ground:
@@ -290,7 +290,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
                 fx, fy, fz, mx, my, mz = aero_wrench(rot, qvel[0:3], w_now, qvel[3:6], rotors, speeds, k_d, k_z,
                                                      body_drag)
             if ground:
-                fz, mx, my = add_ground_effect(fz, mx, my, rot, qpos[2], act, rotors, floor, ge_scale, h_clip)
+                fz, mx, my = add_ground_effect(fz, mx, my, r6, r7, r8, qpos[2], act, rotors, floor, ge_scale, h_clip)
             xfrc[0] = r0 * fx + r1 * fy + r2 * fz
             xfrc[1] = r3 * fx + r4 * fy + r5 * fz
             xfrc[2] = r6 * fx + r7 * fy + r8 * fz
