@@ -8,8 +8,11 @@ experiment 2 flew them unaltered), mean absolute position and velocity error per
 the report's Fig. 1, a 0.5 m z step from hover with every gain scaled by 0.7 (its lab
 experiment 1); rise (10-90%) and settling (2%) are measured against the value the response
 settles at, as a hardware plot is read, and the steady-state error against the target. A lab
-figure that misses the report's by more than MISS (30%) is flagged. Speed: the lab profile's
-map flight against ideal's on the same plan (medians; the machine may be shared).
+figure that misses the report's by more than MISS (30%) is flagged; each map also says in
+what fraction of control steps a rotor is commanded to its thrust limit. Gyro delay: that
+fraction on map1 under lab with a gyro delay (imu.latency) put back, at the report's gains and
+at 0.7x. Speed: the lab profile's map flight against ideal's on the same plan, in CPU time
+(medians of interleaved runs; the machine may be shared).
 """
 
 from __future__ import annotations
@@ -38,10 +41,18 @@ TABLE_I = {
 # The report's Fig. 1 (section II): rise ~0.75 s, steady-state error ~0.25 m, damping ~0.97, settling ~3.5 s.
 STEP = {"rise_time": 0.75, "settling_time": 3.5, "steady_state_error": 0.25}
 SPEED, STEP_SIZE, GAIN_SCALE = 1.5, 0.5, 0.7
+GYRO_DELAYS = (0.0, 0.002, 0.004)  # s: none, one control step (what the loop read before), two
 
 
 def flag(lab: float, report: float) -> str:
     return " (!)" if abs(lab - report) > MISS * abs(report) else ""
+
+
+def saturated_fraction(sim, flight) -> float:
+    """Fraction of control steps in which some rotor is commanded to its thrust limit."""
+    commands = flight.log.rotor_commands
+    at_limit = (commands >= sim.vehicle.thrust_max.min()) | (commands <= sim.vehicle.thrust_min.max())
+    return float(at_limit.any(axis=1).mean())
 
 
 def table_i(profiles) -> list[str]:
@@ -54,13 +65,16 @@ def table_i(profiles) -> list[str]:
             sim = Simulator(world, SimConfig(), profile=profile)
             flight = sim.run(trajectory)
             m = flight_metrics(flight, world, sim.vehicle)
-            got[label] = (m.mean_abs_position_error, m.mean_abs_velocity_error, str(flight.status))
+            got[label] = (m.mean_abs_position_error, m.mean_abs_velocity_error, str(flight.status),
+                          saturated_fraction(sim, flight))
         for what, report, i in (("position (m)", pos, 0), ("velocity (m/s)", vel, 1)):
             for axis, ref in zip("xyz", report):
                 a = "xyz".index(axis)
                 ideal, lab = got["ideal"][i][a], got["lab"][i][a]
                 lines.append(f"| {name} | {what} | {axis} | {ref:.4f} | {ideal:.4f} | {lab:.4f}{flag(lab, ref)} |")
         lines.append(f"| {name} | status | | reached the goal | {got['ideal'][2]} | {got['lab'][2]} |")
+        lines.append(f"| {name} | rotor at a limit (% of steps) | | | {100 * got['ideal'][3]:.1f} | "
+                     f"{100 * got['lab'][3]:.1f} |")
     return lines
 
 
@@ -91,29 +105,44 @@ def step_table(profiles) -> list[str]:
     return lines
 
 
+def gyro_delay_table() -> list[str]:
+    world = load_world("map1")
+    trajectory = plan(world, speed=SPEED).trajectory
+    lines = ["| gyro delay (imu.latency) | gains x 1 | gains x 0.7 |", "| --- | --- | --- |"]
+    for delay in GYRO_DELAYS:
+        cells = []
+        for scale in (1.0, GAIN_SCALE):
+            sim = Simulator(world, SimConfig(gains=Gains().scaled(scale)),
+                            profile=load_profile("lab", {"imu": {"latency": delay}}))
+            flight = sim.run(trajectory)
+            cells.append(f"{100 * saturated_fraction(sim, flight):.1f}% ({flight.status})")
+        lines.append(f"| {delay * 1e3:g} ms | {cells[0]} | {cells[1]} |")
+    return lines
+
+
 def speed(profiles, repeats: int) -> list[str]:
     world = load_world("map1")
     trajectory = plan(world, speed=SPEED).trajectory
     sims = {label: Simulator(world, SimConfig(engine="python"), profile=p) for label, p in profiles.items()}
-    walls = {label: [] for label in sims}
+    cpu = {label: [] for label in sims}
     flown = {}
     for _ in range(repeats):  # interleaved, so load hits both alike
         for label, sim in sims.items():
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             flown[label] = sim.run(trajectory)
-            walls[label].append(time.perf_counter() - t0)
+            cpu[label].append(time.process_time() - t0)
     lines = []
     for label in sims:
-        rt = flown[label].end_time / median(walls[label])
-        lines.append(f"{label}: map1 at {SPEED} m/s, {median(walls[label]) * 1e3:.1f} ms for "
+        rt = flown[label].end_time / median(cpu[label])
+        lines.append(f"{label}: map1 at {SPEED} m/s, {median(cpu[label]) * 1e3:.1f} ms CPU for "
                      f"{flown[label].end_time:.2f} s of flight, {rt:.0f}x real time (engine python, median of {repeats})")
-    lines.append(f"lab / ideal wall time: {median(walls['lab']) / median(walls['ideal']):.2f}")
+    lines.append(f"lab / ideal CPU time: {median(cpu['lab']) / median(cpu['ideal']):.2f}")
     return lines
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
     profiles = {"ideal": load_profile("ideal"), "lab": load_profile("lab")}
     print(machine())
@@ -122,6 +151,8 @@ def main(argv=None) -> None:
     print("\n".join(table_i(profiles)))
     print("\nStep response (the report's Fig. 1, its first lab)\n")
     print("\n".join(step_table(profiles)))
+    print("\nRotor at a limit on map1 under lab, with a gyro delay put back (% of control steps)\n")
+    print("\n".join(gyro_delay_table()))
     print("\nSpeed\n")
     print("\n".join(speed(profiles, args.repeats)))
 
