@@ -62,8 +62,8 @@ class Mocap:
         self.latency = steps_of(mocap.latency, 1.0 / control_rate)
         noise = np.hstack([rng.standard_normal((len(steps), 3)) * mocap.position_noise,
                            rng.standard_normal((len(steps), 3)) * mocap.attitude_noise])
-        kept = rng.random(len(steps)) >= mocap.dropout
-        self.frames = {k: noise[j].tolist() for j, k in enumerate(steps) if kept[j]}
+        kept = (rng.random(len(steps)) >= mocap.dropout).tolist()
+        self.frames = {k: n for k, n, keep in zip(steps, noise.tolist(), kept) if keep}
         self.pending: list = []
         # The steps at which update() does anything (a frame taken or arriving): the loop calls it only then.
         self.events = frozenset(self.frames) | {k + self.latency for k in self.frames}
@@ -71,12 +71,13 @@ class Mocap:
     def update(self, k: int, qpos):
         n = self.frames.get(k)
         if n is not None:
-            pos = (qpos[0] + n[0], qpos[1] + n[1], qpos[2] + n[2])
-            quat = perturb_quaternion(qpos[3:7], n[3], n[4], n[5])
-            self.pending.append((k + self.latency, pos, quat, k))
+            frame = ((qpos[0] + n[0], qpos[1] + n[1], qpos[2] + n[2]),
+                     perturb_quaternion(qpos[3:7], n[3], n[4], n[5]), k)
+            if not self.latency:
+                return frame
+            self.pending.append((k + self.latency, frame))
         if self.pending and self.pending[0][0] <= k:
-            _, pos, quat, taken = self.pending.pop(0)
-            return pos, quat, taken
+            return self.pending.pop(0)[1]
         return None
 
 

@@ -17,6 +17,7 @@ of MIL-F-8785C), peak `speed`, `duration` long, in a uniformly random horizontal
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -79,17 +80,24 @@ def dryden_series(d: Dryden, steady, n: int, dt: float, rng: np.random.Generator
     for axis, (sigma, scale) in enumerate(zip(d.intensity, d.length_scale)):
         if sigma == 0:
             continue
-        A, P, C = dryden_filters(scale, airspeed, lateral=axis > 0)
-        Ad = expm(A * dt)
-        noise_sqrt = _sqrtm(P - Ad @ P @ Ad.T)
+        noise_sqrt, numerators, denominator = _dryden_recursion(scale, airspeed, axis > 0, dt)
         burn = int(math.ceil(BURN_IN * scale / airspeed / dt))
-        noise = rng.standard_normal((burn + n, len(P))) @ noise_sqrt.T  # x_{k+1} = Ad x_k + noise_k
+        noise = rng.standard_normal((burn + n, len(noise_sqrt))) @ noise_sqrt.T  # x_{k+1} = Ad x_k + noise_k
         y = np.zeros(burn + n)
-        for i, num in enumerate(_numerators(Ad, C)):
-            y += lfilter(num, _denominator(Ad), noise[:, i])
+        for i, num in enumerate(numerators):
+            y += lfilter(num, denominator, noise[:, i])
         uvw[:, axis] = sigma * y[burn:]
     c, s = math.cos(heading), math.sin(heading)
     return np.column_stack([c * uvw[:, 0] - s * uvw[:, 1], s * uvw[:, 0] + c * uvw[:, 1], uvw[:, 2]])
+
+
+@functools.lru_cache(maxsize=32)
+def _dryden_recursion(length_scale: float, airspeed: float, lateral: bool, dt: float):
+    """(noise square root, per-state numerators, denominator) of one axis' exact discretisation,
+    kept: every flight of a profile (a sweep, a benchmark) asks for the same ones."""
+    A, P, C = dryden_filters(length_scale, airspeed, lateral)
+    Ad = expm(A * dt)
+    return _sqrtm(P - Ad @ P @ Ad.T), _numerators(Ad, C), _denominator(Ad)
 
 
 def _denominator(Ad: np.ndarray) -> list[float]:
