@@ -55,8 +55,8 @@ def battery_factor(battery: Battery, t: float) -> float:
 
 
 class Motors:
-    """command(k, cmd) -> the four actuator commands (N) for control step k, given the rotor
-    commands `cmd` (N). `n_steps` bounds k; the rotor-speed noise is drawn up front from `rng`."""
+    """command(k, cmd) -> the four actuator commands (N) for control step k, given the four rotor
+    commands `cmd` (N), written out rotor by rotor (it runs every step). `n_steps` bounds k; the rotor-speed noise is drawn up front from `rng`."""
 
     def __init__(self, motors: MotorsProfile, battery: Battery, vehicle: Vehicle, control_dt: float,
                  n_steps: int, rng: np.random.Generator):
@@ -77,15 +77,19 @@ class Motors:
         if self.delay:
             self.queue.append(tuple(cmd))
             cmd = self.queue.pop(0)
+        f1, f2, f3, f4 = cmd
         if self.noise is not None:
-            n, kf = self.noise[k], self.k_f
-            cmd = [kf * max(math.sqrt(max(f, 0.0) / kf) + e, 0.0) ** 2 for f, e in zip(cmd, n)]
-        s = self.scale
-        out = [f * si for f, si in zip(cmd, s)]
+            (e1, e2, e3, e4), kf = self.noise[k], self.k_f
+            f1 = kf * max(math.sqrt(max(f1, 0.0) / kf) + e1, 0.0) ** 2
+            f2 = kf * max(math.sqrt(max(f2, 0.0) / kf) + e2, 0.0) ** 2
+            f3 = kf * max(math.sqrt(max(f3, 0.0) / kf) + e3, 0.0) ** 2
+            f4 = kf * max(math.sqrt(max(f4, 0.0) / kf) + e4, 0.0) ** 2
+        s1, s2, s3, s4 = self.scale
+        f1, f2, f3, f4 = f1 * s1, f2 * s2, f3 * s3, f4 * s4
         if self.battery is not None:
             b = battery_factor(self.battery, k * self.dt)
             if self.battery.compensated:  # the command is delivered until the duty cycle saturates
-                out = [min(f, fm * si * b) for f, fm, si in zip(out, self.f_max, s)]
-            else:
-                out = [f * b for f in out]
-        return out[0], out[1], out[2], out[3]
+                m1, m2, m3, m4 = self.f_max
+                return min(f1, m1 * s1 * b), min(f2, m2 * s2 * b), min(f3, m3 * s3 * b), min(f4, m4 * s4 * b)
+            return f1 * b, f2 * b, f3 * b, f4 * b
+        return f1, f2, f3, f4

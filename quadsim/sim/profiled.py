@@ -179,6 +179,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     c = controller_constants(vehicle, cfg.gains, outer_dt if offboard else dt)
     mc, integral = sim.mixer.constants, [0.0, 0.0, 0.0]
     plugin, actuate = sim.controller, sim.actuation
+    need_rotation = (offboard and plugin is None) or drag_on or ground  # R: the attitude loop's, the wrench's
     est = EstimatedState(data)
     qpos0, qvel0 = data.qpos.tolist(), data.qvel.tolist()
     est_qpos, est_qvel = qpos0, qvel0  # what the lab knows before its first mocap frame
@@ -219,8 +220,9 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         log += qvel_mv
         log += act_mv
         ref = next_ref()
-        rot = _rotation(qpos[3], qpos[4], qpos[5], qpos[6])
-        r0, r1, r2, r3, r4, r5, r6, r7, r8 = rot
+        if need_rotation:
+            rot = _rotation(qpos[3], qpos[4], qpos[5], qpos[6])
+            r0, r1, r2, r3, r4, r5, r6, r7, r8 = rot
 
         # Sensing and estimation.
         frame = mocap.update(k, qpos) if k in mocap_events else None
