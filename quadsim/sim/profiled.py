@@ -196,7 +196,8 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     read_qpos, read_qvel, read_act = qpos_mv.tolist, qvel_mv.tolist, act_mv.tolist
     sensor_mv, ctrl = memoryview(data.sensordata), memoryview(data.ctrl)
     pack_command = struct.Struct("8d").pack
-    next_ref = struct.Struct(f"{REF_COLUMNS}d").iter_unpack(table).__next__
+    ref_row = struct.Struct(f"{REF_COLUMNS}d")
+    read_ref, ref_bytes = ref_row.unpack_from, ref_row.size  # a row when the built-in law runs
     rows = memoryview(table.reshape(-1))
     width = REF_COLUMNS
     ref_view = None
@@ -219,7 +220,6 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         log += qpos_mv
         log += qvel_mv
         log += act_mv
-        ref = next_ref()
         if need_rotation:
             rot = _rotation(qpos[3], qpos[4], qpos[5], qpos[6])
             r0, r1, r2, r3, r4, r5, r6, r7, r8 = rot
@@ -245,7 +245,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         # Control.
         if offboard and plugin is None:  # the lab's split of the built-in se3
             if run_outer:
-                u1, quat = se3_thrust_attitude(c, integral, est_qpos, est_qvel, ref)
+                u1, quat = se3_thrust_attitude(c, integral, est_qpos, est_qvel, read_ref(table, k * ref_bytes))
                 in_flight.append((k + radio, ThrustAttitude(u1, quat)))
             while in_flight and in_flight[0][0] <= k:
                 held = in_flight.pop(0)[1]
@@ -259,7 +259,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
             u1 = held.thrust
             f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
         elif plugin is None:
-            u1, mx, my, mz = se3_wrench(c, integral, est_qpos, est_qvel, ref)
+            u1, mx, my, mz = se3_wrench(c, integral, est_qpos, est_qvel, read_ref(table, k * ref_bytes))
             f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
         else:
             if offboard:  # a plug-in flies onboard, as the firmware's controllers do: every control
