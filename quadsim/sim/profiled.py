@@ -137,12 +137,16 @@ def matrix_quaternion(r11, r12, r13, r21, r22, r23, r31, r32, r33):
 
 def profiled_model(world, timestep, profile: Profile) -> mujoco.MjModel:
     """The scene the profiled flight's physics runs: the payload welded on, the motors' lag.
-    The controller's Vehicle comes from the scene without them."""
+    The controller's Vehicle comes from the scene without them. MuJoCo's sensors are switched
+    off unless the estimator reads the accelerometer (the loop takes the gyro from the state):
+    they only output, so the flight is the same, ~0.4 us a step sooner."""
     spec = build_spec(world, timestep=timestep)
     add_payload(spec, profile.payload)
     model = spec.compile()
     if profile.motors.time_constant is not None:
         model.actuator_dynprm[:, 0] = profile.motors.time_constant
+    if profile.estimator.type != "kalman_imu":
+        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     return model
 
 
