@@ -46,8 +46,8 @@ def test_perturb_quaternion_rotates_by_the_vector():
 
 
 def test_imu_adds_bias_and_noise():
-    imu = Imu(ImuProfile(gyro_noise=0.01, gyro_bias=(0.1, 0, 0), accel_noise=0.05), 10_000, np.random.default_rng(2))
-    samples = np.array([sum(imu.read(k, (0, 0, 0), (0, 0, 9.81)), ()) for k in range(10_000)])
+    imu = Imu(ImuProfile(gyro_noise=0.01, gyro_bias=(0.1, 0, 0), accel_noise=0.05), 1 / RATE, 10_000, np.random.default_rng(2))
+    samples = np.array([imu.gyro(k, 0.0, 0.0, 0.0) + imu.accel(k, 0.0, 0.0, 9.81) for k in range(10_000)])
     np.testing.assert_allclose(samples.mean(axis=0), [0.1, 0, 0, 0, 0, 9.81], atol=3e-3)
     np.testing.assert_allclose(samples.std(axis=0), [0.01] * 3 + [0.05] * 3, rtol=0.05)
 
@@ -62,7 +62,7 @@ def _fly_filter(kind: str, noise: float, seed: int = 3):
     v = np.column_stack([-0.5 * w * np.sin(w * t), 0.5 * w * np.cos(w * t), 0 * t])
     a = np.column_stack([-0.5 * w * w * np.cos(w * t), -0.5 * w * w * np.sin(w * t), 0 * t])
     mocap = Mocap(MocapProfile(rate=100.0, position_noise=noise), RATE, n, np.random.default_rng(seed))
-    kf = KalmanFilter(Estimator(type=kind), noise, p[0], v[0])
+    kf = KalmanFilter(Estimator(type=kind), noise, dt, p[0], v[0])
     est, fd, last = [], [], None
     for k in range(n):  # the estimate is of time k dt: fold in what arrived, read it, move it on
         frame = mocap.update(k, (*p[k], 1.0, 0.0, 0.0, 0.0))
@@ -72,7 +72,7 @@ def _fly_filter(kind: str, noise: float, seed: int = 3):
                 fd.append((np.subtract(frame[0], last[0]) / ((frame[2] - last[2]) * dt), k))
             last = frame
         est.append(list(kf.v))
-        kf.predict(dt, a[k].tolist() if kind == "kalman_imu" else (0.0, 0.0, 0.0))
+        kf.predict(a[k].tolist() if kind == "kalman_imu" else (0.0, 0.0, 0.0))
     return v, np.array(est), fd
 
 
@@ -95,3 +95,28 @@ def test_latencies_round_to_the_nearest_control_step_halves_up():
 
     dt = 1.0 / 500.0  # the lab's 5 ms radio is 2.5 steps: 3, not round()'s 2
     assert [steps_of(s, dt) for s in (0.0, 0.001, 0.003, 0.004, 0.005, 0.0061)] == [0, 1, 2, 2, 3, 3]
+
+
+def test_imu_latency_delays_both_samples_by_whole_control_steps():
+    imu = Imu(ImuProfile(latency=0.004), 1 / RATE, 10, np.random.default_rng(0))
+    got = [(imu.gyro(k, k, 0.0, 0.0)[0], imu.accel(k, 0.0, 0.0, 10.0 + k)[2]) for k in range(6)]
+    assert got == [(0, 10), (0, 10), (0, 10), (1, 11), (2, 12), (3, 13)]  # two steps late, the first held before
+
+
+def test_the_loops_gyro_is_mujocos_gyro_of_the_current_state():
+    """The profiled loop reads the gyro as qvel[3:6] (the imu site has the body's axes): the
+    value MuJoCo's gyro sensor gives once its sensors are computed for that state."""
+    import mujoco
+
+    from quadsim.sim import Simulator, open_world
+
+    model = Simulator(open_world()).model
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(4)
+    adr = model.sensor("gyro").adr[0]
+    for _ in range(5):
+        q = rng.normal(size=4)
+        data.qpos[3:7] = q / np.linalg.norm(q)
+        data.qvel[:] = rng.normal(0, 3, 6)
+        mujoco.mj_forward(model, data)
+        np.testing.assert_allclose(data.sensordata[adr:adr + 3], data.qvel[3:6], rtol=1e-12, atol=1e-12)

@@ -17,6 +17,10 @@ Each control step, in this order (the same termination and log row as the other 
                ─▶ aerodynamics (rotor drag, body drag, ground effect in the wind) ─▶ xfrc_applied
                ─▶ mj_step
 
+The gyro is the body's angular velocity at the control step (MuJoCo's sensordata, read after
+mj_step, holds the previous physics step's: a 2 ms lag nobody chose, which the report's attitude
+gains cannot take), late only by `imu.latency`; the accelerometer is MuJoCo's, the specific
+force of the last physics step (the current one is known only once mj_step has run).
 The aerodynamic wrench is computed once a control step and held over its physics substeps
 (one substep at the default rates). Every random draw comes from one numpy Generator seeded
 with the profile's seed, made at the start of each run: the same seed flies the same flight
@@ -40,7 +44,7 @@ from quadsim.errors import ControllerError
 from quadsim.flightlog import SensedLog
 from quadsim.layout import REF_COLUMNS
 from quadsim.physics.actuation import Motors, add_payload
-from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, aero_wrench
+from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, add_ground_effect, aero_wrench
 from quadsim.physics.wind import in_zones, wind_series
 from quadsim.profiles.schema import Profile
 from quadsim.scene import build_spec
@@ -133,12 +137,16 @@ def matrix_quaternion(r11, r12, r13, r21, r22, r23, r31, r32, r33):
 
 def profiled_model(world, timestep, profile: Profile) -> mujoco.MjModel:
     """The scene the profiled flight's physics runs: the payload welded on, the motors' lag.
-    The controller's Vehicle comes from the scene without them."""
+    The controller's Vehicle comes from the scene without them. MuJoCo's sensors are switched
+    off unless the estimator reads the accelerometer (the loop takes the gyro from the state):
+    they only output, so the flight is the same, ~0.4 us a step sooner."""
     spec = build_spec(world, timestep=timestep)
     add_payload(spec, profile.payload)
     model = spec.compile()
     if profile.motors.time_constant is not None:
         model.actuator_dynprm[:, 0] = profile.motors.time_constant
+    if profile.estimator.type != "kalman_imu":
+        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     return model
 
 
@@ -154,16 +162,18 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     motors = Motors(profile.motors, profile.battery, vehicle, dt, n, rng)
     motors_on = not motors.passthrough
     mocap = Mocap(profile.mocap, cfg.control_rate, n, rng)
-    imu, imu_on = Imu(profile.imu, n, rng), profile.imu.active
+    mocap_events = mocap.events
+    imu, imu_on = Imu(profile.imu, dt, n, rng), profile.imu.active
     aero, ground = profile.aero, profile.aero.ground_effect
     drag_on = aero.rotor_drag or any(aero.body_drag)
     k_d, k_z = (aero.k_d, aero.k_z) if aero.rotor_drag else (0.0, 0.0)
-    rotors = [tuple(map(float, r)) for r in vehicle.rotor_positions]
+    rotors = tuple(tuple(map(float, r)) for r in vehicle.rotor_positions)
+    body_drag = tuple(aero.body_drag)
     k_f, body, floor = float(vehicle.k_thrust), vehicle.body_id, float(sim.world.bounds[4])
     ge_scale = aero.ground_effect_coeff * aero.prop_radius ** 2 / 16.0
     h_clip = 0.25 * aero.prop_radius * sqrt(aero.ground_effect_coeff / GROUND_EFFECT_MAX_GAIN)
     xfrc = memoryview(data.xfrc_applied[body])
-    gyro_adr, accel_adr = int(model.sensor("gyro").adr[0]), int(model.sensor("accelerometer").adr[0])
+    accel_adr = int(model.sensor("accelerometer").adr[0])
 
     kind = profile.estimator.type
     offboard = profile.architecture == "offboard"
@@ -173,21 +183,25 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     c = controller_constants(vehicle, cfg.gains, outer_dt if offboard else dt)
     mc, integral = sim.mixer.constants, [0.0, 0.0, 0.0]
     plugin, actuate = sim.controller, sim.actuation
+    need_rotation = (offboard and plugin is None) or drag_on or ground  # R: the attitude loop's, the wrench's
     est = EstimatedState(data)
     qpos0, qvel0 = data.qpos.tolist(), data.qvel.tolist()
     est_qpos, est_qvel = qpos0, qvel0  # what the lab knows before its first mocap frame
-    kf = KalmanFilter(profile.estimator, profile.mocap.position_noise, qpos0[0:3], qvel0[0:3]) if kind != "truth" else None
+    kf = KalmanFilter(profile.estimator, profile.mocap.position_noise, dt, qpos0[0:3], qvel0[0:3]) if kind != "truth" else None
+    use_accel = kind == "kalman_imu"
+    gravity = vehicle.gravity
     seen = (qpos0[0:3], qpos0[3:7])  # the last mocap pose the lab has (the start, before any frame)
     held = ThrustAttitude(vehicle.weight, tuple(qpos0[3:7]))  # what the vehicle flies before the first setpoint
-    rd = _rotation(*held.quaternion)
+    d0, d1, d2, d3, d4, d5, d6, d7, d8 = _rotation(*held.quaternion)  # R_d of the held setpoint
     attitude_moments = InnerLoops(vehicle, cfg.gains)._rate_moments  # the attitude loop's J(-K_R e_R - K_w w) + w x Jw
     in_flight: list = []  # (arrival step, command) on the radio
 
     qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
     read_qpos, read_qvel, read_act = qpos_mv.tolist, qvel_mv.tolist, act_mv.tolist
-    read_sensors, ctrl = memoryview(data.sensordata).tolist, memoryview(data.ctrl)
+    sensor_mv, ctrl = memoryview(data.sensordata), memoryview(data.ctrl)
     pack_command = struct.Struct("8d").pack
-    next_ref = struct.Struct(f"{REF_COLUMNS}d").iter_unpack(table).__next__
+    ref_row = struct.Struct(f"{REF_COLUMNS}d")
+    read_ref, ref_bytes = ref_row.unpack_from, ref_row.size  # a row when the built-in law runs
     rows = memoryview(table.reshape(-1))
     width = REF_COLUMNS
     ref_view = None
@@ -210,15 +224,15 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         log += qpos_mv
         log += qvel_mv
         log += act_mv
-        ref = next_ref()
-        rot = _rotation(qpos[3], qpos[4], qpos[5], qpos[6])
+        if need_rotation:
+            rot = _rotation(qpos[3], qpos[4], qpos[5], qpos[6])
+            r0, r1, r2, r3, r4, r5, r6, r7, r8 = rot
 
         # Sensing and estimation.
-        frame = mocap.update(k, qpos)
-        sensor_data = read_sensors()
-        gyro, accel = sensor_data[gyro_adr:gyro_adr + 3], sensor_data[accel_adr:accel_adr + 3]
+        frame = mocap.update(k, qpos) if k in mocap_events else None
+        wx, wy, wz = qvel[3], qvel[4], qvel[5]  # the gyro, now: the imu site has the body's axes
         if imu_on:
-            gyro, accel = imu.read(k, gyro, accel)
+            wx, wy, wz = imu.gyro(k, wx, wy, wz)
         if frame is not None:
             seen = (frame[0], frame[1])
             held_frame = frame[0]
@@ -230,81 +244,77 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
                 est_qpos, est_qvel = qpos, qvel
             else:
                 est_qpos = [*kf.p, *seen[1]]
-                est_qvel = [*kf.v, *gyro]
+                est_qvel = [*kf.v, wx, wy, wz]
 
         # Control.
         if offboard and plugin is None:  # the lab's split of the built-in se3
             if run_outer:
-                u1, quat = se3_thrust_attitude(c, integral, est_qpos, est_qvel, ref)
+                u1, quat = se3_thrust_attitude(c, integral, est_qpos, est_qvel, read_ref(table, k * ref_bytes))
                 in_flight.append((k + radio, ThrustAttitude(u1, quat)))
             while in_flight and in_flight[0][0] <= k:
                 held = in_flight.pop(0)[1]
-                rd = _rotation(*held.quaternion)
-            wx, wy, wz = gyro  # onboard: its attitude estimate (the true attitude) and its gyro
-            # the built-in attitude loop (quadsim.control.inner), R_d kept per setpoint
-            r = rot
-            ex = 0.5 * (rd[2] * r[1] + rd[5] * r[4] + rd[8] * r[7] - rd[1] * r[2] - rd[4] * r[5] - rd[7] * r[8])
-            ey = 0.5 * (rd[0] * r[2] + rd[3] * r[5] + rd[6] * r[8] - rd[2] * r[0] - rd[5] * r[3] - rd[8] * r[6])
-            ez = 0.5 * (rd[1] * r[0] + rd[4] * r[3] + rd[7] * r[6] - rd[0] * r[1] - rd[3] * r[4] - rd[6] * r[7])
+                d0, d1, d2, d3, d4, d5, d6, d7, d8 = _rotation(*held.quaternion)
+            # onboard: its attitude estimate (the true attitude) and its gyro (wx, wy, wz); the
+            # built-in attitude loop (quadsim.control.inner), R_d kept per setpoint
+            ex = 0.5 * (d2 * r1 + d5 * r4 + d8 * r7 - d1 * r2 - d4 * r5 - d7 * r8)
+            ey = 0.5 * (d0 * r2 + d3 * r5 + d6 * r8 - d2 * r0 - d5 * r3 - d8 * r6)
+            ez = 0.5 * (d1 * r0 + d4 * r3 + d7 * r6 - d0 * r1 - d3 * r4 - d6 * r7)
             mx, my, mz = attitude_moments(wx, wy, wz, wx, wy, wz, ex, ey, ez)
             u1 = held.thrust
-            out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
+            f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
         elif plugin is None:
-            u1, mx, my, mz = se3_wrench(c, integral, est_qpos, est_qvel, ref)
-            out = (u1, mx, my, mz, *mix(mc, u1, mx, my, mz))
+            u1, mx, my, mz = se3_wrench(c, integral, est_qpos, est_qvel, read_ref(table, k * ref_bytes))
+            f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
         else:
             if offboard:  # a plug-in flies onboard, as the firmware's controllers do: every control
                 # step, on the lab's position and velocity (from its mocap frames) and the vehicle's
                 # own attitude and gyro
-                plugin_qpos, plugin_qvel = [*est_qpos[0:3], *qpos[3:7]], [*est_qvel[0:3], *gyro]
+                plugin_qpos, plugin_qvel = [*est_qpos[0:3], *qpos[3:7]], [*est_qvel[0:3], wx, wy, wz]
             else:
                 plugin_qpos, plugin_qvel = est_qpos, est_qvel
             command = _plugin_update(plugin, est, plugin_qpos, plugin_qvel, ref_view, rows, k, width, dt)
-            out = _guarded(k, plugin, actuate, command, est)
-        log += pack_command(*out)
+            u1, mx, my, mz, f1, f2, f3, f4 = _guarded(k, plugin, actuate, command, est)
+        log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
         w_now = wind[k] if wind is not None and in_zones(zones, qpos[0], qpos[1], qpos[2]) else ZERO
         if kf is None:
             sensed += pack_sensed(qpos[0], qpos[1], qpos[2], qvel[0], qvel[1], qvel[2], *w_now, *held_frame)
         else:
             sensed += pack_sensed(*kf.p, *kf.v, *w_now, *held_frame)
         if motors_on:
-            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = motors.command(k, out[4:8])
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = motors.command(k, (f1, f2, f3, f4))
         else:
-            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = out[4], out[5], out[6], out[7]
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = f1, f2, f3, f4
 
         # Aerodynamics, from the true state.
         if drag_on or ground:
-            z = qpos[2]
             act = read_act()
             fx = fy = fz = mx = my = mz = 0.0
             if drag_on:
-                w_k = w_now
-                speeds = [sqrt(a / k_f) if a > 0 else 0.0 for a in act]
-                fx, fy, fz, mx, my, mz = aero_wrench(rot, qvel[0:3], w_k, qvel[3:6], rotors, speeds, k_d, k_z,
-                                                     aero.body_drag)
-            if ground:  # ground_effect_gain, inlined: C (r / 4h)^2 with h >= h_clip
-                for (rx, ry, rz), a in zip(rotors, act):
-                    h = z + rot[6] * rx + rot[7] * ry + rot[8] * rz - floor
-                    extra = a * ge_scale / (h * h if h > h_clip else h_clip * h_clip)
-                    fz += extra
-                    mx += ry * extra
-                    my -= rx * extra
-            xfrc[0] = rot[0] * fx + rot[1] * fy + rot[2] * fz
-            xfrc[1] = rot[3] * fx + rot[4] * fy + rot[5] * fz
-            xfrc[2] = rot[6] * fx + rot[7] * fy + rot[8] * fz
-            xfrc[3] = rot[0] * mx + rot[1] * my + rot[2] * mz
-            xfrc[4] = rot[3] * mx + rot[4] * my + rot[5] * mz
-            xfrc[5] = rot[6] * mx + rot[7] * my + rot[8] * mz
+                a1, a2, a3, a4 = act
+                speeds = (sqrt(a1 / k_f) if a1 > 0 else 0.0, sqrt(a2 / k_f) if a2 > 0 else 0.0,
+                          sqrt(a3 / k_f) if a3 > 0 else 0.0, sqrt(a4 / k_f) if a4 > 0 else 0.0)
+                fx, fy, fz, mx, my, mz = aero_wrench(rot, qvel[0:3], w_now, qvel[3:6], rotors, speeds, k_d, k_z,
+                                                     body_drag)
+            if ground:
+                fz, mx, my = add_ground_effect(fz, mx, my, r6, r7, r8, qpos[2], act, rotors, floor, ge_scale, h_clip)
+            xfrc[0] = r0 * fx + r1 * fy + r2 * fz
+            xfrc[1] = r3 * fx + r4 * fy + r5 * fz
+            xfrc[2] = r6 * fx + r7 * fy + r8 * fz
+            xfrc[3] = r0 * mx + r1 * my + r2 * mz
+            xfrc[4] = r3 * mx + r4 * my + r5 * mz
+            xfrc[5] = r6 * mx + r7 * my + r8 * mz
 
         if kf is not None:
-            if kind == "kalman_imu":  # the accelerometer's specific force, to the world, plus gravity
+            if use_accel:  # the accelerometer's specific force, to the world, plus gravity
                 r = _rotation(*seen[1])
-                ax_, ay_, az_ = accel
-                kf.predict(dt, (r[0] * ax_ + r[1] * ay_ + r[2] * az_,
-                                r[3] * ax_ + r[4] * ay_ + r[5] * az_,
-                                r[6] * ax_ + r[7] * ay_ + r[8] * az_ - vehicle.gravity))
+                ax_, ay_, az_ = sensor_mv[accel_adr:accel_adr + 3].tolist()
+                if imu_on:
+                    ax_, ay_, az_ = imu.accel(k, ax_, ay_, az_)
+                kf.predict((r[0] * ax_ + r[1] * ay_ + r[2] * az_,
+                            r[3] * ax_ + r[4] * ay_ + r[5] * az_,
+                            r[6] * ax_ + r[7] * ay_ + r[8] * az_ - gravity))
             else:
-                kf.predict(dt, ZERO)
+                kf.predict(ZERO)
         step(model, data, nstep)
     raise AssertionError("termination ends every flight at the end of its reference")
 
