@@ -100,6 +100,7 @@ def test_maze_readout_is_the_occupancy_around_the_vehicle():
     # the wall starts at x = 1.0 m, five voxels of 0.1 m ahead: out of reach at radius 2
     assert not cells.any()
     env.unwrapped.copies.state[0, 1] = 0.85  # move the vehicle 0.15 m from the wall
+    env.unwrapped.copies.observe_rows([0])
     cells = env.unwrapped.copies.observe()[0, -125:].reshape(5, 5, 5)
     assert cells[:, :, 4].all() and not cells[:, :, :3].any()
 
@@ -150,8 +151,8 @@ def test_readme_environment_example_runs():
     assert scope["obs"].shape == scope["env"].observation_space.shape and scope["vec"].num_envs == 64
 
 
-@pytest.mark.parametrize("level", ["ctbr", "rotor_thrusts"])
-def test_compiled_control_step_equals_the_python_one(level):
+@pytest.mark.parametrize("level", ACTION_LEVELS)
+def test_compiled_step_equals_the_python_one(level):
     pytest.importorskip("numba")
     from quadsim.sim import SimConfig
 
@@ -159,7 +160,7 @@ def test_compiled_control_step_equals_the_python_one(level):
     for engine in ("python", "numba"):
         vec = gym.make_vec("quadsim/Hover-v0", num_envs=3, vectorization_mode="vector_entry_point",
                            action_level=level, config=SimConfig(engine=engine))
-        assert (vec.copies._kernels is not None) == (engine == "numba")
+        assert vec.copies.native == (engine == "numba")
         obs, _ = vec.reset(seed=2)
         rng, out = np.random.default_rng(3), [obs]
         for _ in range(150):
@@ -167,24 +168,35 @@ def test_compiled_control_step_equals_the_python_one(level):
                                                                  + vec.copies.actions.hover)
             out += [obs, reward, terminated, infos["status"]]
         runs.append(out)
+    # thrust + attitude: control.inner normalises the quaternion with ** 0.5, whose last bit
+    # differs between CPython's pow and numba's
+    tol = 1e-9 if level == "thrust_attitude" else 0.0
     for a, b in zip(*runs):
-        np.testing.assert_array_equal(a, b)
+        if a.dtype == object:
+            np.testing.assert_array_equal(a, b)
+        else:
+            np.testing.assert_allclose(a, b, rtol=tol, atol=tol)
 
 
-def test_compiled_rate_law_is_the_inner_loop():
+@pytest.mark.parametrize("level", ["ctbr", "thrust_attitude"])
+def test_the_kernels_inner_loops_are_the_loops(level):
     from quadsim.control.actuation import Actuation
-    from quadsim.control.protocol import CTBR
+    from quadsim.control.protocol import CTBR, ThrustAttitude
     from quadsim.control.se3 import Gains
-    from quadsim.envs.kernel import CTBR_LEVEL, actuate, kernel_constants
+    from quadsim.envs.actions import quaternion_from_euler
+    from quadsim.envs.kernel import LEVEL_CODES, kernel_constants, rotor_thrusts
 
     vehicle = gym.make("quadsim/Hover-v0").unwrapped.copies.vehicle
     actuation, rng = Actuation(vehicle, Gains()), np.random.default_rng(0)
-    state = np.zeros((50, 18))
-    state[:, 11:14] = rng.uniform(-5, 5, (50, 3))
-    commands = np.column_stack([rng.uniform(0, 0.6, 50), rng.uniform(-6, 6, (50, 3))])
-    ctrl = np.empty((50, 4))
-    actuate(CTBR_LEVEL, kernel_constants(vehicle, Gains()), commands, np.arange(50), state, ctrl)  # plain Python
-    for i in range(50):
-        view = type("S", (), {"angular_velocity": state[i, 11:14], "quaternion": np.array([1.0, 0, 0, 0])})
-        expected = actuation(CTBR(commands[i, 0], tuple(commands[i, 1:])), view)[4:8]
-        np.testing.assert_allclose(ctrl[i], expected, rtol=1e-12, atol=1e-15)
+    consts = kernel_constants(vehicle, Gains())
+    for _ in range(50):
+        state = np.zeros(18)
+        q = rng.normal(size=4)
+        state[4:8], state[11:14] = q / np.linalg.norm(q), rng.uniform(-5, 5, 3)
+        cmd = np.array([rng.uniform(0, 0.6), *rng.uniform(-1, 1, 3)])
+        view = type("S", (), {"angular_velocity": state[11:14], "quaternion": state[4:8]})
+        command = CTBR(cmd[0], tuple(cmd[1:])) if level == "ctbr" else \
+            ThrustAttitude(cmd[0], quaternion_from_euler(*cmd[1:]))
+        expected = actuation(command, view)[4:8]
+        np.testing.assert_allclose(rotor_thrusts(LEVEL_CODES[level], consts, cmd, state), expected,
+                                   rtol=1e-12, atol=1e-15)

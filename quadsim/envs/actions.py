@@ -7,7 +7,7 @@
                        (Z-Y-X Euler angles, world frame), tracked by the built-in attitude loop
 
 Each maps linearly, so a = 0 is the middle of the range and `hover` is the action that holds
-the vehicle still (at yaw 0). quadsim.control.actuation then applies the mixer's limits.
+the vehicle still (at yaw 0). quadsim.envs.kernel then applies the mixer's limits.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ import math
 
 import numpy as np
 
-from quadsim.control.protocol import CTBR, RotorThrusts, ThrustAttitude
 from quadsim.errors import QuadsimError
 from quadsim.vehicle import Vehicle
 
@@ -26,9 +25,8 @@ MAX_TILT = math.pi / 6  # rad at |a| = 1
 
 
 class ActionMap:
-    """scale(actions) -> the (n, 4) command values of (n, 4) actions in [-1, 1] (clipped first):
-    [thrust N, p, q, r rad/s], [f1..f4 N] or [thrust N, roll, pitch, yaw rad]; command(row)
-    -> the Command (quadsim.control.protocol) of one scaled row."""
+    """scale(actions) -> the (n, 4) command values (a + offset) * gain of (n, 4) actions in
+    [-1, 1]: [thrust N, p, q, r rad/s], [f1..f4 N] or [thrust N, roll, pitch, yaw rad]."""
 
     def __init__(self, vehicle: Vehicle, level: str = "ctbr", max_body_rate: float = MAX_BODY_RATE,
                  max_tilt: float = MAX_TILT):
@@ -37,39 +35,17 @@ class ActionMap:
         self.level = level
         thrust_max = np.asarray(vehicle.thrust_max, dtype=float)
         total = float(thrust_max.sum())
-        if level == "rotor_thrusts":
-            self._half = 0.5 * thrust_max  # value = (a + 1) * half, per rotor
-            self._scale = None
-        else:
-            self._half = np.array([0.5 * total, 0.0, 0.0, 0.0])
+        if level == "rotor_thrusts":  # (a + 1) * half of each rotor's range
+            self.offset, self.gain = np.ones(4), 0.5 * thrust_max
+        else:  # thrust (a + 1) * half the total, angles or rates a * their limit
             angles = (max_tilt, max_tilt, math.pi) if level == "thrust_attitude" else (max_body_rate,) * 3
-            self._scale = np.array([0.0, *map(float, angles)])
-        self.command = {"ctbr": _ctbr, "rotor_thrusts": _rotors, "thrust_attitude": _attitude}[level]
+            self.offset, self.gain = np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.5 * total, *map(float, angles)])
         h = vehicle.hover_thrust
         self.hover = np.array([2 * h / f - 1 for f in thrust_max] if level == "rotor_thrusts"
                               else [2 * 4 * h / total - 1, 0.0, 0.0, 0.0], dtype=np.float32)
 
     def scale(self, actions: np.ndarray) -> np.ndarray:
-        a = np.clip(actions, -1.0, 1.0)
-        if self._scale is None:
-            return (a + 1.0) * self._half
-        out = a * self._scale
-        out[:, 0] = (a[:, 0] + 1.0) * self._half[0]
-        return out
-
-
-def _ctbr(row) -> CTBR:
-    t, p, q, r = row
-    return CTBR(t, (p, q, r))
-
-
-def _rotors(row) -> RotorThrusts:
-    return RotorThrusts(tuple(row))
-
-
-def _attitude(row) -> ThrustAttitude:
-    t, roll, pitch, yaw = row
-    return ThrustAttitude(t, quaternion_from_euler(roll, pitch, yaw))
+        return (np.clip(actions, -1.0, 1.0) + self.offset) * self.gain
 
 
 def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:

@@ -2,11 +2,15 @@
 vector environment (the single one is a batch of one), so their transitions agree.
 
 One agent step is `repeat` control steps (control rate / agent rate, 5 by default: the agent
-acts at 100 Hz, the built-in inner loops run at the loop's 500 Hz). Each control step turns
-every copy's command into rotor thrusts (quadsim.control.actuation), steps the physics of
-all the copies in one `mujoco.rollout` call (the scene of quadsim.sim.batch, with its
-contact-counting sensor), then asks quadsim.sim.termination whether each copy crashed. A
-copy that ends inside an agent step stops there.
+acts at 100 Hz, the built-in inner loops and MuJoCo run at 500 Hz; physics_rate=100 runs
+both at 100 Hz, one physics step an agent step, as RotorPy's environment integrates). Each
+control step turns a copy's command into rotor thrusts (quadsim.envs.kernel), steps its
+physics with the profile's drag (quadsim.envs.disturbances), then asks
+quadsim.sim.termination whether it crashed; a copy that ends inside an agent step stops
+there. All of it, for every copy, is one compiled call (quadsim.envs.native) where
+quadsim.sim.native.available(); otherwise (no numba, engine="python", or a MuJoCo whose
+layout the probe does not know) the same plain-float functions run in CPython around one
+`mujoco.rollout` call a control step, for the ideal profile only.
 
 Observation (float32), in order:
     position - goal (3,) m, world frame
@@ -29,25 +33,33 @@ Truncated: the task's time limit (simulated seconds).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import copy
+import math
+from dataclasses import dataclass, replace
 
 import mujoco
 import mujoco.rollout
 import numpy as np
 
+from quadsim.envs import kernel
 from quadsim.envs.actions import ActionMap
+from quadsim.envs.disturbances import Disturbances, drag_row
 from quadsim.envs.tasks import Task
 from quadsim.errors import QuadsimError
 from quadsim.flightlog import Status
 from quadsim.jit import resolve_engine
-from quadsim.sim import SimConfig, Simulator
+from quadsim.physics.actuation import PAYLOAD_BODY
+from quadsim.physics.wind import wind_series
+from quadsim.sim import SimConfig, Simulator, native
 from quadsim.sim.batch import _scene as batch_scene
-from quadsim.sim.termination import COLLISION, FLYING, failure_limits, outcome, termination
+from quadsim.sim.profiled import profiled_model
+from quadsim.sim.termination import COLLISION, Contacts, failure_limits, outcome, termination
 
 AGENT_RATE = 100.0
 ATTITUDES = ("matrix", "quaternion")
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 FLYING_STATUS = "flying"
+TRAINING_STEPS = 10**7  # control steps an environment is stepped for: numba pays for itself (quadsim.jit)
 
 
 @dataclass(frozen=True)
@@ -63,26 +75,27 @@ class Reward:
     crash: float = 10.0
 
 
-class _Rows:
-    """A copy's state as quadsim.control.protocol.State: views of its row of the state array."""
-
-    __slots__ = ("position", "quaternion", "velocity", "angular_velocity", "rotor_thrusts")
-
-    def __init__(self, row: np.ndarray, nu: int):
-        # mjSTATE_FULLPHYSICS: time, qpos (7), qvel (6), act (nu), ...
-        self.position, self.quaternion = row[1:4], row[4:8]
-        self.velocity, self.angular_velocity = row[8:11], row[11:14]
-        self.rotor_thrusts = row[14:14 + nu]
+def physics_config(config: SimConfig, physics_rate: float | None) -> SimConfig:
+    """config with the inner loops and MuJoCo both at physics_rate Hz (None: config as it is)."""
+    if physics_rate is None:
+        return config
+    if isinstance(physics_rate, bool) or not isinstance(physics_rate, (int, float)) or not (
+            math.isfinite(physics_rate) and physics_rate > 0):
+        raise QuadsimError(f"physics_rate {physics_rate!r}: pass a rate in Hz > 0 (500 the default, 100 as "
+                           "RotorPy's environment)")
+    return replace(config, control_rate=float(physics_rate), physics_timestep=1.0 / float(physics_rate))
 
 
 class Copies:
-    """n copies of `task`, each with its own state, goals and clock."""
+    """n copies of `task`, each with its own state, goals, clock and episode disturbances."""
 
     def __init__(self, task: Task, n: int, action_level: str = "ctbr", attitude: str = "matrix",
                  config: SimConfig = SimConfig(), agent_rate: float = AGENT_RATE, time_limit: float | None = None,
-                 reward: Reward = Reward()):
+                 reward: Reward = Reward(), physics_rate: float | None = None, profile=None,
+                 randomize: dict | None = None):
         if attitude not in ATTITUDES:
             raise QuadsimError(f"attitude {attitude!r}: pass one of {', '.join(ATTITUDES)}")
+        config = physics_config(config, physics_rate)
         repeat = config.control_rate / agent_rate
         if round(repeat) < 1 or abs(repeat - round(repeat)) > 1e-9:
             raise QuadsimError(f"agent_rate {agent_rate:g} Hz must divide the control rate {config.control_rate:g} Hz")
@@ -90,60 +103,115 @@ class Copies:
         self.repeat = int(round(repeat))
         self.dt = 1.0 / agent_rate
         self.max_steps = int(round((task.time_limit if time_limit is None else time_limit) * agent_rate))
+        self.disturbances = dist = Disturbances(profile, randomize)
         sim = Simulator(task.world, config)
-        scene = batch_scene(sim)
-        self.model, self.contacts_of, self.contact_adr = scene.model, scene.contacts, scene.contact_adr
-        self.vehicle, self.actuation, self.substeps = sim.vehicle, sim.actuation, sim.substeps
+        self.vehicle, self.substeps = sim.vehicle, sim.substeps
         self.actions = ActionMap(self.vehicle, action_level)
+        self.level = kernel.LEVEL_CODES[action_level]
+        self.consts = kernel.kernel_constants(self.vehicle, config.gains)
         self.matrix = attitude == "matrix"
         self.lim = failure_limits(config, task.world.bounds.tolist())  # the env keeps its own clock and goals
+        self.native = resolve_engine(config.engine, TRAINING_STEPS) == "numba" and native.available()
+        if not self.native and (not dist.profile.is_ideal or dist.ranges):
+            raise QuadsimError("profile= and randomize= need the environments' compiled step (numba: pip install "
+                               "'quadsim[fast]', and an engine other than 'python')")
+        if self.native:  # no sensors: the compiled step reads ncon, and sensors cost a step and change nothing
+            self.model = profiled_model(task.world, config.physics_timestep, dist.model_profile())
+            self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR.value
+            self.contacts_of = Contacts(self.model, self.vehicle.body_id)
+        else:
+            scene = batch_scene(sim)
+            self.model, self.contacts_of, self.contact_adr = scene.model, scene.contacts, scene.contact_adr
+            self.rollout = mujoco.rollout.Rollout(nthread=0)
+            self._rollout_data = [mujoco.MjData(self.model)]
+        # No warm start: the step that makes contact (the episode's last) then depends on the state alone,
+        # not on what the data (the rollout's is shared) solved before.
+        self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_WARMSTART.value
+        self.models = [copy.deepcopy(self.model) for _ in range(self.n)] if dist.per_copy_model else [self.model] * self.n
+        self._lag = self.model.actuator_dynprm[:, 0].copy()
+        self.payload_id = self.model.body(PAYLOAD_BODY).id if dist.payload else -1
         self.scratch = mujoco.MjData(self.model)
         nstate = mujoco.mj_stateSize(self.model, _FULL)
         self.state = np.zeros((self.n, nstate))
-        self.pre = np.zeros((self.n, nstate))  # each copy's state before its last physics substep
-        self.contacts = np.zeros(self.n)
-        self.rows = [_Rows(self.state[i], self.model.nu) for i in range(self.n)]
-        self._qpos = [memoryview(self.state[i, 1:8]) for i in range(self.n)]
-        self._qvel = [memoryview(self.state[i, 8:14]) for i in range(self.n)]
-        self._out = np.empty((self.n, self.substeps, nstate))  # rollout outputs when every copy steps
-        self._sens = np.empty((self.n, self.substeps, self.model.nsensordata))
+        self.pre = np.zeros((self.n, nstate))  # each copy's state before its last physics step
+        self.contacts = np.zeros(self.n)  # the fallback's contact counts
         self._ended_at = np.zeros(self.n, dtype=np.int64)  # the control step a copy's episode ended
-        self._kernels = None
-        if action_level in ("ctbr", "rotor_thrusts") and resolve_engine(config.engine) == "numba":
-            from quadsim.envs.kernel import CTBR_LEVEL, ROTORS_LEVEL, kernel_constants, kernels
-
-            self._kernels = kernels()
-            self._level_code = CTBR_LEVEL if action_level == "ctbr" else ROTORS_LEVEL
-            self._consts = kernel_constants(self.vehicle, config.gains)
-            self._lim_array = np.array(self.lim)
-        self.rollout = mujoco.rollout.Rollout(nthread=0)
-        self.models, self.datas = [self.model] * self.n, [mujoco.MjData(self.model)]
-        self.goals: list[np.ndarray] = [np.zeros((1, 3))] * self.n
+        self.goals = np.zeros((self.n, 1, 3))  # padded to the most goals an episode had
+        self.n_goals = np.ones(self.n, dtype=np.int64)
         self.goal_index = np.zeros(self.n, dtype=np.int64)
         self.goal = np.zeros((self.n, 3))
         self.last_action = np.tile(self.actions.hover, (self.n, 1)).astype(np.float64)
         self.steps = np.zeros(self.n, dtype=np.int64)
-        attitude_size = 9 if self.matrix else 4
-        self.obs_size = 3 + attitude_size + 3 + 3 + 4 + task.readout_size
+        self.rotor_scale = np.ones((self.n, 4))
+        self.drag = np.zeros((self.n, 5))
+        self.wind = np.zeros((self.n, self.max_steps * self.repeat + 1 if dist.gusty else 1, 3))
+        self.noise = np.zeros((self.n, self.max_steps + 1 if dist.noise else 0, 6))
+        self.drawn: list[dict] = [{} for _ in range(self.n)]  # each copy's randomised values this episode
+        self.obs_size = 3 + (9 if self.matrix else 4) + 3 + 3 + 4 + task.readout_size
+        self.obs = np.zeros((self.n, self.obs_size), dtype=np.float32)
+        self._readout = task.readout_arrays()
+        self._task = np.array([task.goal_radius, 1.0 if task.final_goal_ends else 0.0])
+        w = reward
+        self._weights = np.array([w.alive, w.distance, w.body_rate, w.action_change, w.goal, w.crash])
+        if self.native:
+            self.datas = [mujoco.MjData(m) for m in self.models]
+            body = self.vehicle.body_id
+            self._ptrs = np.array([[d.qpos.ctypes.data, d.qvel.ctypes.data, d.act.ctypes.data, d.ctrl.ctypes.data,
+                                    d.xfrc_applied[body].ctypes.data] for d in self.datas], dtype=np.int64)
+            self._model_at = np.array([m._address for m in self.models], dtype=np.int64)
+            self._data_at = np.array([d._address for d in self.datas], dtype=np.int64)
+            from quadsim.envs.native import kernels
+
+            self._step_kernel, self._observe_kernel = kernels()
+            self._lim_array = np.array(self.lim)
 
     # -- episodes -----------------------------------------------------------------------
     def reset(self, i: int, rng: np.random.Generator) -> None:
-        """Start copy i's episode from task.sample(rng): that state, rotors at hover thrust."""
+        """Start copy i's episode from task.sample(rng) (that state, rotors at hover thrust),
+        then draw its disturbances from rng (quadsim.envs.disturbances)."""
         start = self.task.sample(rng)
-        d, v = self.scratch, self.vehicle
-        mujoco.mj_resetData(self.model, d)
+        profile, self.drawn[i] = self.disturbances.episode(rng)
+        self._disturb(i, profile, rng)
+        d, v, model = self.scratch, self.vehicle, self.models[i]
+        mujoco.mj_resetData(model, d)
         d.qpos[0:3], d.qpos[3:7] = start.position, start.quaternion
         d.qvel[0:3], d.qvel[3:6] = start.velocity, start.angular_velocity
         d.act[v.actuator_ids] = v.hover_thrust
-        mujoco.mj_forward(self.model, d)
-        mujoco.mj_getState(self.model, d, self.state[i], _FULL)
+        mujoco.mj_forward(model, d)
+        mujoco.mj_getState(model, d, self.state[i], _FULL)
         self.pre[i] = self.state[i]
         self.contacts[i] = 0.0
-        self.goals[i] = np.asarray(start.goals, dtype=float)
-        self.goal_index[i] = 0
-        self.goal[i] = self.goals[i][0]
+        if self.native:  # what native.ncon_offset() finds is mjData.maxuse_con (MuJoCo 4.0): reset, it
+            mujoco.mj_resetData(model, self.datas[i])  # counts the contacts since the episode began
+        goals = np.asarray(start.goals, dtype=float)
+        if len(goals) > self.goals.shape[1]:
+            self.goals = np.concatenate([self.goals, np.zeros((self.n, len(goals) - self.goals.shape[1], 3))], axis=1)
+        self.goals[i, :len(goals)] = goals
+        self.n_goals[i], self.goal_index[i] = len(goals), 0
+        self.goal[i] = goals[0]
         self.last_action[i] = self.actions.hover
         self.steps[i] = 0
+        self.observe_rows([i])
+
+    def _disturb(self, i: int, p, rng: np.random.Generator) -> None:
+        """Copy i's episode profile p into its model and rows (wind and noise drawn from rng)."""
+        if self.disturbances.per_copy_model:
+            m = self.models[i]
+            if self.payload_id >= 0:
+                m.body_mass[self.payload_id] = p.payload.mass
+                m.body_pos[self.payload_id] = p.payload.offset
+            m.actuator_dynprm[:, 0] = self._lag if p.motors.time_constant is None else p.motors.time_constant
+            mujoco.mj_setConst(m, self.datas[i])
+        self.rotor_scale[i] = p.motors.thrust_scale
+        self.drag[i] = drag_row(p)
+        if self.disturbances.gusty:
+            self.wind[i] = wind_series(p.wind, self.wind.shape[1], self.config.control_dt, rng)
+        else:
+            self.wind[i, 0] = p.wind.steady
+        if self.noise.shape[1]:
+            shape = (self.noise.shape[1], 3)
+            self.noise[i, :, 0:3] = rng.normal(0.0, p.mocap.position_noise, shape)
+            self.noise[i, :, 3:6] = rng.normal(0.0, p.mocap.attitude_noise, shape)
 
     # -- one agent step -----------------------------------------------------------------
     def step(self, actions: np.ndarray, cols: np.ndarray):
@@ -151,137 +219,104 @@ class Copies:
         reward, terminated, truncated (n,) (zero/False outside cols), and per copy the status
         (FLYING_STATUS or a quadsim Status value), the end message and the geom hit (or None)."""
         n, cols = self.n, np.asarray(cols, dtype=np.int64)
-        actions = np.clip(np.asarray(actions, dtype=np.float64).reshape(n, -1), -1.0, 1.0)
+        actions = np.asarray(actions, dtype=np.float64).reshape(n, -1)
+        codes = np.zeros(n, dtype=np.int64)
+        reward, done = np.zeros(n), np.zeros(n, dtype=bool)
+        (self._step_native if self.native else self._step_python)(actions, cols, codes, reward, done)
         status: list[str] = [FLYING_STATUS] * n
         message: list[str] = [""] * n
         collided: list[str | None] = [None] * n
-        failed = np.zeros(n, dtype=bool)
-        fly = self._fly_compiled if self._kernels is not None else self._fly_python
-        for i, code in fly(self.actions.scale(actions), cols.tolist()):
+        failed = codes != 0
+        for i in np.flatnonzero(failed).tolist():
             row = self.state[i]
-            qpos, qvel = row[1:8].tolist(), row[8:14].tolist()
-            hit = self._collided_with(i) if code == COLLISION else None
-            k = self._ended_at[i]
-            st, message[i] = outcome(code, k, self.config, qpos, qvel, hit, True)
-            status[i], collided[i], failed[i] = st.value, hit, True
-        self.steps[cols] += 1
-        reward, reached = self._reward(actions, cols, failed)
-        terminated = failed.copy()
-        for i in np.flatnonzero(reached).tolist():
-            if self.goal_index[i] + 1 < len(self.goals[i]):
-                self.goal_index[i] += 1
-                self.goal[i] = self.goals[i][self.goal_index[i]]
-            elif self.task.final_goal_ends:
-                terminated[i] = True
-                status[i] = Status.REACHED_GOAL.value
-                message[i] = f"reached the goal at t={self.steps[i] * self.dt:.3f} s"
+            hit = self._collided_with(i) if codes[i] == COLLISION else None
+            st, message[i] = outcome(int(codes[i]), int(self._ended_at[i]), self.config, row[1:8].tolist(),
+                                     row[8:14].tolist(), hit, True)
+            status[i], collided[i] = st.value, hit
+        for i in np.flatnonzero(done & ~failed).tolist():
+            status[i] = Status.REACHED_GOAL.value
+            message[i] = f"reached the goal at t={self.steps[i] * self.dt:.3f} s"
+        terminated = failed | done
         truncated = np.zeros(n, dtype=bool)
         truncated[cols] = (self.steps[cols] >= self.max_steps) & ~terminated[cols]
         for i in np.flatnonzero(truncated).tolist():
             status[i], message[i] = Status.TIMEOUT.value, f"time limit at t={self.steps[i] * self.dt:.3f} s"
-        self.last_action[cols] = actions[cols]
         return reward, terminated, truncated, status, message, collided
 
-    def _fly_python(self, scaled, alive: list[int]) -> list[tuple[int, int]]:
-        """The agent step's control steps for the copies `alive` through Actuation; returns
-        (copy, termination code) of those that ended (their control step in _ended_at)."""
-        command = self.actions.command
-        commands = {i: command(scaled[i].tolist()) for i in alive}
-        actuate, rows, lim, check = self.actuation, self.rows, self.lim, termination
-        qpos_of, qvel_of, contacts = self._qpos, self._qvel, self.contacts
-        ended = []
-        for j in range(self.repeat):
+    def _step_native(self, actions, cols, codes, reward, done):
+        occupied, origin, resolution, shape, radius, offsets = self._readout
+        self._step_kernel(native.mj_step_address(), native.ncon_offset(), self._model_at, self._data_at, self._ptrs,
+                          self.level, self.consts, actions, self.actions.gain, self.actions.offset, cols, self.repeat,
+                          self.substeps, self.model.opt.timestep, self._lim_array, self.state, self.pre,
+                          self.rotor_scale, self.disturbances.drag, self.drag, self.wind, self._ended_at, codes,
+                          reward, done, self._task, self._weights, self.last_action, self.goals, self.n_goals,
+                          self.goal_index, self.goal, self.steps, self.matrix, self.noise, occupied, origin,
+                          resolution, shape, radius, offsets, self.obs)
+
+    def _step_python(self, actions, cols, codes, reward, done):
+        """The compiled step's work in CPython, the physics of all the copies in one rollout
+        call a control step (ideal profile: no drag, rotor scale 1)."""
+        a = np.clip(actions, -1.0, 1.0)
+        cmd = self.actions.scale(a)
+        alive = cols.tolist()
+        for r in range(self.repeat):
             if not alive:
                 break
-            self._physics(alive, np.array([actuate(commands[i], rows[i]) for i in alive])[:, 4:8])
+            self._physics(alive, np.array([kernel.rotor_thrusts(self.level, self.consts, cmd[i].tolist(),
+                                                                self.state[i].tolist()) for i in alive]))
             still = []
             for i in alive:
-                code = check(lim, 0, contacts[i], qpos_of[i].tolist(), qvel_of[i].tolist())
-                if code == FLYING:
-                    still.append(i)
+                row = self.state[i].tolist()
+                code = termination(self.lim, 0, self.contacts[i], row[1:8], row[8:14])
+                if code:
+                    codes[i], self._ended_at[i] = code, self.steps[i] * self.repeat + r + 1
                 else:
-                    ended.append((i, code))
-                    self._ended_at[i] = self.steps[i] * self.repeat + j + 1
+                    still.append(i)
             alive = still
-        return ended
-
-    def _fly_compiled(self, scaled, alive: list[int]) -> list[tuple[int, int]]:
-        """_fly_python's work in two compiled calls a control step (quadsim.envs.kernel)."""
-        actuate, terminate = self._kernels
-        idx, ended = np.array(alive, dtype=np.int64), []
-        lim = self._lim_array
-        for j in range(self.repeat):
-            if not len(idx):
-                break
-            ctrl = np.empty((len(idx), 4))
-            actuate(self._level_code, self._consts, scaled, idx, self.state, ctrl)
-            self._physics(idx.tolist(), ctrl)
-            codes = np.zeros(len(idx), dtype=np.int64)
-            terminate(lim, idx, self.contacts, self.state, codes)
-            if codes.any():
-                for i, code in zip(idx[codes != 0].tolist(), codes[codes != 0].tolist()):
-                    ended.append((i, code))
-                    self._ended_at[i] = self.steps[i] * self.repeat + j + 1
-                idx = idx[codes == 0]
-        return ended
+        for i in cols.tolist():
+            reward[i], done[i] = kernel.finish(i, codes[i] != 0, self._task, self._weights, self.state[i], a[i],
+                                               self.last_action, self.goals, self.n_goals, self.goal_index,
+                                               self.goal, self.steps, self.matrix, self.noise, self._readout, self.obs)
 
     def _physics(self, alive: list[int], ctrl: np.ndarray) -> None:
         """One control step of physics for the copies `alive`, with their rotor thrusts ctrl
-        (len(alive), 4) N, in one rollout call."""
+        (len(alive), 4) N, in one rollout call (the fallback)."""
         m, nstep = len(alive), self.substeps
-        full = m == self.n
-        idx = slice(None) if full else np.array(alive)
-        s0 = self.state if full else self.state[idx]
+        idx = np.array(alive)
+        s0 = self.state[idx]
         control = np.ascontiguousarray(np.broadcast_to(ctrl[:, None, :], (m, nstep, ctrl.shape[1])))
-        out, sens = (self._out, self._sens) if full else (np.empty((m, nstep, self.state.shape[1])),
-                                                          np.empty((m, nstep, self.model.nsensordata)))
-        self.rollout.rollout(self.models[:m], self.datas, s0, control, skip_checks=True, nstep=nstep,
+        out, sens = np.empty((m, nstep, self.state.shape[1])), np.empty((m, nstep, self.model.nsensordata))
+        self.rollout.rollout(self.models[:m], self._rollout_data, s0, control, skip_checks=True, nstep=nstep,
                              state=out, sensordata=sens)
         self.pre[idx] = s0 if nstep == 1 else out[:, -2]
         self.state[idx] = out[:, -1]
         self.contacts[idx] = sens[:, -1, self.contact_adr]
 
     def _collided_with(self, i: int) -> str:
-        """The geom copy i's last substep touched: contacts of the state it started from."""
-        mujoco.mj_setState(self.model, self.scratch, self.pre[i], _FULL)
-        mujoco.mj_forward(self.model, self.scratch)
+        """The geom copy i's last physics step touched: contacts of the state it started from."""
+        mujoco.mj_setState(self.models[i], self.scratch, self.pre[i], _FULL)
+        mujoco.mj_forward(self.models[i], self.scratch)
         return self.contacts_of.collided_with(self.scratch)
 
-    def _reward(self, actions, cols, failed):
-        w = self.reward
-        p, rates = self.state[cols, 1:4], self.state[cols, 11:14]
-        d = np.linalg.norm(p - self.goal[cols], axis=1)
-        change = np.sum((actions[cols] - self.last_action[cols]) ** 2, axis=1)
-        reward = np.zeros(self.n)
-        r = w.alive - w.distance * d - w.body_rate * np.linalg.norm(rates, axis=1) - w.action_change * change
-        reached = np.zeros(self.n, dtype=bool)
-        reached[cols] = (d < self.task.goal_radius) & ~failed[cols]
-        r = r + w.goal * reached[cols] - w.crash * failed[cols]
-        reward[cols] = np.nan_to_num(r, nan=-w.crash, posinf=-w.crash, neginf=-w.crash)
-        return reward, reached
-
     # -- observation --------------------------------------------------------------------
+    def observe_rows(self, rows) -> None:
+        """Recompute the observations of copies `rows` from their state rows (after a reset,
+        or after a state row was changed by hand)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if self.native:
+            self._observe_kernel(rows, self.state, self.goal, self.last_action, self.matrix, self.noise, self.steps,
+                                 *self._readout, self.obs)
+        else:
+            for i in rows.tolist():
+                kernel.observe(i, self.state[i], self.goal, self.last_action, self.matrix, self.noise,
+                               self.steps[i], self._readout, self.obs)
+
     def observe(self) -> np.ndarray:
         """(n, obs_size) float32 observations of every copy (module docstring)."""
-        s = self.state
-        q = s[:, 4:8]
-        att = rotation_matrices(q).reshape(self.n, 9) if self.matrix else q
-        parts = [s[:, 1:4] - self.goal, att, s[:, 8:11], s[:, 11:14], self.last_action]
-        if self.task.readout_size:
-            parts.append(self.task.readout(s[:, 1:4]))
-        obs = np.concatenate(parts, axis=1).astype(np.float32)
-        return np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6)
+        return self.obs.copy()
 
     def info(self, i: int, status: str, message: str, collided: str | None) -> dict:
         return {"status": status, "message": message, "collided_with": collided,
                 "goal": self.goal[i].copy(), "goal_index": int(self.goal_index[i]),
-                "time": float(self.steps[i] * self.dt)}
+                "time": float(self.steps[i] * self.dt), "randomized": dict(self.drawn[i])}
 
-
-def rotation_matrices(q: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) body-to-world rotation matrices of (n, 4) quaternions [w, x, y, z] (normalised)."""
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                     2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                     2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1).reshape(-1, 3, 3)

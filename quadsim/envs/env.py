@@ -13,13 +13,14 @@ from quadsim.sim import SimConfig
 
 def make_copies(task: str, n: int, action_level: str = "ctbr", attitude: str = "matrix",
                 config: SimConfig | None = None, agent_rate: float = AGENT_RATE, time_limit: float | None = None,
-                reward: Reward | None = None, **task_args) -> Copies:
+                reward: Reward | None = None, physics_rate: float | None = None, profile=None,
+                randomize: dict | None = None, **task_args) -> Copies:
     """The Copies of a task by name ("hover", "waypoints", "maze"); task_args go to its
     constructor (e.g. map="map2" for the maze)."""
     if task not in TASKS:
         raise QuadsimError(f"task {task!r}: pass one of {', '.join(TASKS)}")
     return Copies(TASKS[task](**task_args), n, action_level, attitude, config or SimConfig(), agent_rate,
-                  time_limit, reward or Reward())
+                  time_limit, reward or Reward(), physics_rate, profile, randomize)
 
 
 def spaces(copies: Copies) -> tuple[gym.spaces.Box, gym.spaces.Box]:
@@ -33,8 +34,10 @@ class QuadEnv(gym.Env):
     action level (quadsim.envs.actions); observation, reward and ends: quadsim.envs.core.
 
     Arguments: task, action_level ("ctbr" default, "rotor_thrusts", "thrust_attitude"),
-    attitude ("matrix" or "quaternion"), config (SimConfig: control rate, limits), agent_rate,
-    time_limit (s, default the task's), reward (Reward weights), and the task's own arguments."""
+    attitude ("matrix" or "quaternion"), config (SimConfig: limits, gains, engine), agent_rate,
+    physics_rate (Hz of the inner loops and MuJoCo; None: config's, 500; 100 as RotorPy's
+    environment), time_limit (s, default the task's), reward (Reward weights), profile and
+    randomize (quadsim.envs.disturbances), and the task's own arguments."""
 
     metadata = {"render_modes": []}
 

@@ -59,9 +59,11 @@ class Task:
     def sample(self, rng: np.random.Generator) -> Start:
         raise NotImplementedError
 
-    def readout(self, positions: np.ndarray) -> np.ndarray:
-        """(n, readout_size) float extra observation at (n, 3) positions (m)."""
-        return np.empty((len(positions), 0))
+    def readout_arrays(self) -> tuple:
+        """What quadsim.envs.kernel.observe reads the extra observation from: (occupied (X, Y, Z)
+        float32, origin (3,) m, resolution (3,) m, shape (3,), radius, offsets (R, 3)); none here."""
+        return (np.zeros((0, 0, 0), dtype=np.float32), np.zeros(3), np.ones(3), np.zeros(3, dtype=np.int64), 0,
+                np.zeros((0, 3), dtype=np.int64))
 
 
 class Hover(Task):
@@ -126,11 +128,10 @@ class Maze(Task):
         start = self.world.start + rng.uniform(-self.start_jitter, self.start_jitter, 3)
         return Start(start, np.zeros(3), _tilted(rng, 0.0), np.zeros(3), self.world.goal[None].copy())
 
-    def readout(self, positions):
-        raw = np.floor((positions - self.origin) / self.resolution).astype(np.int64)
-        idx = np.clip(raw, -1, self.shape) + self.radius  # one voxel outside: padded, occupied
-        cells = idx[:, None, :] + self.offsets[None]
-        return self.occupied[cells[..., 0], cells[..., 1], cells[..., 2]]
+    def readout_arrays(self):  # one voxel outside the grid: the padding, occupied
+        return (self.occupied, np.broadcast_to(np.asarray(self.origin, dtype=float), (3,)).copy(),
+                np.broadcast_to(np.asarray(self.resolution, dtype=float), (3,)).copy(), self.shape.astype(np.int64),
+                self.radius, self.offsets.astype(np.int64))
 
 
 TASKS = {"hover": Hover, "waypoints": Waypoints, "maze": Maze}

@@ -43,3 +43,14 @@ def probe(fn, model, data, ncon_at, n):
     for _ in range(n):
         call_step(fn, model, data)
     return read_int32(data + ncon_at)
+
+
+@intrinsic
+def doubles(typingctx, address):
+    """The float64 pointer at an int64 address, for numba.carray(doubles(a), n): a view of an
+    mjData array (data.qpos.ctypes.data, ...) in compiled code."""
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], ir.DoubleType().as_pointer())
+
+    return types.CPointer(types.float64)(types.int64), codegen

@@ -1,0 +1,99 @@
+"""The environments' agent step as one compiled call over every copy (numba, quadsim.sim.native):
+each copy's control steps (its action through quadsim.envs.kernel.rotor_thrusts, the profile's
+drag as xfrc_applied, MuJoCo's mj_step on the copy's own mjData by its C address, the
+termination check on mjData.ncon), then its reward and observation. Python is left only the
+auto-reset and the infos. Built when quadsim.sim.native.available() (quadsim.envs.core falls
+back to mujoco.rollout otherwise).
+
+A copy's state row (mjSTATE_FULLPHYSICS) stays the state of record: it is copied into the
+copy's mjData before its step and back after every physics step, so resets and tests change
+the row alone. Without constraints (a copy ends at its first contact) mj_step depends on
+nothing else in mjData, so this is the rollout path's transition, bit for bit.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+from numba import carray
+
+from quadsim.envs.kernel import ACT, aero_force, finish, observe, rotor_thrusts
+from quadsim.sim.native_jit import call_step, doubles, read_int32
+from quadsim.sim.termination import termination
+
+# Columns of a copy's row of addresses: its mjData's qpos, qvel, act, ctrl and the body's xfrc_applied.
+QPOS_AT, QVEL_AT, ACT_AT, CTRL_AT, XFRC_AT = range(5)
+
+
+def env_step(fn, ncon_at, models, datas, ptrs, level, c, actions, gain, offset, alive, repeat, substeps,
+             timestep, lim, state, pre, rotor_scale, drag_on, drag, wind, ended_at, codes, reward, done,
+             task, weights, last_action, goals, n_goals, goal_index, goal, steps, matrix, noise,
+             occupied, origin, resolution, shape, radius, offsets, out):
+    """One agent step of the copies `alive`: fills codes (termination, 0 flying), ended_at
+    (the control step a copy ended), reward, done (last goal reached) and out (observations)."""
+    readout = (occupied, origin, resolution, shape, radius, offsets)
+    a, cmd = np.empty(4), np.empty(4)
+    nstate = state.shape[1]
+    for j in range(alive.shape[0]):
+        i = alive[j]
+        s = state[i]
+        for k in range(4):
+            a[k] = min(max(actions[i, k], -1.0), 1.0)
+            cmd[k] = (a[k] + offset[k]) * gain[k]
+        qpos, qvel = carray(doubles(ptrs[i, QPOS_AT]), 7), carray(doubles(ptrs[i, QVEL_AT]), 6)
+        act, ctrl = carray(doubles(ptrs[i, ACT_AT]), 4), carray(doubles(ptrs[i, CTRL_AT]), 4)
+        xfrc = carray(doubles(ptrs[i, XFRC_AT]), 6)
+        qpos[:] = s[1:8]
+        qvel[:] = s[8:14]
+        act[:] = s[ACT:ACT + 4]
+        code = 0
+        for r in range(repeat):
+            f = rotor_thrusts(level, c, cmd, s)
+            for k in range(4):
+                ctrl[k] = f[k] * rotor_scale[i, k]
+            for _ in range(substeps):
+                if drag_on:
+                    xfrc[:] = aero_force(c, drag[i], wind[i, min(steps[i] * repeat + r, wind.shape[1] - 1)], s)
+                for k in range(nstate):
+                    pre[i, k] = s[k]
+                call_step(fn, models[i], datas[i])
+                s[0] += timestep
+                s[1:8] = qpos
+                s[8:14] = qvel
+                s[ACT:ACT + 4] = act
+            code = termination(lim, 0, read_int32(datas[i] + ncon_at), s[1:8], s[8:14])
+            if code:
+                ended_at[i] = steps[i] * repeat + r + 1
+                break
+        codes[i] = code
+        reward[i], done[i] = finish(i, code != 0, task, weights, s, a, last_action, goals, n_goals, goal_index,
+                                    goal, steps, matrix, noise, readout, out)
+
+
+def observe_rows(rows, state, goal, last_action, matrix, noise, steps, occupied, origin, resolution, shape,
+                 radius, offsets, out):
+    """out[i] = the observation of copy i for i in rows (after a reset)."""
+    readout = (occupied, origin, resolution, shape, radius, offsets)
+    for j in range(rows.shape[0]):
+        i = rows[j]
+        observe(i, state[i], goal, last_action, matrix, noise, steps[i], readout, out)
+
+
+@functools.cache
+def kernels():
+    """(env_step, observe_rows) compiled."""
+    from numba.extending import register_jitable
+
+    from quadsim.control import inner, mixer
+    from quadsim.envs import actions, kernel
+    from quadsim.physics import aero
+    from quadsim.jit import compile_kernel
+    from quadsim.sim import termination as term
+
+    inlined = (kernel.inner_moments, kernel.rotor_thrusts, kernel.rotation, kernel.aero_force, kernel.finish,
+               kernel.observe, inner.attitude_error, inner._matrix, actions.quaternion_from_euler, aero.aero_wrench,
+               mixer.mix, mixer._headroom, mixer._room, term.termination)
+    for fn in inlined:
+        register_jitable(fn)
+    return compile_kernel(env_step, inlined), compile_kernel(observe_rows, inlined)
