@@ -26,6 +26,7 @@ naming the keys. The profile's `seed` is not used: episodes are seeded through r
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -56,7 +57,9 @@ class Disturbances:
     of one episode (the profile itself when nothing is randomised)."""
 
     def __init__(self, profile=None, randomize: dict | None = None):
-        self.profile = as_profile(profile) or IDEAL
+        with warnings.catch_warnings():  # here the mocap noise is the observation's, estimator or not
+            warnings.filterwarnings("ignore", message=".*the mocap settings reach the controller only")
+            self.profile = as_profile(profile) or IDEAL
         self.ranges = {}
         for key, bounds in (randomize or {}).items():
             try:
