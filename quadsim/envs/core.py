@@ -160,17 +160,16 @@ class Copies:
         self.drawn: list[dict] = [{} for _ in range(self.n)]  # each copy's randomised values this episode
         self.obs_size = 3 + (9 if self.matrix else 4) + 3 + 3 + 4 + task.readout_size
         self.obs = np.zeros((self.n, self.obs_size), dtype=np.float32)
+        self._flying, self._blank = np.full(self.n, FLYING_STATUS, dtype=object), np.full(self.n, "", dtype=object)
         self._readout = task.readout_arrays()
         self._task = np.array([task.goal_radius, 1.0 if task.final_goal_ends else 0.0])
         w = reward
         self._weights = np.array([w.alive, w.distance, w.body_rate, w.action_change, w.goal, w.crash])
-        if self.native:
-            self.datas = [mujoco.MjData(m) for m in self.models]
-            body = self.vehicle.body_id
-            self._ptrs = np.array([[d.qpos.ctypes.data, d.qvel.ctypes.data, d.act.ctypes.data, d.ctrl.ctypes.data,
-                                    d.xfrc_applied[body].ctypes.data] for d in self.datas], dtype=np.int64)
+        if self.native:  # one mjData for every copy (quadsim.envs.native), its addresses in native.DATA_AT's order
+            self._data = d = mujoco.MjData(self.model)
+            self._ptrs = np.array([d._address, d.qpos.ctypes.data, d.qvel.ctypes.data, d.act.ctypes.data,
+                                   d.ctrl.ctypes.data, d.xfrc_applied[self.vehicle.body_id].ctypes.data], dtype=np.int64)
             self._model_at = np.array([m._address for m in self.models], dtype=np.int64)
-            self._data_at = np.array([d._address for d in self.datas], dtype=np.int64)
             from quadsim.envs.native import kernels
 
             self._step_kernel, self._observe_kernel = kernels()
@@ -192,8 +191,6 @@ class Copies:
         mujoco.mj_getState(model, d, self.state[i], _FULL)
         self.pre[i] = self.state[i]
         self.contacts[i] = 0.0
-        if self.native:  # what native.ncon_offset() finds is mjData.maxuse_con (MuJoCo 4.0): reset, it
-            mujoco.mj_resetData(model, self.datas[i])  # counts the contacts since the episode began
         goals = np.asarray(start.goals, dtype=float)
         if len(goals) > self.goals.shape[1]:
             self.goals = np.concatenate([self.goals, np.zeros((self.n, len(goals) - self.goals.shape[1], 3))], axis=1)
@@ -212,7 +209,7 @@ class Copies:
                 m.body_mass[self.payload_id] = p.payload.mass
                 m.body_pos[self.payload_id] = p.payload.offset
             m.actuator_dynprm[:, 0] = self._lag if p.motors.time_constant is None else p.motors.time_constant
-            mujoco.mj_setConst(m, self.datas[i])
+            mujoco.mj_setConst(m, self.scratch)
         self.rotor_scale[i] = p.motors.thrust_scale
         self.drag[i] = drag_row(p)
         if self.disturbances.gusty:
@@ -227,36 +224,36 @@ class Copies:
     # -- one agent step -----------------------------------------------------------------
     def step(self, actions: np.ndarray, cols: np.ndarray):
         """Step the copies `cols` (int indices) with their rows of actions (n, 4). Returns
-        reward, terminated, truncated (n,) (zero/False outside cols), and per copy the status
-        (FLYING_STATUS or a quadsim Status value), the end message and the geom hit (or None)."""
+        reward, terminated, truncated (n,) (zero/False outside cols), and per copy (object
+        arrays (n,)) the status (FLYING_STATUS or a quadsim Status value), the end message and
+        the geom hit ("" if none)."""
         n, cols = self.n, np.asarray(cols, dtype=np.int64)
         actions = np.asarray(actions, dtype=np.float64).reshape(n, -1)
         codes = np.zeros(n, dtype=np.int64)
         reward, done = np.zeros(n), np.zeros(n, dtype=bool)
         (self._step_native if self.native else self._step_python)(actions, cols, codes, reward, done)
-        status: list[str] = [FLYING_STATUS] * n
-        message: list[str] = [""] * n
-        collided: list[str | None] = [None] * n
+        status, message, collided = self._flying.copy(), self._blank.copy(), self._blank.copy()
         failed = codes != 0
-        for i in np.flatnonzero(failed).tolist():
-            row = self.state[i]
-            hit = self._collided_with(i) if codes[i] == COLLISION else None
-            st, message[i] = outcome(int(codes[i]), int(self._ended_at[i]), self.config, row[1:8].tolist(),
-                                     row[8:14].tolist(), hit, True)
-            status[i], collided[i] = st.value, hit
-        for i in np.flatnonzero(done & ~failed).tolist():
-            status[i] = Status.REACHED_GOAL.value
-            message[i] = f"reached the goal at t={self.steps[i] * self.dt:.3f} s"
         terminated = failed | done
         truncated = np.zeros(n, dtype=bool)
         truncated[cols] = (self.steps[cols] >= self.max_steps) & ~terminated[cols]
-        for i in np.flatnonzero(truncated).tolist():
-            status[i], message[i] = Status.TIMEOUT.value, f"time limit at t={self.steps[i] * self.dt:.3f} s"
+        if terminated.any() or truncated.any():  # the rare step: say how the episodes that ended did
+            for i in np.flatnonzero(failed).tolist():
+                row = self.state[i]
+                hit = self._collided_with(i) if codes[i] == COLLISION else ""
+                st, message[i] = outcome(int(codes[i]), int(self._ended_at[i]), self.config, row[1:8].tolist(),
+                                         row[8:14].tolist(), hit or None, True)
+                status[i], collided[i] = st.value, hit
+            for i in np.flatnonzero(done & ~failed).tolist():
+                status[i] = Status.REACHED_GOAL.value
+                message[i] = f"reached the goal at t={self.steps[i] * self.dt:.3f} s"
+            for i in np.flatnonzero(truncated).tolist():
+                status[i], message[i] = Status.TIMEOUT.value, f"time limit at t={self.steps[i] * self.dt:.3f} s"
         return reward, terminated, truncated, status, message, collided
 
     def _step_native(self, actions, cols, codes, reward, done):
         occupied, origin, resolution, shape, radius, offsets = self._readout
-        self._step_kernel(native.mj_step_address(), native.ncon_offset(), self._model_at, self._data_at, self._ptrs,
+        self._step_kernel(native.mj_step_address(), native.ncon_offset(), self._model_at, self._ptrs,
                           self.level, self.consts, actions, self.actions.gain, self.actions.offset, cols, self.repeat,
                           self.substeps, self.model.opt.timestep, self._lim_array, self.state, self.pre,
                           self.rotor_scale, self.disturbances.drag, self.drag, self.wind, self._ended_at, codes,
@@ -326,8 +323,8 @@ class Copies:
         """(n, obs_size) float32 observations of every copy (module docstring)."""
         return self.obs.copy()
 
-    def info(self, i: int, status: str, message: str, collided: str | None) -> dict:
-        return {"status": status, "message": message, "collided_with": collided,
+    def info(self, i: int, status: str, message: str, collided: str) -> dict:
+        return {"status": status, "message": message, "collided_with": collided or None,
                 "goal": self.goal[i].copy(), "goal_index": int(self.goal_index[i]),
                 "time": float(self.steps[i] * self.dt), "randomized": dict(self.drawn[i])}
 

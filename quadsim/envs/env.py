@@ -48,10 +48,10 @@ class QuadEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.copies.reset(0, self.np_random)
-        return self.copies.observe()[0], self.copies.info(0, "flying", "", None)
+        return self.copies.obs[0].copy(), self.copies.info(0, "flying", "", "")
 
     def step(self, action):
         c = self.copies
         reward, terminated, truncated, status, message, collided = c.step(np.asarray(action)[None], [0])
-        return (c.observe()[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]),
+        return (c.obs[0].copy(), float(reward[0]), bool(terminated[0]), bool(truncated[0]),
                 c.info(0, status[0], message[0], collided[0]))

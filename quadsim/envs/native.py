@@ -1,14 +1,15 @@
 """The environments' agent step as one compiled call over every copy (numba, quadsim.sim.native):
 each copy's control steps (its action through quadsim.envs.kernel.rotor_thrusts, the profile's
-drag as xfrc_applied, MuJoCo's mj_step on the copy's own mjData by its C address, the
-termination check on mjData.ncon), then its reward and observation. Python is left only the
+drag as xfrc_applied, MuJoCo's mj_step by its C address on the copy's model, the termination
+check on the step's contact count), then its reward and observation. Python is left only the
 auto-reset and the infos. Built when quadsim.sim.native.available() (quadsim.envs.core falls
 back to mujoco.rollout otherwise).
 
-A copy's state row (mjSTATE_FULLPHYSICS) stays the state of record: it is copied into the
-copy's mjData before its step and back after every physics step, so resets and tests change
-the row alone. Without constraints (a copy ends at its first contact) mj_step depends on
-nothing else in mjData, so this is the rollout path's transition, bit for bit.
+A copy's state row (mjSTATE_FULLPHYSICS) is the state of record: it is copied into one mjData
+shared by all the copies before each copy's step and back after every physics step, as
+mujoco.rollout does (one mjData a copy measured 2x slower at 256 copies: the caches cannot
+hold 256 of them). With warm starts off (quadsim.envs.core), mj_step depends on nothing else
+in mjData, so this is the rollout path's transition, bit for bit.
 """
 
 from __future__ import annotations
@@ -19,14 +20,14 @@ import numpy as np
 from numba import carray
 
 from quadsim.envs.kernel import ACT, aero_force, finish, observe, rotor_thrusts
-from quadsim.sim.native_jit import call_step, doubles, read_int32
+from quadsim.sim.native_jit import call_step, doubles, read_int32, write_int32
 from quadsim.sim.termination import termination
 
-# Columns of a copy's row of addresses: its mjData's qpos, qvel, act, ctrl and the body's xfrc_applied.
-QPOS_AT, QVEL_AT, ACT_AT, CTRL_AT, XFRC_AT = range(5)
+# The shared mjData's addresses (an int64 array): the struct, qpos, qvel, act, ctrl and the body's xfrc_applied.
+DATA_AT, QPOS_AT, QVEL_AT, ACT_AT, CTRL_AT, XFRC_AT = range(6)
 
 
-def env_step(fn, ncon_at, models, datas, ptrs, level, c, actions, gain, offset, alive, repeat, substeps,
+def env_step(fn, ncon_at, models, ptrs, level, c, actions, gain, offset, alive, repeat, substeps,
              timestep, lim, state, pre, rotor_scale, drag_on, drag, wind, ended_at, codes, reward, done,
              task, weights, last_action, goals, n_goals, goal_index, goal, steps, matrix, noise,
              occupied, origin, resolution, shape, radius, offsets, out):
@@ -35,15 +36,16 @@ def env_step(fn, ncon_at, models, datas, ptrs, level, c, actions, gain, offset, 
     readout = (occupied, origin, resolution, shape, radius, offsets)
     a, cmd = np.empty(4), np.empty(4)
     nstate = state.shape[1]
+    data, ncon = ptrs[DATA_AT], ptrs[DATA_AT] + ncon_at
+    qpos, qvel = carray(doubles(ptrs[QPOS_AT]), 7), carray(doubles(ptrs[QVEL_AT]), 6)
+    act, ctrl = carray(doubles(ptrs[ACT_AT]), 4), carray(doubles(ptrs[CTRL_AT]), 4)
+    xfrc = carray(doubles(ptrs[XFRC_AT]), 6)
     for j in range(alive.shape[0]):
         i = alive[j]
         s = state[i]
         for k in range(4):
             a[k] = min(max(actions[i, k], -1.0), 1.0)
             cmd[k] = (a[k] + offset[k]) * gain[k]
-        qpos, qvel = carray(doubles(ptrs[i, QPOS_AT]), 7), carray(doubles(ptrs[i, QVEL_AT]), 6)
-        act, ctrl = carray(doubles(ptrs[i, ACT_AT]), 4), carray(doubles(ptrs[i, CTRL_AT]), 4)
-        xfrc = carray(doubles(ptrs[i, XFRC_AT]), 6)
         qpos[:] = s[1:8]
         qvel[:] = s[8:14]
         act[:] = s[ACT:ACT + 4]
@@ -57,12 +59,13 @@ def env_step(fn, ncon_at, models, datas, ptrs, level, c, actions, gain, offset, 
                     xfrc[:] = aero_force(c, drag[i], wind[i, min(steps[i] * repeat + r, wind.shape[1] - 1)], s)
                 for k in range(nstate):
                     pre[i, k] = s[k]
-                call_step(fn, models[i], datas[i])
+                write_int32(ncon, 0)
+                call_step(fn, models[i], data)
                 s[0] += timestep
                 s[1:8] = qpos
                 s[8:14] = qvel
                 s[ACT:ACT + 4] = act
-            code = termination(lim, 0, read_int32(datas[i] + ncon_at), s[1:8], s[8:14])
+            code = termination(lim, 0, read_int32(ncon), s[1:8], s[8:14])
             if code:
                 ended_at[i] = steps[i] * repeat + r + 1
                 break

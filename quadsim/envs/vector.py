@@ -31,6 +31,8 @@ class QuadVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._ended = np.zeros(self.num_envs, dtype=bool)
+        self._every = np.arange(self.num_envs)
+        self._all = np.ones(self.num_envs, dtype=bool)  # the infos' masks: every key is set for every copy
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         n = self.num_envs
@@ -41,24 +43,23 @@ class QuadVectorEnv(VectorEnv):
         for i in range(n):
             self.copies.reset(i, self.rngs[i])
         self._ended[:] = False
-        status = np.full(n, "flying", dtype=object)
-        return self.copies.observe(), self._infos(status, np.full(n, "", dtype=object), [None] * n)
+        c = self.copies
+        return c.observe(), self._infos(c._flying.copy(), c._blank.copy(), c._blank.copy())
 
     def step(self, actions):
         c = self.copies
-        restart = np.flatnonzero(self._ended)
-        for i in restart.tolist():
-            c.reset(i, self.rngs[i])
-        cols = np.flatnonzero(~self._ended)
+        if self._ended.any():
+            for i in np.flatnonzero(self._ended).tolist():
+                c.reset(i, self.rngs[i])
+            cols = np.flatnonzero(~self._ended)
+        else:
+            cols = self._every
         reward, terminated, truncated, status, message, collided = c.step(actions, cols)
         self._ended = terminated | truncated
-        return (c.observe(), reward, terminated, truncated,
-                self._infos(np.array(status, dtype=object), np.array(message, dtype=object), collided))
+        return c.observe(), reward, terminated, truncated, self._infos(status, message, collided)
 
     def _infos(self, status, message, collided) -> dict:
-        n = self.num_envs
-        hit = np.array([h or "" for h in collided], dtype=object)
-        every = np.ones(n, dtype=bool)
+        every = self._all
         return {"status": status, "_status": every, "message": message, "_message": every,
-                "collided_with": hit, "_collided_with": hit != "",
+                "collided_with": collided, "_collided_with": collided != "",
                 "goal_index": self.copies.goal_index.copy(), "_goal_index": every}

@@ -54,3 +54,17 @@ def doubles(typingctx, address):
         return builder.inttoptr(args[0], ir.DoubleType().as_pointer())
 
     return types.CPointer(types.float64)(types.int64), codegen
+
+
+@intrinsic
+def write_int32(typingctx, address, value):
+    """Store an int32 at an int64 address: zeroing the contact count that
+    quadsim.sim.native.ncon_offset() points at before a step makes it that step's count,
+    whether the slot is mjData.ncon or the high-water mark mjData.maxuse_con."""
+
+    def codegen(context, builder, signature, args):
+        value = builder.trunc(args[1], ir.IntType(32)) if args[1].type.width > 32 else args[1]
+        builder.store(value, builder.inttoptr(args[0], ir.IntType(32).as_pointer()))
+        return context.get_dummy_value()
+
+    return types.void(types.int64, types.int64), codegen
