@@ -5,14 +5,14 @@
 
 Both step a hover task with collective thrust and body-rate actions (hover thrust plus small
 seeded noise) at 100 Hz, 0.01 s of simulated time an env step: quadsim/Hover-v0 through
-`gymnasium.make_vec(..., vectorization_mode="vector_entry_point")` (MuJoCo at 500 Hz with the
-built-in rate loop, 5 physics steps an env step), RotorPy's QuadrotorEnv (Quadrotor-v0, its
-batched torch env: one RK4 step at 100 Hz, torch on one thread). RotorPy needs torch, so it
-runs in its own venv (`python -m venv /tmp/rotorpy && /tmp/rotorpy/bin/pip install
+`gymnasium.make_vec(..., vectorization_mode="vector_entry_point")` at two physics rates
+(`physics_rate=`: 500 Hz, the default, five MuJoCo steps an env step with the rate loop at
+500 Hz; and 100 Hz, one MuJoCo step an env step with the rate loop at 100 Hz, as RotorPy's
+env integrates one 0.01 s step with its rate loop at 100 Hz), and RotorPy's QuadrotorEnv
+(Quadrotor-v0, its batched torch env, torch on one thread). RotorPy needs torch, so it runs
+in its own venv (`python -m venv /tmp/rotorpy && /tmp/rotorpy/bin/pip install
 'rotorpy[batched]' gymnasium stable-baselines3 torch`), called from here as a subprocess, the
-measurements interleaved. A second quadsim column flies rotor-thrust actions with MuJoCo at
-100 Hz (SimConfig(control_rate=100, physics_timestep=0.01)): one physics step an env step,
-as RotorPy's one RK4 step. Printed: medians over the repeats of env steps (copies x steps) per
+measurements interleaved. Printed: medians over the repeats of env steps (copies x steps) per
 wall second and per CPU second of the process ("per core": both run on one thread).
 """
 
@@ -42,17 +42,14 @@ def measure(step, seconds: float, n: int) -> dict:
     return {"wall": n * k / wall, "cpu": n * k / max(cpu, 1e-9)}
 
 
-def quadsim_rate(n: int, seconds: float, coarse: bool = False) -> dict:
-    """coarse: rotor-thrust actions and MuJoCo at 100 Hz, one physics step an env step (as
-    RotorPy takes one RK4 step), instead of CTBR through the 500 Hz inner loop."""
+def quadsim_rate(n: int, seconds: float, physics_rate: float = 500.0) -> dict:
+    """CTBR actions, the rate loop and MuJoCo at physics_rate Hz."""
     import gymnasium as gym
 
     import quadsim.envs  # noqa: F401  (registers the envs)
-    from quadsim.sim import SimConfig
 
-    kwargs = {"action_level": "rotor_thrusts", "config": SimConfig(control_rate=100, physics_timestep=0.01)} \
-        if coarse else {}
-    env = gym.make_vec("quadsim/Hover-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    env = gym.make_vec("quadsim/Hover-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                       physics_rate=physics_rate)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = env.copies.actions.hover + rng.uniform(-STEPS_NOISE, STEPS_NOISE, (64, n, 4)).astype(np.float32)
@@ -112,7 +109,7 @@ def main() -> None:
         ours, coarse, theirs = [], [], []
         for _ in range(args.repeats):
             ours.append(quadsim_rate(n, args.seconds))
-            coarse.append(quadsim_rate(n, args.seconds, coarse=True))
+            coarse.append(quadsim_rate(n, args.seconds, physics_rate=100.0))
             if have_rotorpy:
                 out = subprocess.run([args.rotorpy_python, __file__, "--rotorpy-worker", str(n),
                                       "--seconds", str(args.seconds)], capture_output=True, text=True, check=True)
@@ -122,7 +119,7 @@ def main() -> None:
                      med(coarse, "cpu")))
         print(f"{n} copies done", file=sys.stderr)
     print("\n| copies | quadsim steps/s (wall) | quadsim steps/s (per CPU s) | RotorPy steps/s (wall) "
-          "| RotorPy steps/s (per CPU s) | ratio per CPU s | quadsim 100 Hz physics, rotor thrusts (per CPU s) "
+          "| RotorPy steps/s (per CPU s) | ratio per CPU s | quadsim 100 Hz physics (per CPU s) "
           "| its ratio |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for n, ow, oc, rw, rc, cc in rows:

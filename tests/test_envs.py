@@ -200,3 +200,38 @@ def test_the_kernels_inner_loops_are_the_loops(level):
         expected = actuation(command, view)[4:8]
         np.testing.assert_allclose(rotor_thrusts(LEVEL_CODES[level], consts, cmd, state), expected,
                                    rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("level", ["ctbr", "thrust_attitude"])
+def test_at_100_hz_physics_the_inner_loops_are_stable_and_track(level):
+    """One physics step an agent step, as RotorPy's environment: the report's gains would ring
+    up (quadsim.envs.core.LOW_RATE_GAINS); these settle a 1 rad/s start and track a step."""
+    from quadsim.envs.actions import MAX_BODY_RATE, MAX_TILT
+
+    env = gym.make("quadsim/Hover-v0", physics_rate=100, action_level=level, start_radius=0.0, max_speed=0.0,
+                   max_tilt=0.0, max_body_rate=1.0)
+    copies = env.unwrapped.copies
+    assert (copies.repeat, copies.substeps, copies.model.opt.timestep) == (1, 1, 0.01)
+    env.reset(seed=1)
+    action, rolls, rates = copies.actions.hover.copy(), [], []
+    for k in range(70):
+        command = 1.0 if level == "ctbr" else 0.2  # rad/s or rad, from 0.3 s on
+        action[1] = command / (MAX_BODY_RATE if level == "ctbr" else MAX_TILT) if k >= 30 else 0.0
+        obs, _, terminated, _, _ = env.step(action)
+        assert not terminated
+        rates.append(copies.state[0, 11])
+        rolls.append(np.arctan2(obs[10], obs[11]))  # R[2, 1], R[2, 2]
+    assert np.abs(copies.state[0, 11:14]).max() < 5.0
+    settled = np.array(rates if level == "ctbr" else rolls)[50:70]  # 0.2-0.4 s after the step
+    assert abs(settled.mean() - command) < 0.03 * command and settled.std() < 0.05 * command
+    before = np.array(rates if level == "ctbr" else rolls)[20:30]  # the start's 1 rad/s damped out
+    assert np.abs(before).max() < 0.05
+
+
+def test_physics_rate_is_checked():
+    from quadsim.errors import QuadsimError
+
+    with pytest.raises(QuadsimError, match="physics_rate -5: pass a rate in Hz > 0"):
+        gym.make("quadsim/Hover-v0", physics_rate=-5)
+    with pytest.raises(QuadsimError, match="agent_rate 100 Hz must divide the control rate 250 Hz"):
+        gym.make("quadsim/Hover-v0", physics_rate=250)
