@@ -10,6 +10,7 @@ import quadsim.envs  # noqa: F401  (registers the environments)
 from quadsim.errors import ProfileError, QuadsimError
 
 pytest.importorskip("numba")
+pytestmark = pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is")
 STILL = dict(start_radius=0.0, max_speed=0.0, max_tilt=0.0, max_body_rate=0.0)  # level, at rest, at the goal
 RANDOM = {"payload.mass": (0.0, 0.005), "wind.steady.0": (-2.0, 2.0), "motors.thrust_scale.1": (0.9, 1.0)}
 
@@ -23,6 +24,12 @@ def _episode(env, seed, steps=40):
         if terminated or truncated:
             break
     return out, drawn
+
+
+def test_check_env_passes_with_a_profile_and_randomisation():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(gym.make("quadsim/Waypoints-v0", profile="windy", randomize=RANDOM).unwrapped, skip_render_check=True)
 
 
 def test_a_randomised_episode_reproduces_from_its_seed():

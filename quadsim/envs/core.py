@@ -12,7 +12,7 @@ quadsim.sim.native.available(); otherwise (no numba, engine="python", or a MuJoC
 layout the probe does not know) the same plain-float functions run in CPython around one
 `mujoco.rollout` call a control step, for the ideal profile only.
 
-Observation (float32), in order:
+Observation (float32), in order (position and attitude with the profile's mocap noise, if any):
     position - goal (3,) m, world frame
     attitude: rotation matrix body to world (9,), row-major, or quaternion [w, x, y, z] (4,)
     velocity (3,) m/s, world frame
