@@ -130,16 +130,16 @@ def finish(i, failed, task, weights, s, action, last_action, goals, n_goals, goa
     return r, done
 
 
-def observe(i, s, goal, last_action, matrix, noise, k, readout, out):
-    """out[i] = copy i's observation (quadsim.envs.core's docstring) after k agent steps, with
-    the mocap noise row noise[i, k] when noise has rows: [position (3) m, attitude (3) rad, a
+def observe(i, s, goal, last_action, matrix, noise, step, readout, out):
+    """out[i] = copy i's observation (quadsim.envs.core's docstring) after `step` agent steps,
+    with the mocap noise row noise[i, step] when noise has rows: [position (3) m, attitude (3) rad, a
     small body-frame rotation]. readout: the maze's (occupied, origin, resolution, shape,
     radius, offsets), or occupied of no cells."""
     o = out[i]
     qw, qx, qy, qz = s[QUAT], s[QUAT + 1], s[QUAT + 2], s[QUAT + 3]
     px, py, pz = s[POS], s[POS + 1], s[POS + 2]
     if noise.shape[1]:
-        e = noise[i, min(k, noise.shape[1] - 1)]
+        e = noise[i, min(step, noise.shape[1] - 1)]
         px, py, pz = px + e[0], py + e[1], pz + e[2]
         hx, hy, hz = 0.5 * e[3], 0.5 * e[4], 0.5 * e[5]  # q * [1, e / 2]: exp of the small rotation, to first order
         qw, qx, qy, qz = (qw - qx * hx - qy * hy - qz * hz, qx + qw * hx + qy * hz - qz * hy,
