@@ -12,7 +12,8 @@ from quadsim.errors import ProfileError, QuadsimError
 pytest.importorskip("numba")
 pytestmark = pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is")
 STILL = dict(start_radius=0.0, max_speed=0.0, max_tilt=0.0, max_body_rate=0.0)  # level, at rest, at the goal
-RANDOM = {"payload.mass": (0.0, 0.005), "wind.steady.0": (-2.0, 2.0), "motors.thrust_scale.1": (0.9, 1.0)}
+RANDOM = {"payload.mass": (0.0, 0.005), "wind.steady.0": (-2.0, 2.0), "motors.thrust_scale.1": (0.9, 1.0),
+          "motors.time_constant": (0.01, 0.02)}
 
 
 def _episode(env, seed, steps=40):
@@ -51,8 +52,8 @@ def test_a_randomised_episode_reproduces_from_its_seed():
     assert vec.copies.drawn[1] == drawn_a
 
 
-def _height_change(randomize, steps):
-    env = gym.make("quadsim/Hover-v0", action_level="rotor_thrusts", randomize=randomize, **STILL)
+def _height_change(randomize, steps, profile=None):
+    env = gym.make("quadsim/Hover-v0", action_level="rotor_thrusts", profile=profile, randomize=randomize, **STILL)
     obs, info = env.reset(seed=3)
     z0 = obs[2]
     for _ in range(steps):
@@ -68,6 +69,15 @@ def test_a_heavier_payload_sinks_a_hover_thrust_episode_by_newtons_amount():
     expected = -0.5 * dm * g / (m + dm) * t**2  # thrust m g holds m; m + dm falls at dm g / (m + dm)
     assert abs(dz_without) < 1e-4
     assert dz - dz_without == pytest.approx(expected, rel=0.02)
+
+
+def test_weak_motors_sink_a_hover_thrust_episode():
+    steps, t = 30, 0.3
+    dz, _, copies = _height_change(None, steps, profile={"motors": {"thrust_scale": [0.95] * 4}})
+    g, tau = -copies.model.opt.gravity[2], copies.model.actuator_dynprm[0, 0]
+    # the thrust lags from the weight to 0.95 of it: a(t) = -0.05 g (1 - e^(-t / tau)), integrated twice
+    expected = -0.05 * g * (t**2 / 2 - tau * t + tau**2 * (1 - np.exp(-t / tau)))
+    assert dz == pytest.approx(expected, rel=0.02)
 
 
 def test_a_steady_wind_drifts_a_hovering_vehicle_downwind():
