@@ -19,17 +19,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from quadsim.flightlog import Flight, Status
 from quadsim.jit import resolve_engine
-from quadsim.scene import build_spec
 from quadsim.sim.config import SimConfig
 from quadsim.sim.loop import FlightInterrupted, Simulator, flight_log
-from quadsim.sim.termination import Contacts
 from quadsim.trajectory import Trajectory
 from quadsim.world import World
 
@@ -131,36 +127,3 @@ def _interrupted(results, jobs) -> list[Flight]:
                        flight_log(times, table, empty, sim.row, sim.vehicle, sim.actuation))
         out.append(r)
     return out
-
-
-# The Gymnasium environments step their copies by mujoco.rollout, which reads the contact
-# count from a sensor: the scene compiled with it.
-CONTACT_SENSOR = "quadsim_batch_contacts"
-
-
-@dataclass
-class _Scene:
-    """A Simulator's scene compiled once more with the contact-counting sensor."""
-
-    simulator: Simulator
-    model: mujoco.MjModel
-    contact_adr: int
-    scratch: mujoco.MjData
-    contacts: Contacts
-
-
-def _scene(simulator: Simulator) -> _Scene:
-    cfg = simulator.config
-    spec = build_spec(simulator.world, timestep=cfg.physics_timestep)
-    sensor = spec.add_sensor(name=CONTACT_SENSOR, type=mujoco.mjtSensor.mjSENS_CONTACT)
-    # No matching criteria: every contact counts, as data.ncon does; data "found" = the count.
-    sensor.intprm = [1 << mujoco.mjtConDataField.mjCONDATA_FOUND.value, 0, 1]
-    model = spec.compile()
-    ref = simulator.model
-    for attr in ("nq", "nv", "na", "nu", "ngeom", "nbody"):
-        if getattr(model, attr) != getattr(ref, attr) or model.opt.timestep != ref.opt.timestep:
-            raise ValueError(f"the batch scene of {simulator.world.name} differs from the "
-                             f"Simulator's ({attr}); fly_batch needs a Simulator built by "
-                             f"Simulator(world, config)")
-    return _Scene(simulator, model, int(model.sensor(CONTACT_SENSOR).adr[0]), mujoco.MjData(model),
-                  Contacts(model, simulator.vehicle.body_id))

@@ -64,7 +64,7 @@ def ncon_offset() -> int | None:
     start = fwdinv.ctypes.data + fwdinv.nbytes - data._address
     candidates = None
     # Counts that go down as well as up, with no reset between them: mjData's high-water marks
-    # (maxuse_con: 3, 3, 3, 4, 4) then differ from the count itself (3, 1, 0, 4, 2).
+    # (maxuse_con: 12, 12, 12, 16, 16) then differ from the count itself (12, 4, 0, 16, 8).
     for touching in ((0, 1, 2), (3,), (), (0, 1, 2, 3), (1, 3)):
         for i in range(_PROBE_BODIES):
             data.qpos[7 * i + 2] = 0.09 if i in touching else 1.0

@@ -65,3 +65,14 @@ def fly(fn, model, data, ncon_at, substeps, consts, qpos, qvel, act, table, ctrl
         for _ in range(substeps):
             call_step(fn, model, data)
     return FLYING
+
+
+@intrinsic
+def doubles(typingctx, address):
+    """The float64 pointer at an int64 address, for numba.carray(doubles(a), n): a view of an
+    mjData array (data.qpos.ctypes.data, ...) in compiled code."""
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], ir.DoubleType().as_pointer())
+
+    return types.CPointer(types.float64)(types.int64), codegen
