@@ -103,7 +103,8 @@ def test_start_goal_overrides_for_a_rotorpy_world(tmp_path, run_cli):
 
 
 def _step_then_raise(monkeypatch, exc, after=500):
-    """mj_step raises `exc` after `after` calls, as Ctrl-C or a bug would mid-flight."""
+    """mj_step raises `exc` after `after` calls, as Ctrl-C or a bug would mid-flight (on the
+    python engine's path: the numba engine steps MuJoCo from compiled code)."""
     import quadsim.sim.loop as sim
 
     real, calls = sim.mujoco.mj_step, [0]
@@ -131,9 +132,9 @@ def test_interrupted_or_raising_flight_still_records_a_complete_file(tiny_map, t
     _step_then_raise(monkeypatch, exc)
     if code is None:
         with pytest.raises(RuntimeError, match="boom"):
-            run_cli("fly", tiny_map, "--record", out)
+            run_cli("fly", tiny_map, "--record", out, "--engine", "python")
     else:
-        got, _, err = run_cli("fly", tiny_map, "--record", out)
+        got, _, err = run_cli("fly", tiny_map, "--record", out, "--engine", "python")
         assert got == code and "interrupted by the user at t=1.000 s" in err and "recorded" in err
     assert [p.name for p in out.parent.iterdir()] == ["partial.rrd"]  # no temporary left
     verify = subprocess.run([rerun_executable(), "rrd", "verify", str(out)], capture_output=True, text=True)

@@ -190,8 +190,8 @@ class RowTable:
             if rows and extra_columns(rows[0]) != tuple(extra):
                 raise SweepError(f"{self.path}: its --vary columns {list(extra_columns(rows[0]))} are not this "
                                  f"sweep's {list(extra)}; choose another file")
-            flown = {r["settings"] for r in rows}
-            if settings is not None and flown - {settings}:
+            flown = {r["settings"] or "none recorded" for r in rows}
+            if resume and settings is not None and flown - {settings}:
                 raise SweepError(f"{self.path}: its rows were flown with other settings ({', '.join(sorted(flown))}) "
                                  f"than this sweep's ({settings}): the profile, --seed, gains or rates differ; "
                                  "give those flags as they were, or choose another file")
