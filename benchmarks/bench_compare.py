@@ -5,9 +5,12 @@
 
 Each round runs one process on the other copy (PYTHONPATH=DIR) and one on this one; each
 process times `--repeats` times, interleaved: a bare mj_step loop hovering in map1's scene,
-then `Simulator.run` on map1 planned at 1.5 m/s with each engine. Printed per process: us a
-control step (wall) and the median ratio to the bare loop, the figure machine load moves
-least. Only the API both copies share is used (Simulator, SimConfig, load_world, plan).
+`Simulator.run` on map1 planned at 1.5 m/s with each engine, and the loop alone (a 10 s
+hover with mj_step swapped for a no-op: the same work every step, no physics and none of
+its noise). Printed per process: CPU us a control step (process_time, which ignores time
+spent waiting for a core; wall beside it), the median ratio to the bare loop, and the
+loop alone; then the medians over rounds of each copy, and new / old. Only the API both
+copies share is used (Simulator, SimConfig, load_world, plan, Hover).
 """
 
 from __future__ import annotations
@@ -22,6 +25,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+ENGINES = ("python", "numba")
+
+
+def _no_step(model, data, nstep=1) -> None:
+    pass
 
 
 def child(repeats: int) -> dict:
@@ -30,33 +38,48 @@ def child(repeats: int) -> dict:
     import quadsim
     from quadsim.planning.pipeline import plan
     from quadsim.sim import SimConfig, Simulator
+    from quadsim.trajectory import Hover
     from quadsim.world import load_world
 
     world = load_world(ROOT / "maps" / "map1.json")
     trajectory = plan(world, speed=1.5).trajectory
-    sims = {e: Simulator(world, SimConfig(engine=e)) for e in ("python", "numba")}
+    hover = Hover(tuple(world.start), 10.0)
+    sims = {e: Simulator(world, SimConfig(engine=e)) for e in ENGINES}
     for sim in sims.values():
         sim.run(trajectory)  # numba compiles or loads its cache here
-    times = {"bare": [], **{e: [] for e in sims}}
+    wall = {k: [] for k in ("bare", *ENGINES)}
+    cpu = {k: [] for k in ("bare", *ENGINES, *(e + " alone" for e in ENGINES))}
+    real_step = mujoco.mj_step
     for _ in range(repeats):
         sim = sims["python"]
         data = mujoco.MjData(sim.model)
         data.qpos[0:3] = world.start
         data.act[:] = data.ctrl[:] = sim.vehicle.hover_thrust
         mujoco.mj_forward(sim.model, data)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(3000):
             mujoco.mj_step(sim.model, data)
-        times["bare"].append((time.perf_counter() - t0) / 3000 * 1e6)
+        wall["bare"].append((time.perf_counter() - t0) / 3000 * 1e6)
+        cpu["bare"].append((time.process_time() - c0) / 3000 * 1e6)
         for e, sim in sims.items():
-            t0 = time.perf_counter()
-            flight = sim.run(trajectory)
-            times[e].append((time.perf_counter() - t0) / len(flight.log) * 1e6)
+            t0, c0 = time.perf_counter(), time.process_time()
+            n = len(sim.run(trajectory).log)
+            wall[e].append((time.perf_counter() - t0) / n * 1e6)
+            cpu[e].append((time.process_time() - c0) / n * 1e6)
+        mujoco.mj_step = _no_step  # the loop looks mj_step up when a flight starts
+        try:
+            for e, sim in sims.items():
+                c0 = time.process_time()
+                n = len(sim.run(hover, stop_at_goal=False).log)
+                cpu[e + " alone"].append((time.process_time() - c0) / n * 1e6)
+        finally:
+            mujoco.mj_step = real_step
     out = {"quadsim": str(Path(quadsim.__file__).parent)}
-    for e in ("bare", *sims):
-        out[e] = statistics.median(times[e])
-        if e != "bare":
-            out[e + " / bare"] = statistics.median(a / b for a, b in zip(times[e], times["bare"]))
+    for k, v in cpu.items():
+        out[k] = statistics.median(v)
+    for e in ENGINES:
+        out[e + " wall"] = statistics.median(wall[e])
+        out[e + " / bare"] = statistics.median(a / b for a, b in zip(cpu[e], cpu["bare"]))
     return out
 
 
@@ -70,6 +93,8 @@ def main(argv=None) -> None:
     if args.child:
         print(json.dumps(child(args.repeats)))
         return
+    print(f"load average {', '.join(f'{x:.2f}' for x in os.getloadavg())}; CPU us a control step, "
+          f"medians of {args.repeats} repeats a process")
     rows = []
     for _ in range(args.rounds):
         for path in (args.other, None):
@@ -78,12 +103,20 @@ def main(argv=None) -> None:
                                  capture_output=True, text=True, check=True)
             rows.append(json.loads(out.stdout))
             r = rows[-1]
-            print(f"{r['quadsim']:40s} bare {r['bare']:5.2f} us  python {r['python']:6.2f} us "
-                  f"({r['python / bare']:.2f}x bare)  numba {r['numba']:6.2f} us ({r['numba / bare']:.2f}x bare)")
+            print(f"{r['quadsim']:36s} bare {r['bare']:5.2f}" + "".join(
+                f"  {e} {r[e]:5.2f} ({r[e + ' wall']:5.2f} wall, {r[e + ' / bare']:.2f}x bare, "
+                f"alone {r[e + ' alone']:.2f})" for e in ENGINES))
+    medians = {}
     for who in (rows[0]["quadsim"], rows[1]["quadsim"]):
         mine = [r for r in rows if r["quadsim"] == who]
-        print(f"median over rounds, {who}: python {statistics.median(r['python / bare'] for r in mine):.2f}x bare, "
-              f"numba {statistics.median(r['numba / bare'] for r in mine):.2f}x bare")
+        medians[who] = {k: statistics.median(r[k] for r in mine) for k in mine[0] if k != "quadsim"}
+        m = medians[who]
+        print(f"median over rounds, {who}: " + ", ".join(
+            f"{e} {m[e]:.2f} us ({m[e + ' / bare']:.2f}x bare), alone {m[e + ' alone']:.2f} us" for e in ENGINES))
+    old, new = medians[rows[0]["quadsim"]], medians[rows[1]["quadsim"]]
+    print("this copy / the other: " + ", ".join(
+        f"{e} {new[e] / old[e]:.3f} (x bare {new[e + ' / bare'] / old[e + ' / bare']:.3f}), "
+        f"alone {new[e + ' alone'] / old[e + ' alone']:.3f}" for e in ENGINES))
 
 
 if __name__ == "__main__":

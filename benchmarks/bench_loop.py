@@ -30,7 +30,7 @@ import time
 import mujoco
 import numpy as np
 
-from quadsim.control import RotorThrusts, ThrustMoments
+from quadsim.control import CTBR, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
 from quadsim.planning.pipeline import plan
 from quadsim.sim import SimConfig, Simulator
 from quadsim.trajectory import Hover
@@ -110,11 +110,21 @@ def update_cost(sim: Simulator, n: int = 100_000) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-class ConstantRotors(ConstantCommand):
-    """The same at the rotor-thrust level: no mixer, four clips."""
+def constant(command_of):
+    """A ConstantCommand whose command is command_of(vehicle): one a command level."""
+    return type(f"Constant{command_of.__name__}", (ConstantCommand,),
+                {"__init__": lambda self, vehicle: setattr(self, "command", command_of(vehicle))})
 
-    def __init__(self, vehicle):
-        self.command = RotorThrusts((vehicle.hover_thrust,) * len(vehicle.thrust_max))
+
+# The hover command at each level, as a constant controller returns it (bench_loop's per-level table).
+LEVELS = {
+    "RotorThrusts (four clips)": lambda v: RotorThrusts((v.hover_thrust,) * len(v.thrust_max)),
+    "RotorSpeeds (thrust = k w^2, clips)": lambda v: RotorSpeeds(
+        (float(v.rotor_speeds(v.hover_thrust)),) * len(v.thrust_max)),
+    "ThrustMoments (the mixer)": lambda v: ThrustMoments(v.mass * v.gravity, (0.0, 0.0, 0.0)),
+    "CTBR (rate loop, mixer)": lambda v: CTBR(v.mass * v.gravity, (0.0, 0.0, 0.0)),
+    "ThrustAttitude (attitude loop, mixer)": lambda v: ThrustAttitude(v.mass * v.gravity, (1.0, 0.0, 0.0, 0.0)),
+}
 
 
 def _no_step(model, data, nstep=1) -> None:
@@ -226,11 +236,11 @@ def main(argv=None) -> None:
     cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
     least = min(run_c[name]) - min(bare_c) - min(own)
     print(f"  {wall:.2f} us wall, {cpu:.2f} us CPU (medians), {least:.2f} us CPU (least of each)")
-    print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call taken off):")
-    for label, controller in (("ThrustMoments (mixer included)", ConstantCommand), ("RotorThrusts", ConstantRotors)):
-        cost = loop_cost(Simulator(world, controller=controller), args.repeats) - median(own)
-        print(f"    {label:32s} {cost:.2f} us a control step {'MET' if cost <= PLUGIN_TARGET else 'MISSED'}")
-    print(f"    {'built-in se3, engine python':32s} {loop_cost(sims['engine python'], args.repeats):.2f} us "
+    print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call taken off), a command level a row:")
+    for label, command_of in LEVELS.items():
+        cost = loop_cost(Simulator(world, controller=constant(command_of)), args.repeats) - median(own)
+        print(f"    {label:38s} {cost:.2f} us a control step {'MET' if cost <= PLUGIN_TARGET else 'MISSED'}")
+    print(f"    {'built-in se3, engine python':38s} {loop_cost(sims['engine python'], args.repeats):.2f} us "
           "(controller and mixer included)")
 
     for e, sim in sims.items():

@@ -34,7 +34,7 @@ from quadsim.errors import ControllerError, QuadsimError
 from quadsim.flightlog import Flight, FlightLog, Status
 from quadsim.jit import resolve_engine
 from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERATION, REF_COLUMNS, REF_JERK,
-                            REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY, LogRow)
+                            REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY, LogRow, QPOS, QVEL)
 from quadsim.scene import compile_scene
 from quadsim.sim.config import SimConfig
 from quadsim.sim.kernels import kernel_constants, single_kernel
@@ -234,22 +234,23 @@ class Simulator:
 
     def _fly_python(self, data, table, lim, progress) -> int:
         """The built-in se3 in CPython; returns the termination code. Reference row k as a
-        tuple, unpacked at step k (each step takes exactly one); state as lists."""
+        tuple, unpacked at step k (each step takes exactly one); state as tuples."""
         model, step, nstep = self.model, mujoco.mj_step, self.substeps
         qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
-        read_qpos, read_qvel = qpos_mv.tolist, qvel_mv.tolist
+        read_qpos, read_qvel, ncon = _state_readers(data)
         pack_command = struct.Struct("8d").pack
         next_ref = struct.Struct(f"{REF_COLUMNS}d").iter_unpack(table).__next__
         c = controller_constants(self.vehicle, self.config.gains, self.config.control_dt)
         mc, integral, ctrl = self.mixer.constants, [0.0, 0.0, 0.0], memoryview(data.ctrl)
+        write_ctrl = struct.Struct("4d").pack_into  # the four rotor thrusts in one call, not four item writes
         check = termination
         log = progress[1] = bytearray()  # rows of qpos, qvel, act and the command (LogRow)
         k = 0
         try:  # zero-cost until it exits: the step reached, for the caller, however the loop ends
             for k in range(len(table) + 1):
-                qpos = read_qpos()
-                qvel = read_qvel()
-                code = check(lim, k, data.ncon, qpos, qvel)
+                qpos = read_qpos(qpos_mv)
+                qvel = read_qvel(qvel_mv)
+                code = check(lim, k, ncon(data), qpos, qvel)
                 if code:
                     return code
                 log += qpos_mv
@@ -257,10 +258,7 @@ class Simulator:
                 log += act_mv
                 u1, mx, my, mz = se3_wrench(c, integral, qpos, qvel, next_ref())
                 f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
-                ctrl[0] = f1
-                ctrl[1] = f2
-                ctrl[2] = f3
-                ctrl[3] = f4
+                write_ctrl(ctrl, 0, f1, f2, f3, f4)
                 log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
                 step(model, data, nstep)
         finally:
@@ -341,6 +339,14 @@ class Simulator:
             n = len(log) // (8 * cols)
             rows = np.frombuffer(log, count=n * cols).reshape(n, cols).copy()
         return flight_log(times, table, rows, self.row, self.vehicle, self.actuation)
+
+
+def _state_readers(data: mujoco.MjData):
+    """(read_qpos, read_qvel, ncon) for the CPython loops: read_qpos(memoryview(data.qpos))
+    and read_qvel(memoryview(data.qvel)) give the state as tuples (struct's unpack: ~20 ns
+    less than memoryview.tolist), ncon(data) the contact count (MjData's getter called
+    directly: ~10 ns less than the attribute)."""
+    return (struct.Struct(f"{QPOS}d").unpack, struct.Struct(f"{QVEL}d").unpack, type(data).ncon.fget)
 
 
 class _ControllerRaised(ControllerError):

@@ -22,19 +22,25 @@ FLYING, COLLISION, OUT_OF_BOUNDS, NOT_FINITE, TOO_FAST, AT_GOAL, TIMED_OUT = ran
 def limits(config, bounds, goal, k_goal: int, k_end: int) -> tuple[float, ...]:
     """The tuple `termination` reads (quadsim.layout.LIMITS): the world's bounds (6,) m, the
     speed limits, the goal (3,) m and its tolerances, the first step the goal counts (k_goal)
-    and the step at which the reference and its settle time are over (k_end)."""
+    and the step at which the reference and its settle time are over (k_end >= k_goal).
+    The two step counts stay ints: CPython compares the int step k with an int several times
+    faster than with a float (the compiled kernels read them from a float array all the same)."""
+    if not k_goal <= k_end:
+        raise ValueError(f"the goal must count from a step no later than the end: k_goal {k_goal} > k_end {k_end}")
     xlo, xhi, ylo, yhi, zlo, zhi = map(float, bounds)
     gx, gy, gz = map(float, goal)
-    return pack(LIMITS, xlo=xlo, xhi=xhi, ylo=ylo, yhi=yhi, zlo=zlo, zhi=zhi,
-                v2max=config.max_speed**2, w2max=config.max_body_rate**2, gx=gx, gy=gy, gz=gz,
-                tol2=config.goal_tolerance**2, slow2=config.goal_speed**2, k_goal=k_goal, k_end=k_end)
+    lim = pack(LIMITS, xlo=xlo, xhi=xhi, ylo=ylo, yhi=yhi, zlo=zlo, zhi=zhi,
+               v2max=config.max_speed**2, w2max=config.max_body_rate**2, gx=gx, gy=gy, gz=gz,
+               tol2=config.goal_tolerance**2, slow2=config.goal_speed**2, k_goal=k_goal, k_end=k_end)
+    return tuple(int(v) if name in ("k_goal", "k_end") else v for name, v in zip(LIMITS, lim))
 
 
 def termination(lim, k, ncon, qpos, qvel):
     """The code of how the flight ends before control step k (FLYING: it goes on), from the
     state qpos (7,) and qvel (6,) and MuJoCo's contact count. In order: any contact, outside
     the bounds (NOT_FINITE when the state is not finite), too fast, at the goal (from k_goal
-    on), and at k_end the end of the reference: AT_GOAL if settled there, else TIMED_OUT."""
+    on), and at k_end the end of the reference: AT_GOAL if settled there, else TIMED_OUT.
+    qpos and qvel: sequences of floats (CPython: tuples or lists; numba: arrays)."""
     (xlo, xhi, ylo, yhi, zlo, zhi, v2max, w2max, gx, gy, gz, tol2, slow2, k_goal, k_end) = lim
     if ncon:
         return COLLISION
@@ -48,12 +54,12 @@ def termination(lim, k, ncon, qpos, qvel):
     v2, w2 = vx * vx + vy * vy + vz * vz, wx * wx + wy * wy + wz * wz
     if not (v2 < v2max and w2 < w2max):
         return TOO_FAST
-    if k >= k_goal:
+    if k >= k_goal:  # k_goal <= k_end (limits), so one comparison a step until the goal counts
         dx, dy, dz = x - gx, y - gy, z - gz
         if dx * dx + dy * dy + dz * dz < tol2 and v2 < slow2:
             return AT_GOAL
-    if k >= k_end:
-        return TIMED_OUT
+        if k >= k_end:
+            return TIMED_OUT
     return FLYING
 
 
