@@ -230,15 +230,16 @@ def main(argv=None) -> None:
         print(f"  {e}: real time {'MET' if rt >= REALTIME_TARGET else 'MISSED'} ({rt:.0f}x), "
               f"ratio {'MET' if median(ratios[e]) <= RATIO_TARGET else 'MISSED'} ({median(ratios[e]):.2f}x)")
     print(f"\nplug-in path beyond its controller's own code (run - bare - update; target <= {PLUGIN_TARGET:g} us "
-          f"a control step; the constant controller's update call itself: {median(own):.2f} us):")
+          f"a control step; the constant controller's update call itself: {min(own):.2f} us, least of {len(own)}):")
     name = "plug-in, constant command"
     wall = median([p - b - o for p, b, o in zip(run_w[name], bare_w, own)])
     cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
     least = min(run_c[name]) - min(bare_c) - min(own)
     print(f"  {wall:.2f} us wall, {cpu:.2f} us CPU (medians), {least:.2f} us CPU (least of each)")
-    print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call taken off), a command level a row:")
+    print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call's least taken off), "
+          "a command level a row:")
     for label, command_of in LEVELS.items():
-        cost = loop_cost(Simulator(world, controller=constant(command_of)), args.repeats) - median(own)
+        cost = loop_cost(Simulator(world, controller=constant(command_of)), args.repeats) - min(own)
         print(f"    {label:38s} {cost:.2f} us a control step {'MET' if cost <= PLUGIN_TARGET else 'MISSED'}")
     print(f"    {'built-in se3, engine python':38s} {loop_cost(sims['engine python'], args.repeats):.2f} us "
           "(controller and mixer included)")

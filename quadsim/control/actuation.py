@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from quadsim.control.inner import InnerLoops
+from quadsim.control.inner import InnerLoops, mujoco_layout
 from quadsim.control.mixer import mix, mixer_constants
 from quadsim.control.protocol import CTBR, COMMAND_TYPES, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
 from quadsim.control.se3 import Gains
@@ -23,6 +23,7 @@ from quadsim.vehicle import Vehicle
 NAN = math.nan
 INF = math.inf
 LEVELS = ", ".join(t.__name__ for t in COMMAND_TYPES)
+INNER_LEVELS = (CTBR, ThrustAttitude)  # the levels whose handlers read the state
 
 
 class Actuation:
@@ -32,9 +33,9 @@ class Actuation:
     the flight with the wrench the rotor commands make (`wrench_of`), which costs nothing a
     step. Raises ControllerError for a command of no known level or with a non-finite value.
 
-    The loop calls `handlers[type(command)](command, state)` itself (a call a step less): a
-    handler returns the same tuple with the rotor thrusts NaN where the wrench is still to
-    be mixed, and the loop mixes it, as __call__ does."""
+    The loop calls `handlers[type(command)](command, qpos, qvel)` itself (a call a step less),
+    with the state it read as tuples in MuJoCo's layout, and checks the rotor thrusts are
+    finite, as __call__ does."""
 
     def __init__(self, vehicle: Vehicle, gains: Gains = Gains()):
         if len(vehicle.thrust_max) != 4:
@@ -46,10 +47,10 @@ class Actuation:
 
     def __call__(self, command, state):
         handler = self.handlers.get(type(command)) or self.reject(command)
+        # Only the inner loops read the state (its attitude and body rates).
+        qpos, qvel = mujoco_layout(state) if type(command) in INNER_LEVELS else (None, None)
         try:  # a field of the wrong type (an array, a string, None) fails in the handler or the mixer
-            u1, mx, my, mz, f1, f2, f3, f4 = handler(command, state)
-            if f1 != f1:
-                f1, f2, f3, f4 = mix(self.mc, u1, mx, my, mz)
+            u1, mx, my, mz, f1, f2, f3, f4 = handler(command, qpos, qvel)
             finite = f1 + f2 + f3 + f4 < INF  # NaN anywhere reaches the rotors
         except (TypeError, ValueError) as e:
             raise ControllerError(f"update() returned an unusable {type(command).__name__}: {e}") from None
@@ -71,30 +72,40 @@ class Actuation:
 
 def _handlers(mc, k_thrust: float, inner: InnerLoops) -> dict:
     """One function a command level, its constants bound as closure variables (cheaper than
-    attributes in the hot path)."""
+    attributes in the hot path); each returns the whole tuple, mixed where the level is a wrench."""
     lo, hi = mc[16], mc[17]
-    inner_moments = inner.moments
+    rate_loop, attitude_loop = inner.rate_loop, inner.attitude_loop
 
     # Clipping by comparisons, not min/max calls (a third of the cost); a NaN passes through,
-    # for the loop's finiteness check to catch.
-    def thrusts(command, state):
+    # for the finiteness check to catch.
+    def thrusts(command, qpos, qvel):
         f1, f2, f3, f4 = command.thrusts
         return (NAN, NAN, NAN, NAN, lo if f1 < lo else hi if f1 > hi else f1, lo if f2 < lo else hi if f2 > hi else f2,
                 lo if f3 < lo else hi if f3 > hi else f3, lo if f4 < lo else hi if f4 > hi else f4)
 
-    def speeds(command, state):
+    def speeds(command, qpos, qvel):
         w1, w2, w3, w4 = command.speeds
         f1, f2, f3, f4 = k_thrust * w1 * w1, k_thrust * w2 * w2, k_thrust * w3 * w3, k_thrust * w4 * w4
         return (NAN, NAN, NAN, NAN, lo if f1 < lo else hi if f1 > hi else f1, lo if f2 < lo else hi if f2 > hi else f2,
                 lo if f3 < lo else hi if f3 > hi else f3, lo if f4 < lo else hi if f4 > hi else f4)
 
-    def moments(command, state):
+    def moments(command, qpos, qvel):
+        u1 = command.thrust
         mx, my, mz = command.moments
-        return command.thrust, mx, my, mz, NAN, NAN, NAN, NAN
+        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+        return u1, mx, my, mz, f1, f2, f3, f4
 
-    def inner_loop(command, state):
-        mx, my, mz = inner_moments(command, state)
-        return command.thrust, mx, my, mz, NAN, NAN, NAN, NAN
+    def body_rates(command, qpos, qvel):
+        u1 = command.thrust
+        mx, my, mz = rate_loop(command, qvel)
+        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+        return u1, mx, my, mz, f1, f2, f3, f4
 
-    return {RotorThrusts: thrusts, RotorSpeeds: speeds, ThrustMoments: moments, CTBR: inner_loop,
-            ThrustAttitude: inner_loop}
+    def attitude(command, qpos, qvel):
+        u1 = command.thrust
+        mx, my, mz = attitude_loop(command, qpos, qvel)
+        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+        return u1, mx, my, mz, f1, f2, f3, f4
+
+    return {RotorThrusts: thrusts, RotorSpeeds: speeds, ThrustMoments: moments, CTBR: body_rates,
+            ThrustAttitude: attitude}

@@ -19,52 +19,69 @@ from quadsim.vehicle import Vehicle
 
 class InnerLoops:
     """moments(command, state) -> (Mx, My, Mz) N m, body frame, for a CTBR or ThrustAttitude
-    command; stateless, so reset() has nothing to forget."""
+    command; stateless, so reset() has nothing to forget. rate_loop and attitude_loop are the
+    same per level on the vehicle's state in MuJoCo's layout (qpos (7,), qvel (6,) sequences
+    of floats; the position and velocity unused), which the simulator's loop has as tuples."""
 
     def __init__(self, vehicle: Vehicle, gains: Gains = Gains()):
         self.inertia = tuple(map(float, vehicle.inertia))
         self.k_rot = tuple(map(float, gains.k_rot))
         self.k_rate = tuple(map(float, gains.k_rate))
+        self._rate_moments = _rate_moments(self.inertia, self.k_rot, self.k_rate)
 
     def reset(self) -> None:
         pass
 
     def moments(self, command, state) -> tuple[float, float, float]:
-        wx, wy, wz = state.angular_velocity.tolist()
         if isinstance(command, CTBR):
-            px, py, pz = command.body_rates
-            return self._rate_moments(wx, wy, wz, wx - px, wy - py, wz - pz, 0.0, 0.0, 0.0)
+            return self.rate_loop(command, mujoco_layout(state)[1])
         if isinstance(command, ThrustAttitude):
-            ex, ey, ez = attitude_error(tuple(command.quaternion), tuple(state.quaternion.tolist()))
-            return self._rate_moments(wx, wy, wz, wx, wy, wz, ex, ey, ez)
+            return self.attitude_loop(command, *mujoco_layout(state))
         raise TypeError(f"InnerLoops takes CTBR or ThrustAttitude, got {type(command).__name__}")
 
-    def _rate_moments(self, wx, wy, wz, ewx, ewy, ewz, erx, ery, erz):
-        """J (-K_R e_R - K_w e_w) + w x J w."""
-        jx, jy, jz = self.inertia
-        krx, kry, krz = self.k_rot
-        kwx, kwy, kwz = self.k_rate
+    def rate_loop(self, command: CTBR, qvel) -> tuple[float, float, float]:
+        _, _, _, wx, wy, wz = qvel
+        px, py, pz = command.body_rates
+        return self._rate_moments(wx, wy, wz, wx - px, wy - py, wz - pz, 0.0, 0.0, 0.0)
+
+    def attitude_loop(self, command: ThrustAttitude, qpos, qvel) -> tuple[float, float, float]:
+        _, _, _, wx, wy, wz = qvel
+        ex, ey, ez = attitude_error(tuple(command.quaternion), qpos[3:7])
+        return self._rate_moments(wx, wy, wz, wx, wy, wz, ex, ey, ez)
+
+
+def _rate_moments(inertia, k_rot, k_rate):
+    """rate_moments(wx, wy, wz, ewx, ewy, ewz, erx, ery, erz) = J (-K_R e_R - K_w e_w) + w x J w,
+    the constants bound as closure variables (cheaper than attributes every step)."""
+    jx, jy, jz = inertia
+    krx, kry, krz = k_rot
+    kwx, kwy, kwz = k_rate
+
+    def rate_moments(wx, wy, wz, ewx, ewy, ewz, erx, ery, erz):
         hx, hy, hz = jx * wx, jy * wy, jz * wz
         return (jx * (-krx * erx - kwx * ewx) + (wy * hz - wz * hy),
                 jy * (-kry * ery - kwy * ewy) + (wz * hx - wx * hz),
                 jz * (-krz * erz - kwz * ewz) + (wx * hy - wy * hx))
 
+    return rate_moments
+
+
+def mujoco_layout(state) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(qpos, qvel) in MuJoCo's layout with the attitude and body rates of `state` (a
+    quadsim.control.protocol.State); the position and velocity slots are zero."""
+    return (0.0, 0.0, 0.0, *state.quaternion.tolist()), (0.0, 0.0, 0.0, *state.angular_velocity.tolist())
+
 
 def attitude_error(desired, actual) -> tuple[float, float, float]:
     """e_R = 1/2 vee(R_d^T R - R^T R_d) for quaternions [w, x, y, z] (body to world); rad-like,
-    body frame, zero when they agree (q and -q are the same attitude)."""
-    rd = _matrix(*desired)
-    r = _matrix(*actual)
-    # M = R_d^T R: M[i][j] = column i of R_d . column j of R
-    def m(i, j):
-        return rd[0][i] * r[0][j] + rd[1][i] * r[1][j] + rd[2][i] * r[2][j]
-    return 0.5 * (m(2, 1) - m(1, 2)), 0.5 * (m(0, 2) - m(2, 0)), 0.5 * (m(1, 0) - m(0, 1))
-
-
-def _matrix(w, x, y, z):
-    """Rotation matrix (rows) of the quaternion [w, x, y, z], normalised first."""
-    n = (w * w + x * x + y * y + z * z) ** 0.5
-    w, x, y, z = w / n, x / n, y / n, z / n
-    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+    body frame, zero when they agree (q and -q are the same attitude). R_d^T R is the rotation
+    of q_e = conj(q_d) q, and for a unit q_e = (w, v) 1/2 vee(R_e - R_e^T) = 2 w v; so e_R =
+    2 w_e v_e / (|q_d|^2 |q|^2), which normalises both (~40 flops, not two matrices)."""
+    dw, dx, dy, dz = desired
+    w, x, y, z = actual
+    ew = dw * w + dx * x + dy * y + dz * z
+    ex = dw * x - dx * w - dy * z + dz * y
+    ey = dw * y - dy * w - dz * x + dx * z
+    ez = dw * z - dz * w - dx * y + dy * x
+    s = 2.0 * ew / ((dw * dw + dx * dx + dy * dy + dz * dz) * (w * w + x * x + y * y + z * z))
+    return s * ex, s * ey, s * ez

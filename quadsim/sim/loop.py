@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import io
 import math
 import struct
 import traceback
@@ -291,37 +292,41 @@ class Simulator:
         shared through a function would cost a call a step on the built-in's path."""
         model, step, nstep, dt = self.model, mujoco.mj_step, self.substeps, self.config.control_dt
         qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
-        pack_command = struct.Struct("8d").pack
+        read_qpos, read_qvel, ncon = _state_readers(data)
+        pack_command, write_ctrl = struct.Struct("8d").pack, struct.Struct("4d").pack_into
         state, reference = StateView(data), ReferenceView()
-        ref_mv, rows, width = reference._mv, memoryview(table.reshape(-1)), REF_COLUMNS
+        # Row k into the reference's buffer: a sequential read (a copy of the table once a
+        # flight, a few ns a row) costs ~0.1 us a step less than slicing the table at row k.
+        next_row, ref_mv = io.BytesIO(table.tobytes()).readinto, reference._mv
         controller, ctrl, inf = self.controller, memoryview(data.ctrl), math.inf
         update, handlers, reject = controller.update, self.actuation.handlers, self.actuation.reject
-        check, mc = termination, self.mixer.constants
+        check = termination
         controller.reset()
         log = progress[1] = bytearray()
         k = 0
         try:  # zero-cost until it exits: the step reached, for the caller, however the loop ends
             for k in range(len(table) + 1):
-                code = check(lim, k, data.ncon, qpos_mv, qvel_mv)
+                qpos = read_qpos(qpos_mv)
+                qvel = read_qvel(qvel_mv)
+                code = check(lim, k, ncon(data), qpos, qvel)
                 if code:
                     return code
                 log += qpos_mv
                 log += qvel_mv
                 log += act_mv
-                ref_mv[:] = rows[k * width:(k + 1) * width]
+                next_row(ref_mv)  # each step reads exactly one row, as _fly_python's next_ref
                 try:
                     command = update(k * dt, state, reference)
-                    u1, mx, my, mz, f1, f2, f3, f4 = (handlers.get(type(command)) or reject(command))(command, state)
-                    if f1 != f1:  # a wrench level: mix it
-                        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+                    try:
+                        handler = handlers[type(command)]
+                    except KeyError:
+                        reject(command)
+                    u1, mx, my, mz, f1, f2, f3, f4 = handler(command, qpos, qvel)
                     if not (f1 + f2 + f3 + f4 < inf):  # a NaN anywhere reaches the rotors
                         reject(command)
                 except Exception as e:
                     raise _controller_failed(controller, k, e) from e
-                ctrl[0] = f1
-                ctrl[1] = f2
-                ctrl[2] = f3
-                ctrl[3] = f4
+                write_ctrl(ctrl, 0, f1, f2, f3, f4)
                 log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
                 step(model, data, nstep)
         finally:
