@@ -99,3 +99,43 @@ def test_fly_batch_honours_the_engine_and_flies_plugins(engine):
         assert (a.status, a.message) == (b.status, b.message)
         for name in a.log.__dataclass_fields__:
             assert np.array_equal(getattr(a.log, name), getattr(b.log, name)), name
+
+
+def _termination_by_the_rules(lim, k, ncon, qpos, qvel):
+    """termination's rules written out plainly, in their documented order."""
+    d = dict(zip(layout.LIMITS, lim))
+    x, y, z = qpos[0:3]
+    if ncon:
+        return termination.COLLISION
+    inside = d["xlo"] <= x <= d["xhi"] and d["ylo"] <= y <= d["yhi"] and d["zlo"] <= z <= d["zhi"]
+    if not inside:
+        return termination.NOT_FINITE if not all(map(math.isfinite, qpos)) else termination.OUT_OF_BOUNDS
+    v2, w2 = sum(v * v for v in qvel[0:3]), sum(w * w for w in qvel[3:6])
+    if not (v2 < d["v2max"] and w2 < d["w2max"]):
+        return termination.TOO_FAST
+    near = sum((p - g) ** 2 for p, g in zip((x, y, z), (d["gx"], d["gy"], d["gz"]))) < d["tol2"]
+    if k >= d["k_goal"] and near and v2 < d["slow2"]:
+        return termination.AT_GOAL
+    return termination.TIMED_OUT if k >= d["k_end"] else termination.FLYING
+
+
+def test_termination_applies_its_rules_in_order_on_every_kind_of_state():
+    config = SimConfig()
+    lim = termination.limits(config, [-1.0, 1.0, -1.0, 1.0, 0.0, 2.0], [0.5, 0.5, 1.0], 50, 80)
+    assert (lim[-2], lim[-1]) == (50, 80) and all(type(v) is int for v in lim[-2:])  # compared with int steps
+    rng = np.random.default_rng(3)
+    codes = set()
+    for _ in range(4000):
+        qpos = [*rng.uniform([-1.2, -1.2, -0.2], [1.2, 1.2, 2.2]), 1.0, 0.0, 0.0, 0.0]
+        if rng.random() < 0.3:  # at the goal, slow or not
+            qpos[0:3] = np.array([0.5, 0.5, 1.0]) + rng.normal(0.0, 0.02, 3)
+        qvel = list(rng.normal(0.0, rng.choice([0.01, 0.1, 10.0]), 6) * rng.choice([1.0, 10.0], 6))
+        if rng.random() < 0.05:
+            (qpos if rng.random() < 0.5 else qvel)[rng.integers(3)] = rng.choice([math.nan, math.inf])
+        k, ncon = int(rng.integers(0, 100)), int(rng.random() < 0.05)
+        expected = _termination_by_the_rules(lim, k, ncon, qpos, qvel)
+        assert termination.termination(lim, k, ncon, tuple(qpos), tuple(qvel)) == expected
+        codes.add(expected)
+    assert codes == set(range(7))  # every code came up
+    with pytest.raises(ValueError, match="k_goal 9 > k_end 8"):
+        termination.limits(config, [-1.0, 1.0, -1.0, 1.0, 0.0, 2.0], [0.5, 0.5, 1.0], 9, 8)

@@ -45,22 +45,22 @@ def termination(lim, k, ncon, qpos, qvel):
     if ncon:
         return COLLISION
     x, y, z, _, _, _, _ = qpos
-    if not (xlo <= x <= xhi and ylo <= y <= yhi and zlo <= z <= zhi):
-        for v in qpos:
-            if not math.isfinite(v):
-                return NOT_FINITE
-        return OUT_OF_BOUNDS
-    vx, vy, vz, wx, wy, wz = qvel
-    v2, w2 = vx * vx + vy * vy + vz * vz, wx * wx + wy * wy + wz * wz
-    if not (v2 < v2max and w2 < w2max):
-        return TOO_FAST
-    if k >= k_goal:  # k_goal <= k_end (limits), so one comparison a step until the goal counts
-        dx, dy, dz = x - gx, y - gy, z - gz
-        if dx * dx + dy * dy + dz * dz < tol2 and v2 < slow2:
-            return AT_GOAL
-        if k >= k_end:
-            return TIMED_OUT
-    return FLYING
+    # The flying case first, nested: CPython runs it every step, ~15 ns less than negated tests.
+    if xlo <= x <= xhi and ylo <= y <= yhi and zlo <= z <= zhi:
+        vx, vy, vz, wx, wy, wz = qvel
+        v2, w2 = vx * vx + vy * vy + vz * vz, wx * wx + wy * wy + wz * wz
+        if v2 < v2max and w2 < w2max:
+            if k < k_goal:  # k_goal <= k_end (limits): one comparison a step until the goal counts
+                return FLYING
+            dx, dy, dz = x - gx, y - gy, z - gz
+            if dx * dx + dy * dy + dz * dz < tol2 and v2 < slow2:
+                return AT_GOAL
+            return TIMED_OUT if k >= k_end else FLYING
+        return TOO_FAST  # a NaN speed fails the comparison too
+    for v in qpos:  # outside the bounds, or a NaN position
+        if not math.isfinite(v):
+            return NOT_FINITE
+    return OUT_OF_BOUNDS
 
 
 def outcome(code: int, k: int, config, qpos, qvel, collided: str | None, stop_at_goal: bool) -> tuple[Status, str]:
