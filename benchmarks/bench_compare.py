@@ -4,13 +4,14 @@
     python benchmarks/bench_compare.py /tmp/old --rounds 5 --repeats 5
 
 Each round runs one process on the other copy (PYTHONPATH=DIR) and one on this one; each
-process times `--repeats` times, interleaved: a bare mj_step loop hovering in map1's scene,
-`Simulator.run` on map1 planned at 1.5 m/s with each engine, and the loop alone (a 10 s
-hover with mj_step swapped for a no-op: the same work every step, no physics and none of
-its noise). Printed per process: CPU us a control step (process_time, which ignores time
-spent waiting for a core; wall beside it), the median ratio to the bare loop, and the
-loop alone; then the medians over rounds of each copy, and new / old. Only the API both
-copies share is used (Simulator, SimConfig, load_world, plan, Hover).
+process times `--repeats` times, interleaved: a bare mj_step loop hovering in an open world,
+`Simulator.run` of a 1 m circle at 1.5 m/s there (two laps, to the goal) with each engine,
+the same flight in both copies whatever their planners, and the loop alone (a 10 s hover
+with mj_step swapped for a no-op: the same work every step, no physics and none of its
+noise). Printed per process: CPU us a control step (process_time, which ignores time spent
+waiting for a core; wall beside it), the median ratio to the bare loop, and the loop alone;
+then the medians over rounds of each copy, and this copy / the other. Only the API both
+copies share is used (Simulator, SimConfig, open_world, Circle, Hover).
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
 ENGINES = ("python", "numba")
 
 
@@ -36,14 +36,12 @@ def child(repeats: int) -> dict:
     import mujoco
 
     import quadsim
-    from quadsim.planning.pipeline import plan
-    from quadsim.sim import SimConfig, Simulator
-    from quadsim.trajectory import Hover
-    from quadsim.world import load_world
+    from quadsim.sim import SimConfig, Simulator, open_world
+    from quadsim.trajectory import Circle, Hover
 
-    world = load_world(ROOT / "maps" / "map1.json")
-    trajectory = plan(world, speed=1.5).trajectory
-    hover = Hover(tuple(world.start), 10.0)
+    world, start = open_world(), (0.0, 0.0, 1.5)
+    trajectory = Circle(start, radius=1.0, speed=1.5, laps=2.0)
+    hover = Hover(start, 10.0)
     sims = {e: Simulator(world, SimConfig(engine=e)) for e in ENGINES}
     for sim in sims.values():
         sim.run(trajectory)  # numba compiles or loads its cache here
@@ -53,7 +51,7 @@ def child(repeats: int) -> dict:
     for _ in range(repeats):
         sim = sims["python"]
         data = mujoco.MjData(sim.model)
-        data.qpos[0:3] = world.start
+        data.qpos[0:3] = start
         data.act[:] = data.ctrl[:] = sim.vehicle.hover_thrust
         mujoco.mj_forward(sim.model, data)
         t0, c0 = time.perf_counter(), time.process_time()
@@ -63,7 +61,7 @@ def child(repeats: int) -> dict:
         cpu["bare"].append((time.process_time() - c0) / 3000 * 1e6)
         for e, sim in sims.items():
             t0, c0 = time.perf_counter(), time.process_time()
-            n = len(sim.run(trajectory).log)
+            n = n_flight = len(sim.run(trajectory).log)
             wall[e].append((time.perf_counter() - t0) / n * 1e6)
             cpu[e].append((time.process_time() - c0) / n * 1e6)
         mujoco.mj_step = _no_step  # the loop looks mj_step up when a flight starts
@@ -74,7 +72,7 @@ def child(repeats: int) -> dict:
                 cpu[e + " alone"].append((time.process_time() - c0) / n * 1e6)
         finally:
             mujoco.mj_step = real_step
-    out = {"quadsim": str(Path(quadsim.__file__).parent)}
+    out = {"quadsim": str(Path(quadsim.__file__).parent), "steps": n_flight}
     for k, v in cpu.items():
         out[k] = statistics.median(v)
     for e in ENGINES:
@@ -111,7 +109,7 @@ def main(argv=None) -> None:
         mine = [r for r in rows if r["quadsim"] == who]
         medians[who] = {k: statistics.median(r[k] for r in mine) for k in mine[0] if k != "quadsim"}
         m = medians[who]
-        print(f"median over rounds, {who}: " + ", ".join(
+        print(f"median over rounds, {who} ({m['steps']:.0f} control steps): " + ", ".join(
             f"{e} {m[e]:.2f} us ({m[e + ' / bare']:.2f}x bare), alone {m[e + ' alone']:.2f} us" for e in ENGINES))
     old, new = medians[rows[0]["quadsim"]], medians[rows[1]["quadsim"]]
     print("this copy / the other: " + ", ".join(

@@ -10,7 +10,8 @@ load hits them alike), with targets:
      ("python"; "numba" with the fast extra): us a control step (the whole flight, reference
      table and log built included), real-time factor, and its ratio to (1);
   3. `Simulator.run` with a plug-in controller that returns a constant command, and what
-     the general path costs a step beyond that controller's own code (run - bare - update);
+     the general path costs a step beyond that controller's own code (run - bare - update),
+     then the loop alone (mj_step a no-op) with a constant command at each command level;
   4. a cProfile of the real `Simulator.run` for each: us a step in each function it calls.
 Wall times on a shared 2-core machine move with its load: read the ratios, which are measured
 side by side. CPU time (process_time) is printed beside wall time; it ignores time spent
