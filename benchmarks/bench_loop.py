@@ -2,6 +2,7 @@
 
     python benchmarks/bench_loop.py                     # map1 at 1.5 m/s, 7 repeats
     python benchmarks/bench_loop.py --map forest --repeats 11
+    python benchmarks/bench_loop.py --levels            # the plug-in loop at each command level only
 
 Prints medians over repeats (each repeat runs every variant once, interleaved, so machine
 load hits them alike), with targets:
@@ -27,9 +28,12 @@ import platform
 import pstats
 import statistics
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
+
+import quadsim
 
 from quadsim.control import CTBR, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
 from quadsim.planning.pipeline import plan
@@ -183,14 +187,35 @@ def print_profile(engine: str, parts, top: int = 10) -> None:
     print(f"  {'sum':58s} {total:6.2f}")
 
 
+def print_levels(world, own: float, repeats: int) -> None:
+    """The loop alone at each command level, `own` (the update call, us) taken off; the levels
+    interleaved in each repeat, so that a burst of load on the shared machine hits them alike."""
+    print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call's least taken off), "
+          "a command level a row:")
+    sims = {label: Simulator(world, controller=constant(command_of)) for label, command_of in LEVELS.items()}
+    costs = {label: [] for label in sims}
+    for _ in range(repeats):
+        for label, sim in sims.items():
+            costs[label].append(loop_cost(sim, 1) - own)
+    for label, c in costs.items():
+        print(f"    {label:38s} {min(c):.2f} us a control step {'MET' if min(c) <= PLUGIN_TARGET else 'MISSED'}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--map", default="map1")
     ap.add_argument("--speed", type=float, default=1.5, help="planned mean speed, m/s")
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--levels", action="store_true",
+                    help="only the plug-in loop at each command level (seconds; PYTHONPATH=DIR times another copy)")
     args = ap.parse_args(argv)
 
     world = load_world(resolve_map_path(args.map))
+    if args.levels:
+        print(f"machine: {machine()}; quadsim from {Path(quadsim.__file__).parent}")
+        constant_sim = Simulator(world, controller=ConstantCommand)
+        print_levels(world, min(update_cost(constant_sim, 50_000) for _ in range(5)), args.repeats)
+        return
     trajectory = plan(world, speed=args.speed).trajectory
     print(f"machine: {machine()}")
     sims = {f"engine {e}": Simulator(world, SimConfig(engine=e)) for e in engines()}
@@ -237,11 +262,7 @@ def main(argv=None) -> None:
     cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
     least = min(run_c[name]) - min(bare_c) - min(own)
     print(f"  {wall:.2f} us wall, {cpu:.2f} us CPU (medians), {least:.2f} us CPU (least of each)")
-    print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call's least taken off), "
-          "a command level a row:")
-    for label, command_of in LEVELS.items():
-        cost = loop_cost(Simulator(world, controller=constant(command_of)), args.repeats) - min(own)
-        print(f"    {label:38s} {cost:.2f} us a control step {'MET' if cost <= PLUGIN_TARGET else 'MISSED'}")
+    print_levels(world, min(own), args.repeats)
     print(f"    {'built-in se3, engine python':38s} {loop_cost(sims['engine python'], args.repeats):.2f} us "
           "(controller and mixer included)")
 
