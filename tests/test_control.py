@@ -280,3 +280,17 @@ def test_flight_ends_where_the_message_says():
     assert flight.end_position[0] > world.upper[0]  # the state that left the bounds
     assert f"t={flight.end_time:.3f} s" in flight.message
     assert flight.end_time == pytest.approx(flight.log.time[-1] + 1 / SimConfig().control_rate)
+
+
+def test_the_attitude_error_is_half_the_vee_of_the_rotation_matrices_skew_part():
+    from quadsim.control.inner import attitude_error
+
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        desired, actual = rng.normal(size=4) * rng.uniform(0.3, 3.0), rng.normal(size=4) * rng.uniform(0.3, 3.0)
+        if rng.random() < 0.3:  # nearly agreeing, and q against -q
+            actual = -desired * 1.7 + rng.normal(size=4) * 1e-3
+        rd, r = (Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix() for q in (desired, actual))
+        m = rd.T @ r - r.T @ rd
+        expected = 0.5 * np.array([m[2, 1], m[0, 2], m[1, 0]])
+        np.testing.assert_allclose(attitude_error(tuple(desired), tuple(actual)), expected, atol=1e-12)
