@@ -295,8 +295,9 @@ class Simulator:
         read_qpos, read_qvel, ncon = _state_readers(data)
         pack_command, write_ctrl = struct.Struct("8d").pack, struct.Struct("4d").pack_into
         state, reference = StateView(data), ReferenceView()
-        # Row k into the reference's buffer: a sequential read (a copy of the table once a
-        # flight, a few ns a row) costs ~0.1 us a step less than slicing the table at row k.
+        # Row k into the reference's buffer: a sequential read costs ~0.1 us a step less than
+        # slicing the table at row k, for a copy of the table held during the flight (a few ns
+        # and REF_COLUMNS * 8 bytes a row: 4 MB for a minute at 500 Hz).
         next_row, ref_mv = io.BytesIO(table.tobytes()).readinto, reference._mv
         controller, ctrl, inf = self.controller, memoryview(data.ctrl), math.inf
         update, handlers, reject = controller.update, self.actuation.handlers, self.actuation.reject
