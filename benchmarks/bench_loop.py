@@ -2,6 +2,7 @@
 
     python benchmarks/bench_loop.py                     # map1 at 1.5 m/s, 7 repeats
     python benchmarks/bench_loop.py --map forest --repeats 11
+    python benchmarks/bench_loop.py --levels            # the plug-in loop at each command level only
 
 Prints medians over repeats (each repeat runs every variant once, interleaved, so machine
 load hits them alike), with targets:
@@ -10,7 +11,8 @@ load hits them alike), with targets:
      ("python"; "numba" with the fast extra): us a control step (the whole flight, reference
      table and log built included), real-time factor, and its ratio to (1);
   3. `Simulator.run` with a plug-in controller that returns a constant command, and what
-     the general path costs a step beyond that controller's own code (run - bare - update);
+     the general path costs a step beyond that controller's own code (run - bare - update),
+     then the loop alone (mj_step a no-op) with a constant command at each command level;
   4. a cProfile of the real `Simulator.run` for each: us a step in each function it calls.
 Wall times on a shared 2-core machine move with its load: read the ratios, which are measured
 side by side. CPU time (process_time) is printed beside wall time; it ignores time spent
@@ -26,11 +28,14 @@ import platform
 import pstats
 import statistics
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from quadsim.control import RotorThrusts, ThrustMoments
+import quadsim
+
+from quadsim.control import CTBR, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
 from quadsim.planning.pipeline import plan
 from quadsim.sim import SimConfig, Simulator
 from quadsim.trajectory import Hover
@@ -110,11 +115,21 @@ def update_cost(sim: Simulator, n: int = 100_000) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-class ConstantRotors(ConstantCommand):
-    """The same at the rotor-thrust level: no mixer, four clips."""
+def constant(command_of):
+    """A ConstantCommand whose command is command_of(vehicle): one a command level."""
+    return type(f"Constant{command_of.__name__}", (ConstantCommand,),
+                {"__init__": lambda self, vehicle: setattr(self, "command", command_of(vehicle))})
 
-    def __init__(self, vehicle):
-        self.command = RotorThrusts((vehicle.hover_thrust,) * len(vehicle.thrust_max))
+
+# The hover command at each level, as a constant controller returns it (bench_loop's per-level table).
+LEVELS = {
+    "RotorThrusts (four clips)": lambda v: RotorThrusts((v.hover_thrust,) * len(v.thrust_max)),
+    "RotorSpeeds (thrust = k w^2, clips)": lambda v: RotorSpeeds(
+        (float(v.rotor_speeds(v.hover_thrust)),) * len(v.thrust_max)),
+    "ThrustMoments (the mixer)": lambda v: ThrustMoments(v.mass * v.gravity, (0.0, 0.0, 0.0)),
+    "CTBR (rate loop, mixer)": lambda v: CTBR(v.mass * v.gravity, (0.0, 0.0, 0.0)),
+    "ThrustAttitude (attitude loop, mixer)": lambda v: ThrustAttitude(v.mass * v.gravity, (1.0, 0.0, 0.0, 0.0)),
+}
 
 
 def _no_step(model, data, nstep=1) -> None:
@@ -172,14 +187,35 @@ def print_profile(engine: str, parts, top: int = 10) -> None:
     print(f"  {'sum':58s} {total:6.2f}")
 
 
+def print_levels(world, own: float, repeats: int) -> None:
+    """The loop alone at each command level, `own` (the update call, us) taken off; the levels
+    interleaved in each repeat, so that a burst of load on the shared machine hits them alike."""
+    print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call's least taken off), "
+          "a command level a row:")
+    sims = {label: Simulator(world, controller=constant(command_of)) for label, command_of in LEVELS.items()}
+    costs = {label: [] for label in sims}
+    for _ in range(repeats):
+        for label, sim in sims.items():
+            costs[label].append(loop_cost(sim, 1) - own)
+    for label, c in costs.items():
+        print(f"    {label:38s} {min(c):.2f} us a control step {'MET' if min(c) <= PLUGIN_TARGET else 'MISSED'}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--map", default="map1")
     ap.add_argument("--speed", type=float, default=1.5, help="planned mean speed, m/s")
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--levels", action="store_true",
+                    help="only the plug-in loop at each command level (seconds; PYTHONPATH=DIR times another copy)")
     args = ap.parse_args(argv)
 
     world = load_world(resolve_map_path(args.map))
+    if args.levels:
+        print(f"machine: {machine()}; quadsim from {Path(quadsim.__file__).parent}")
+        constant_sim = Simulator(world, controller=ConstantCommand)
+        print_levels(world, min(update_cost(constant_sim, 50_000) for _ in range(5)), args.repeats)
+        return
     trajectory = plan(world, speed=args.speed).trajectory
     print(f"machine: {machine()}")
     sims = {f"engine {e}": Simulator(world, SimConfig(engine=e)) for e in engines()}
@@ -220,17 +256,14 @@ def main(argv=None) -> None:
         print(f"  {e}: real time {'MET' if rt >= REALTIME_TARGET else 'MISSED'} ({rt:.0f}x), "
               f"ratio {'MET' if median(ratios[e]) <= RATIO_TARGET else 'MISSED'} ({median(ratios[e]):.2f}x)")
     print(f"\nplug-in path beyond its controller's own code (run - bare - update; target <= {PLUGIN_TARGET:g} us "
-          f"a control step; the constant controller's update call itself: {median(own):.2f} us):")
+          f"a control step; the constant controller's update call itself: {min(own):.2f} us, least of {len(own)}):")
     name = "plug-in, constant command"
     wall = median([p - b - o for p, b, o in zip(run_w[name], bare_w, own)])
     cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
     least = min(run_c[name]) - min(bare_c) - min(own)
     print(f"  {wall:.2f} us wall, {cpu:.2f} us CPU (medians), {least:.2f} us CPU (least of each)")
-    print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call taken off):")
-    for label, controller in (("ThrustMoments (mixer included)", ConstantCommand), ("RotorThrusts", ConstantRotors)):
-        cost = loop_cost(Simulator(world, controller=controller), args.repeats) - median(own)
-        print(f"    {label:32s} {cost:.2f} us a control step {'MET' if cost <= PLUGIN_TARGET else 'MISSED'}")
-    print(f"    {'built-in se3, engine python':32s} {loop_cost(sims['engine python'], args.repeats):.2f} us "
+    print_levels(world, min(own), args.repeats)
+    print(f"    {'built-in se3, engine python':38s} {loop_cost(sims['engine python'], args.repeats):.2f} us "
           "(controller and mixer included)")
 
     for e, sim in sims.items():

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import io
 import math
 import struct
 import threading
@@ -36,7 +37,7 @@ from quadsim.errors import ControllerError, QuadsimError
 from quadsim.flightlog import Flight, FlightLog, Status
 from quadsim.jit import resolve_engine
 from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERATION, REF_COLUMNS, REF_JERK,
-                            REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY, LogRow)
+                            REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY, LogRow, QPOS, QVEL)
 from quadsim.scene import compile_scene
 from quadsim.sim.config import SimConfig
 from quadsim.sim import native
@@ -250,22 +251,23 @@ class Simulator:
 
     def _fly_python(self, data, table, lim, progress) -> int:
         """The built-in se3 in CPython; returns the termination code. Reference row k as a
-        tuple, unpacked at step k (each step takes exactly one); state as lists."""
+        tuple, unpacked at step k (each step takes exactly one); state as tuples."""
         model, step, nstep = self.model, mujoco.mj_step, self.substeps
         qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
-        read_qpos, read_qvel = qpos_mv.tolist, qvel_mv.tolist
+        read_qpos, read_qvel, ncon = _state_readers(data)
         pack_command = struct.Struct("8d").pack
         next_ref = struct.Struct(f"{REF_COLUMNS}d").iter_unpack(table).__next__
         c = controller_constants(self.vehicle, self.config.gains, self.config.control_dt)
         mc, integral, ctrl = self.mixer.constants, [0.0, 0.0, 0.0], memoryview(data.ctrl)
+        write_ctrl = struct.Struct("4d").pack_into  # the four rotor thrusts in one call, not four item writes
         check = termination
         log = progress[1] = bytearray()  # rows of qpos, qvel, act and the command (LogRow)
         k = 0
         try:  # zero-cost until it exits: the step reached, for the caller, however the loop ends
             for k in range(len(table) + 1):
-                qpos = read_qpos()
-                qvel = read_qvel()
-                code = check(lim, k, data.ncon, qpos, qvel)
+                qpos = read_qpos(qpos_mv)
+                qvel = read_qvel(qvel_mv)
+                code = check(lim, k, ncon(data), qpos, qvel)
                 if code:
                     return code
                 log += qpos_mv
@@ -273,10 +275,7 @@ class Simulator:
                 log += act_mv
                 u1, mx, my, mz = se3_wrench(c, integral, qpos, qvel, next_ref())
                 f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
-                ctrl[0] = f1
-                ctrl[1] = f2
-                ctrl[2] = f3
-                ctrl[3] = f4
+                write_ctrl(ctrl, 0, f1, f2, f3, f4)
                 log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
                 step(model, data, nstep)
         finally:
@@ -326,37 +325,42 @@ class Simulator:
         shared through a function would cost a call a step on the built-in's path."""
         model, step, nstep, dt = self.model, mujoco.mj_step, self.substeps, self.config.control_dt
         qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
-        pack_command = struct.Struct("8d").pack
+        read_qpos, read_qvel, ncon = _state_readers(data)
+        pack_command, write_ctrl = struct.Struct("8d").pack, struct.Struct("4d").pack_into
         state, reference = StateView(data), ReferenceView()
-        ref_mv, rows, width = reference._mv, memoryview(table.reshape(-1)), REF_COLUMNS
+        # Row k into the reference's buffer: a sequential read costs ~0.1 us a step less than
+        # slicing the table at row k, for a copy of the table held during the flight (a few ns
+        # and REF_COLUMNS * 8 bytes a row: 4 MB for a minute at 500 Hz).
+        next_row, ref_mv = io.BytesIO(table.tobytes()).readinto, reference._mv
         controller, ctrl, inf = self.controller, memoryview(data.ctrl), math.inf
         update, handlers, reject = controller.update, self.actuation.handlers, self.actuation.reject
-        check, mc = termination, self.mixer.constants
+        check = termination
         controller.reset()
         log = progress[1] = bytearray()
         k = 0
         try:  # zero-cost until it exits: the step reached, for the caller, however the loop ends
             for k in range(len(table) + 1):
-                code = check(lim, k, data.ncon, qpos_mv, qvel_mv)
+                qpos = read_qpos(qpos_mv)
+                qvel = read_qvel(qvel_mv)
+                code = check(lim, k, ncon(data), qpos, qvel)
                 if code:
                     return code
                 log += qpos_mv
                 log += qvel_mv
                 log += act_mv
-                ref_mv[:] = rows[k * width:(k + 1) * width]
+                next_row(ref_mv)  # each step reads exactly one row, as _fly_python's next_ref
                 try:
                     command = update(k * dt, state, reference)
-                    u1, mx, my, mz, f1, f2, f3, f4 = (handlers.get(type(command)) or reject(command))(command, state)
-                    if f1 != f1:  # a wrench level: mix it
-                        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+                    try:
+                        handler = handlers[type(command)]
+                    except KeyError:
+                        reject(command)
+                    u1, mx, my, mz, f1, f2, f3, f4 = handler(command, qpos, qvel)
                     if not (f1 + f2 + f3 + f4 < inf):  # a NaN anywhere reaches the rotors
                         reject(command)
                 except Exception as e:
                     raise _controller_failed(controller, k, e) from e
-                ctrl[0] = f1
-                ctrl[1] = f2
-                ctrl[2] = f3
-                ctrl[3] = f4
+                write_ctrl(ctrl, 0, f1, f2, f3, f4)
                 log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
                 step(model, data, nstep)
         finally:
@@ -374,6 +378,14 @@ class Simulator:
             n = len(log) // (8 * cols)
             rows = np.frombuffer(log, count=n * cols).reshape(n, cols).copy()
         return flight_log(times, table, rows, self.row, self.vehicle, self.actuation)
+
+
+def _state_readers(data: mujoco.MjData):
+    """(read_qpos, read_qvel, ncon) for the CPython loops: read_qpos(memoryview(data.qpos))
+    and read_qvel(memoryview(data.qvel)) give the state as tuples (struct's unpack: ~20 ns
+    less than memoryview.tolist), ncon(data) the contact count (MjData's getter called
+    directly: ~10 ns less than the attribute)."""
+    return (struct.Struct(f"{QPOS}d").unpack, struct.Struct(f"{QVEL}d").unpack, type(data).ncon.fget)
 
 
 class _ControllerRaised(ControllerError):
