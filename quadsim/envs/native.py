@@ -85,17 +85,14 @@ def observe_rows(rows, state, goal, last_action, matrix, noise, steps, occupied,
 @functools.cache
 def kernels():
     """(env_step, observe_rows) compiled."""
-    from numba.extending import register_jitable
-
     from quadsim.control import inner, mixer
     from quadsim.envs import actions, kernel
     from quadsim.physics import aero
-    from quadsim.jit import compile_kernel
+    from quadsim.jit import compile_kernel, register_inlined
     from quadsim.sim import termination as term
 
     inlined = (kernel.inner_moments, kernel.rotor_thrusts, kernel.rotation, kernel.aero_force, kernel.finish,
-               kernel.observe, inner.attitude_error, inner._matrix, actions.quaternion_from_euler, aero.aero_wrench,
+               kernel.observe, inner.attitude_error, actions.quaternion_from_euler, aero.aero_wrench,
                mixer.mix, mixer._headroom, mixer._room, term.termination)
-    for fn in inlined:
-        register_jitable(fn)
+    register_inlined(inlined)
     return compile_kernel(env_step, inlined), compile_kernel(observe_rows, inlined)

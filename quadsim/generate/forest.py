@@ -13,12 +13,18 @@ BARK = [0.45, 0.32, 0.2]
 _KEEP_CLEAR = 0.3  # m of bare ground kept around the start and the goal, beyond the margin
 
 
+_EXTRA_DRAWS = 100  # a forest whose every trunk fell by the start or goal draws on until one stands
+
+
 def build(rng: np.random.Generator, size: np.ndarray, margin: float, density: float, radius) -> dict:
     lx, ly, lz = size
     z = min(1.0, lz / 2)
     start, goal = np.array([0.6, ly / 2, z]), np.array([lx - 0.6, ly / 2, z])
     trunks = []
-    for _ in range(int(round(density * lx * ly))):
+    draws = int(round(density * lx * ly))
+    for i in range(draws + _EXTRA_DRAWS):
+        if i >= draws and (trunks or not draws):  # draws past the count only for a forest left empty
+            break
         r = rng.uniform(*radius)
         c = rng.uniform([0.0, 0.0], [lx, ly])
         if min(np.hypot(*(c - start[:2])), np.hypot(*(c - goal[:2]))) > r + margin + _KEEP_CLEAR:
