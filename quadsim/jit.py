@@ -19,9 +19,9 @@ ENGINES = ("auto", "python", "numba")
 # What the numba engine costs and saves, s (benchmarks/bench_startup.py --part engine; the
 # numbers are in benchmarks/README.md): a control step is this much faster compiled; before
 # the first one a process pays the import and the kernel, loaded from the cache or compiled.
-NUMBA_STEP_SAVING = 2.3e-6
-NUMBA_LOAD_CACHED = 0.35
-NUMBA_LOAD_COMPILE = 1.7
+NUMBA_STEP_SAVING = 3.9e-6
+NUMBA_LOAD_CACHED = 0.30
+NUMBA_LOAD_COMPILE = 7.7
 
 _kernels = []  # every dispatcher compile_kernel made in this process
 _registered = set()  # functions register_inlined has made jitable in this process
@@ -67,26 +67,34 @@ def cache_dir(functions) -> Path:
     return _cache_base() / hashlib.sha256(source.encode()).hexdigest()[:16]
 
 
+def inline_when_compiled(fn):
+    """Mark a plain-float function that takes arrays to be inlined into the kernels that call
+    it (register_inlined): called, it pays a reference-count update per array argument (~0.1
+    us a control step for the flight step's); inlined, nothing, for seconds more compile time
+    once per machine. Float-only helpers stay calls."""
+    fn.inline_when_compiled = True
+    return fn
+
+
 def register_inlined(functions) -> None:
-    """Make plain-float `functions` callable from compiled kernels, inlined into their caller
-    at numba's level (once per process). Inlined, a call passing array slices costs nothing;
-    called, it pays a reference-count update per array argument (~0.1 us a control step)."""
+    """Make plain-float `functions` callable from compiled kernels (once per process): inlined
+    where marked by inline_when_compiled, else compiled as calls."""
     from numba.extending import register_jitable
 
     for fn in functions:
         if fn not in _registered:
-            register_jitable(inline="always")(fn)
+            register_jitable(inline="always" if getattr(fn, "inline_when_compiled", False) else "never")(fn)
             _registered.add(fn)
 
 
 def compile_kernel(fn, inlined=()):
     """numba.njit(fn) with the functions `inlined` (already register_inlined) compiled into
-    it, cached on disk under cache_dir: ~1 s to compile once, ~0.1 s to load afterwards."""
+    it, cached on disk under cache_dir: seconds to compile once, ~0.1 s to load afterwards."""
     import numba
 
     previous = numba.config.CACHE_DIR
     # How the inlined functions are registered shapes the machine code too: it is digested.
-    numba.config.CACHE_DIR = str(cache_dir((fn, *inlined, register_inlined)))  # read when caching is set up
+    numba.config.CACHE_DIR = str(cache_dir((fn, *inlined, register_inlined, inline_when_compiled)))  # read when caching is set up
     try:
         kernel = numba.njit(cache=True, nogil=True)(fn)
         _kernels.append(kernel)

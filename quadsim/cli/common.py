@@ -149,7 +149,7 @@ def add_controller_args(p: argparse.ArgumentParser, several: bool = False) -> No
                    help=f"controller rate in Hz (default {SimConfig.control_rate:g})")
     g.add_argument("--engine", choices=ENGINES, default=SimConfig.engine,
                    help="run the built-in controller's step in CPython ('python'), compiled with numba "
-                        "('numba', needs pip install 'quadsim[fast]'; ~1 s to compile the first time, then cached and "
+                        "('numba', needs pip install 'quadsim[fast]'; ~8 s to compile the first time, then cached and "
                         "faster), or whichever finishes sooner ('auto', the default: numba once a flight is long "
                         "enough to pay for loading it, minutes of flight). A plug-in controller runs in CPython")
     g.add_argument("--physics-timestep", type=positive_float, default=None, metavar="S",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from quadsim.jit import inline_when_compiled
 from quadsim.layout import MIXER_CONSTANTS, pack
 from quadsim.vehicle import Vehicle
 
@@ -29,6 +30,7 @@ def _headroom(b1, b2, b3, b4, d1, d2, d3, d4, lo, hi):
     return max(s, 0.0)
 
 
+@inline_when_compiled
 def mix(mc, u1, mx, my, mz):
     """Rotor thrusts (N) for the wrench (u1 N; Mx, My, Mz N m). mc: mixer_constants(...)."""
     (a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3, d0, d1, d2, d3, lo, hi, u1_min, u1_max) = mc

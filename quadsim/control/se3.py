@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 from math import cos, sin, sqrt
 
 from quadsim.control.protocol import ThrustMoments
+from quadsim.jit import inline_when_compiled
 from quadsim.layout import SE3_CONSTANTS, pack
 from quadsim.vehicle import Vehicle
 
@@ -62,6 +63,7 @@ def controller_constants(vehicle: Vehicle, gains: Gains, dt: float) -> tuple[flo
                 integral_on=1.0 if any(g.ki) else 0.0)
 
 
+@inline_when_compiled
 def se3_wrench(c, integral, qpos, qvel, ref):
     """The control law on plain floats (CPython and numba both run it; see quadsim.jit).
 

@@ -22,8 +22,8 @@ class SimConfig:
     within goal_tolerance (m) of its final point at under goal_speed (m/s); it times out
     settle_time (s) after the reference ends. Faster than max_speed (m/s) or max_body_rate
     (rad/s), or any non-finite state, is a divergence. engine: "python" runs the built-in
-    controller in CPython; "numba" compiles it (the `fast` extra; ~1 s to compile the first
-    time, cached on disk after that); "auto" picks (quadsim.jit.resolve_engine). A plug-in
+    controller in CPython; "numba" compiles it (the `fast` extra; seconds to compile the
+    first time, cached on disk after that); "auto" picks (quadsim.jit.resolve_engine). A plug-in
     controller always runs in CPython. Every field is checked here (SimConfigError)."""
 
     control_rate: float = 500.0

@@ -15,6 +15,7 @@ import numpy as np
 
 from quadsim.control.mixer import mix
 from quadsim.control.se3 import se3_wrench
+from quadsim.jit import inline_when_compiled
 from quadsim.layout import LIMITS, MIXER_CONSTANTS, QPOS, QVEL, SE3_CONSTANTS
 from quadsim.sim.termination import FLYING, termination
 
@@ -32,6 +33,7 @@ def kernel_constants(c, mc, lim) -> np.ndarray:
     return consts
 
 
+@inline_when_compiled
 def flight_step(consts, k, ncon, qpos, qvel, act, ref, ctrl, row):
     """End the flight (return its termination code) or fly control step k: write the rotor
     thrusts to ctrl and the log row (qpos, qvel, act, u1 Mx My Mz, rotor commands) to row."""
@@ -64,8 +66,8 @@ def flight_step(consts, k, ncon, qpos, qvel, act, ref, ctrl, row):
 
 
 def inlined_functions() -> tuple:
-    """flight_step and every function it calls: compiled into the kernels, and digested into
-    their cache folder (quadsim.jit.cache_dir)."""
+    """flight_step and every function it calls: compiled into the kernels (those marked
+    quadsim.jit.inline_when_compiled inlined), and digested into their cache folder."""
     from quadsim.control import mixer
     from quadsim.sim import termination as term
 
@@ -73,12 +75,11 @@ def inlined_functions() -> tuple:
 
 
 def compile_with_flight_step(fn):
-    """fn compiled by quadsim.jit.compile_kernel with inlined_functions() inlined."""
+    """fn compiled by quadsim.jit.compile_kernel with inlined_functions() compiled in."""
     from quadsim.jit import compile_kernel, register_inlined
 
-    inlined = inlined_functions()
-    register_inlined(inlined)
-    return compile_kernel(fn, inlined)
+    register_inlined(inlined_functions())
+    return compile_kernel(fn, inlined_functions())
 
 
 def single(consts, k, ncon, qpos, qvel, act, table, ctrl, log):
