@@ -77,15 +77,18 @@ class PiecewisePolynomial:
         """
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
         piece = np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, self.pieces - 1)
-        order = np.argsort(piece, kind="stable")
-        piece = piece[order]
-        powers = (t[order] - self.breaks[piece])[:, None] ** np.arange(N_COEFFS)  # (N, 8)
+        ordered = bool(np.all(piece[1:] >= piece[:-1]))  # times in order (a reference table's): no sort
+        order = None if ordered else np.argsort(piece, kind="stable")
+        if order is not None:
+            piece, t = piece[order], t[order]
+        powers = (t - self.breaks[piece])[:, None] ** np.arange(N_COEFFS)  # (N, 8)
         coefs = self._derivative_coefficients[:, :, first:stop].reshape(self.pieces, N_COEFFS, -1)
         bounds = np.searchsorted(piece, np.arange(self.pieces + 1)).tolist()
         out = np.empty((len(t), coefs.shape[2]))
-        for i in np.unique(piece).tolist():
+        for i in range(self.pieces):
             a, b = bounds[i], bounds[i + 1]
-            out[a:b] = powers[a:b] @ coefs[i]
-        result = np.empty_like(out)
-        result[order] = out
-        return result.reshape(len(t), stop - first, 4)
+            if a < b:
+                out[a:b] = powers[a:b] @ coefs[i]
+        if order is not None:
+            out[order] = out.copy()
+        return out.reshape(len(t), stop - first, 4)

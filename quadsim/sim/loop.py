@@ -376,7 +376,7 @@ class Simulator:
         else:
             log = log if log is not None else bytearray()
             n = len(log) // (8 * cols)
-            rows = np.frombuffer(log, count=n * cols).reshape(n, cols).copy()
+            rows = np.frombuffer(log, count=n * cols).reshape(n, cols)  # a view: the bytes are this flight's
         return flight_log(times, table, rows, self.row, self.vehicle, self.actuation)
 
 
