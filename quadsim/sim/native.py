@@ -9,9 +9,9 @@ that the Python bindings expose as no array, is read at its byte offset in the s
 once per process by a probe: a small model is put in five states with known contact counts,
 rising and falling (so that the high-water mark maxuse_con, which equals the count after a
 reset, cannot pass for it), and the one int32 slot after the solver statistics that holds
-each count is the offset. When the probe finds no
-single slot (another MuJoCo layout), `available()` is False and callers keep the per-step
-loop. The compiled functions themselves are in quadsim.sim.native_jit (which imports numba).
+each count is the offset. When the probe finds no single slot (another MuJoCo layout), or the
+library cannot be opened, `available()` is False and callers keep the per-step loop. The
+compiled functions themselves are in quadsim.sim.native_jit (which imports numba).
 
 A MuJoCo *error* (mju_error, not a warning) inside a compiled call cannot become a Python
 exception: it would abort the process. mj_step raises none for a valid model and data; its
@@ -38,7 +38,10 @@ def _library() -> ctypes.CDLL | None:
     folder = os.path.dirname(mujoco.__file__)
     paths = sorted(glob.glob(os.path.join(folder, "libmujoco.so*")) + glob.glob(os.path.join(folder, "libmujoco*.dylib"))
                    + glob.glob(os.path.join(folder, "mujoco.dll")))
-    return ctypes.CDLL(paths[0]) if paths else None
+    try:
+        return ctypes.CDLL(paths[0]) if paths else None
+    except OSError:  # not loadable by path here: the per-step loop flies instead
+        return None
 
 
 def _probe_model() -> mujoco.MjModel:
@@ -79,6 +82,7 @@ def ncon_offset() -> int | None:
 
 @functools.cache
 def mj_step_address() -> int | None:
+    """The C address of mj_step in the loaded libmujoco, or None without the library."""
     library = _library()
     if library is None:
         return None
