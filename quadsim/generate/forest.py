@@ -11,8 +11,6 @@ OPTIONS = {"density": (0.15, "trunks per square metre of floor"),
            "radius": ((0.08, 0.25), "smallest and largest trunk radius, m")}
 BARK = [0.45, 0.32, 0.2]
 _KEEP_CLEAR = 0.3  # m of bare ground kept around the start and the goal, beyond the margin
-
-
 _EXTRA_DRAWS = 100  # a forest whose every trunk fell by the start or goal draws on until one stands
 
 

@@ -3,8 +3,9 @@ termination checks, the SE(3) law, the mixer, the motor commands and the log row
 
 The compiled flight loop (quadsim.sim.native_jit.fly) and the per-step kernel
 (`single_kernel`) call the same `flight_step`; the python engine runs the same termination,
-law and mixer functions in CPython (quadsim.sim.loop). Constants travel as one array: the se3 constants, the mixer's, the
-termination limits and the integral state, sliced apart here (quadsim.layout names them).
+law and mixer functions in CPython (quadsim.sim.loop). Constants travel as one array: the
+se3 constants, the mixer's, the termination limits and the integral state, sliced apart here
+(quadsim.layout names them).
 """
 
 from __future__ import annotations

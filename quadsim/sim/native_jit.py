@@ -56,6 +56,8 @@ def fly(fn, model, data, ncon_at, substeps, consts, qpos, qvel, act, table, ctrl
     n = table.shape[0]
     for k in range(k0, k1):
         ncon = read_int32(data + ncon_at)
+        # kernels.single's step, written out: called, it would pay a reference count per array
+        # argument each step; inlined (itself holding inlined calls), it doubled the compile.
         if k >= n:  # the end of the reference: termination ends the flight
             return termination(consts[MC_END:LIM_END], k, ncon, qpos, qvel)
         code = flight_step(consts, k, ncon, qpos, qvel, act, table[k], ctrl, log[k])
