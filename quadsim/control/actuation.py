@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 from quadsim.control.inner import InnerLoops, mujoco_layout
-from quadsim.control.mixer import mix, mixer_constants
+from quadsim.control.mixer import mixer_constants
 from quadsim.control.protocol import CTBR, COMMAND_TYPES, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
 from quadsim.control.se3 import Gains
 from quadsim.errors import ControllerError
@@ -74,7 +74,6 @@ def _handlers(mc, k_thrust: float, inner: InnerLoops) -> dict:
     """One function a command level, its constants bound as closure variables (cheaper than
     attributes in the hot path); each returns the whole tuple, mixed where the level is a wrench."""
     lo, hi = mc[16], mc[17]
-    rate_loop, attitude_loop = inner.rate_loop, inner.attitude_loop
 
     # Clipping by comparisons, not min/max calls (a third of the cost); a NaN passes through,
     # for the finiteness check to catch.
@@ -89,23 +88,5 @@ def _handlers(mc, k_thrust: float, inner: InnerLoops) -> dict:
         return (NAN, NAN, NAN, NAN, lo if f1 < lo else hi if f1 > hi else f1, lo if f2 < lo else hi if f2 > hi else f2,
                 lo if f3 < lo else hi if f3 > hi else f3, lo if f4 < lo else hi if f4 > hi else f4)
 
-    def moments(command, qpos, qvel):
-        u1 = command.thrust
-        mx, my, mz = command.moments
-        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
-        return u1, mx, my, mz, f1, f2, f3, f4
-
-    def body_rates(command, qpos, qvel):
-        u1 = command.thrust
-        mx, my, mz = rate_loop(command, qvel)
-        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
-        return u1, mx, my, mz, f1, f2, f3, f4
-
-    def attitude(command, qpos, qvel):
-        u1 = command.thrust
-        mx, my, mz = attitude_loop(command, qpos, qvel)
-        f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
-        return u1, mx, my, mz, f1, f2, f3, f4
-
-    return {RotorThrusts: thrusts, RotorSpeeds: speeds, ThrustMoments: moments, CTBR: body_rates,
-            ThrustAttitude: attitude}
+    wrench = inner.wrench  # the wrench levels, the inner loops and the mixer in one function
+    return {RotorThrusts: thrusts, RotorSpeeds: speeds, ThrustMoments: wrench, CTBR: wrench, ThrustAttitude: wrench}

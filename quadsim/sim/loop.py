@@ -18,6 +18,7 @@ the end); the numba path writes rows of a preallocated array.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import functools
 import io
@@ -254,7 +255,7 @@ class Simulator:
         tuple, unpacked at step k (each step takes exactly one); state as tuples."""
         model, step, nstep = self.model, mujoco.mj_step, self.substeps
         qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
-        read_qpos, read_qvel, ncon = _state_readers(data)
+        read_qpos, read_qvel, contacts = _state_readers(data)
         pack_command = struct.Struct("8d").pack
         next_ref = struct.Struct(f"{REF_COLUMNS}d").iter_unpack(table).__next__
         c = controller_constants(self.vehicle, self.config.gains, self.config.control_dt)
@@ -267,7 +268,7 @@ class Simulator:
             for k in range(len(table) + 1):
                 qpos = read_qpos(qpos_mv)
                 qvel = read_qvel(qvel_mv)
-                code = check(lim, k, ncon(data), qpos, qvel)
+                code = check(lim, k, contacts[0], qpos, qvel)
                 if code:
                     return code
                 log += qpos_mv
@@ -325,7 +326,7 @@ class Simulator:
         shared through a function would cost a call a step on the built-in's path."""
         model, step, nstep, dt = self.model, mujoco.mj_step, self.substeps, self.config.control_dt
         qpos_mv, qvel_mv, act_mv = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.act)
-        read_qpos, read_qvel, ncon = _state_readers(data)
+        read_qpos, read_qvel, contacts = _state_readers(data)
         pack_command, write_ctrl = struct.Struct("8d").pack, struct.Struct("4d").pack_into
         state, reference = StateView(data), ReferenceView()
         # Row k into the reference's buffer: a sequential read costs ~0.1 us a step less than
@@ -342,7 +343,7 @@ class Simulator:
             for k in range(len(table) + 1):
                 qpos = read_qpos(qpos_mv)
                 qvel = read_qvel(qvel_mv)
-                code = check(lim, k, ncon(data), qpos, qvel)
+                code = check(lim, k, contacts[0], qpos, qvel)
                 if code:
                     return code
                 log += qpos_mv
@@ -381,11 +382,29 @@ class Simulator:
 
 
 def _state_readers(data: mujoco.MjData):
-    """(read_qpos, read_qvel, ncon) for the CPython loops: read_qpos(memoryview(data.qpos))
+    """(read_qpos, read_qvel, contacts) for the CPython loops: read_qpos(memoryview(data.qpos))
     and read_qvel(memoryview(data.qvel)) give the state as tuples (struct's unpack: ~20 ns
-    less than memoryview.tolist), ncon(data) the contact count (MjData's getter called
-    directly: ~10 ns less than the attribute)."""
-    return (struct.Struct(f"{QPOS}d").unpack, struct.Struct(f"{QVEL}d").unpack, type(data).ncon.fget)
+    less than memoryview.tolist), contacts[0] the contact count: a view of mjData's ncon where
+    quadsim.sim.native finds its slot (~60 ns less a step than MjData's getter, which is the
+    fallback). The view is valid while `data` lives: hold it no longer than the flight."""
+    offset = native.ncon_offset()
+    if offset is None:
+        contacts = _ContactCount(data)
+    else:
+        contacts = memoryview((ctypes.c_int32 * 1).from_address(data._address + offset)).cast("B").cast("i")
+    return struct.Struct(f"{QPOS}d").unpack, struct.Struct(f"{QVEL}d").unpack, contacts
+
+
+class _ContactCount:
+    """contacts[0] is data.ncon: _state_readers' fallback."""
+
+    __slots__ = ("data",)
+
+    def __init__(self, data: mujoco.MjData):
+        self.data = data
+
+    def __getitem__(self, i: int) -> int:
+        return self.data.ncon
 
 
 class _ControllerRaised(ControllerError):
