@@ -1,5 +1,5 @@
-"""The wrench levels' one function (quadsim.control.inner.InnerLoops.wrench, the plug-in loop's
-inner loops and mixer) against the documented equations written out independently with numpy:
+"""The function the plug-in loop calls every step (quadsim.control.actuation.Actuation.handlers:
+the inner loops and the mixer) at the wrench levels, against the documented equations written out independently with numpy:
 rotation matrices, e_R = 1/2 vee(R_d^T R - R^T R_d), M = J (-K_R e_R - K_w e_w) + w x J w, rotor
 thrusts = inverse allocation @ wrench. Its constants are folded and its mixer written out, so
 it must agree to rounding, at random states and commands, for the Crazyflie and for a rotor
@@ -14,8 +14,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from quadsim.control import CTBR, ThrustAttitude, ThrustMoments
-from quadsim.control.actuation import Actuation
-from quadsim.control.inner import InnerLoops, x_layout
+from quadsim.control.actuation import Actuation, x_layout
 from quadsim.control.mixer import mix, mixer_constants
 from quadsim.control.se3 import Gains
 from quadsim.sim import Simulator, open_world
@@ -77,7 +76,7 @@ def test_the_inner_loops_and_mixer_are_the_documented_equations(crazyflie, layou
     mc = mixer_constants(vehicle)
     assert x_layout(mc) == (layout == "crazyflie")
     gains = Gains()
-    wrench = InnerLoops(vehicle, gains).wrench
+    actuate = Actuation(vehicle, gains).handlers[CTBR]  # the wrench levels' one function
     inverse = np.linalg.inv(vehicle.allocation_matrix())
     lo, hi = mc[16], mc[17]
     rng = np.random.default_rng(7)
@@ -86,7 +85,7 @@ def test_the_inner_loops_and_mixer_are_the_documented_equations(crazyflie, layou
         q, w, commands = random_case(rng)
         qpos, qvel = (0.0, 0.0, 1.0, *q.tolist()), (0.0, 0.0, 0.0, *w.tolist())
         for command in commands:
-            u1, mx, my, mz, *rotors = wrench(command, qpos, qvel)
+            u1, mx, my, mz, *rotors = actuate(command, qpos, qvel)
             moments, scale = expected_moments(vehicle, gains, command, q, w)
             assert u1 == command.thrust
             np.testing.assert_allclose((mx, my, mz), moments, rtol=0, atol=RTOL * scale)
@@ -102,11 +101,11 @@ def test_the_inner_loops_and_mixer_are_the_documented_equations(crazyflie, layou
 def test_written_out_mixer_gives_mix_bits_for_thrust_and_moments(crazyflie):
     """The ThrustMoments level flies exactly as through `mix` (the built-in se3 as a plug-in
     returns ThrustMoments and flies bit-identically to the built-in)."""
-    wrench, mc = InnerLoops(crazyflie).wrench, mixer_constants(crazyflie)
+    actuate, mc = Actuation(crazyflie).handlers[ThrustMoments], mixer_constants(crazyflie)
     rng = np.random.default_rng(3)
     for _ in range(CASES):
         u1, moments = rng.uniform(0.0, 0.7), tuple(rng.normal(0.0, rng.choice([1e-4, 1e-3, 1e-2]), 3))
-        assert wrench(ThrustMoments(u1, moments), None, None)[4:] == mix(mc, u1, *moments)
+        assert actuate(ThrustMoments(u1, moments), None, None)[4:] == mix(mc, u1, *moments)
 
 
 def test_a_state_with_an_unnormalised_quaternion_is_normalised_first(crazyflie):

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from quadsim.control.inner import InnerLoops
+from quadsim.control.actuation import Actuation
 from quadsim.control.protocol import ThrustAttitude
 from quadsim.control.se3 import Gains, controller_constants, se3_wrench
 from quadsim.flightlog import Status
@@ -90,7 +90,7 @@ def test_offboard_position_half_and_the_inner_loop_make_the_se3_law():
     """With no jerk or yaw rate (w_d = 0) the lab's split is the report's controller exactly."""
     sim = Simulator(open_world())
     c = controller_constants(sim.vehicle, Gains(), 0.002)
-    inner = InnerLoops(sim.vehicle, Gains())
+    actuation = Actuation(sim.vehicle, Gains())
     rng = np.random.default_rng(5)
     for _ in range(50):
         q = rng.normal(size=4) * [1, 0.2, 0.2, 0.5]
@@ -105,7 +105,7 @@ def test_offboard_position_half_and_the_inner_loop_make_the_se3_law():
         class S:
             quaternion, angular_velocity = np.array(q), np.array(qvel[3:6])
         assert t == pytest.approx(u1, rel=1e-12)
-        np.testing.assert_allclose(inner.moments(ThrustAttitude(t, quat), S), (mx, my, mz), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(actuation(ThrustAttitude(t, quat), S)[1:4], (mx, my, mz), rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["map1", "map2", "map3"])

@@ -333,7 +333,7 @@ class Simulator:
         # slicing the table at row k, for a copy of the table held during the flight (a few ns
         # and REF_COLUMNS * 8 bytes a row: 4 MB for a minute at 500 Hz).
         next_row, ref_mv = io.BytesIO(table.tobytes()).readinto, reference._mv
-        controller, ctrl, inf = self.controller, memoryview(data.ctrl), math.inf
+        controller, ctrl = self.controller, memoryview(data.ctrl)
         update, handlers, reject = controller.update, self.actuation.handlers, self.actuation.reject
         check = termination
         controller.reset()
@@ -356,9 +356,7 @@ class Simulator:
                         handler = handlers[type(command)]
                     except KeyError:
                         reject(command)
-                    u1, mx, my, mz, f1, f2, f3, f4 = handler(command, qpos, qvel)
-                    if not (f1 + f2 + f3 + f4 < inf):  # a NaN anywhere reaches the rotors
-                        reject(command)
+                    u1, mx, my, mz, f1, f2, f3, f4 = handler(command, qpos, qvel)  # finite, or it raises
                 except Exception as e:
                     raise _controller_failed(controller, k, e) from e
                 write_ctrl(ctrl, 0, f1, f2, f3, f4)
