@@ -8,7 +8,9 @@ process times `--repeats` times, interleaved: a bare mj_step loop hovering in an
 `Simulator.run` of a 1 m circle at 1.5 m/s there (two laps, to the goal) with each engine,
 the same flight in both copies whatever their planners, and the loop alone (a 10 s hover
 with mj_step swapped for a no-op: the same work every step, no physics and none of its
-noise). Printed per process: CPU us a control step (process_time, which ignores time spent
+noise; the swap reaches only loops that call mj_step from Python: the numba engine's
+compiled loop, where quadsim.sim.native can step MuJoCo itself, still runs the physics in its
+"alone"). Printed per process: CPU us a control step (process_time, which ignores time spent
 waiting for a core; wall beside it), the median ratio to the bare loop, and the loop alone;
 then the medians over rounds of each copy, and this copy / the other. Only the API both
 copies share is used (Simulator, SimConfig, open_world, Circle, Hover).
