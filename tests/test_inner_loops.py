@@ -17,6 +17,7 @@ from quadsim.control import CTBR, ThrustAttitude, ThrustMoments
 from quadsim.control.actuation import Actuation, x_layout
 from quadsim.control.mixer import mix, mixer_constants
 from quadsim.control.se3 import Gains
+from quadsim.errors import ControllerError
 from quadsim.sim import Simulator, open_world
 
 RTOL = 1e-12  # of the largest term summed: the folded constants round differently, nothing more
@@ -118,3 +119,9 @@ def test_a_state_with_an_unnormalised_quaternion_is_normalised_first(crazyflie):
     state = type("S", (), {"quaternion": 1.3 * q, "angular_velocity": w})
     loop = actuation.handlers[ThrustAttitude](command, (0.0, 0.0, 0.0, *q.tolist()), (0.0, 0.0, 0.0, *w.tolist()))
     np.testing.assert_allclose(actuation(command, state), loop, rtol=1e-14, atol=1e-17)
+
+
+def test_a_zero_quaternion_is_an_unusable_command(crazyflie):
+    state = type("S", (), {"quaternion": np.array([1.0, 0.0, 0.0, 0.0]), "angular_velocity": np.zeros(3)})
+    with pytest.raises(ControllerError, match="unusable ThrustAttitude"):
+        Actuation(crazyflie)(ThrustAttitude(0.3, (0.0, 0.0, 0.0, 0.0)), state)

@@ -33,10 +33,11 @@ class Actuation:
     the flight with the wrench the rotor commands make (`wrench_of`), which costs nothing a
     step. Raises ControllerError for a command of no known level or with a non-finite value.
 
-    The loop calls `actuate(command, qpos, qvel)` itself (a call a step less), with the state
-    it read as tuples in MuJoCo's layout (the quaternion of unit length, as MuJoCo keeps it);
-    it returns the same tuple and raises the same ControllerError for a command of no known
-    level or non-finite rotor thrusts, and TypeError or ValueError for a field of the wrong type."""
+    The loop calls `handlers[type(command)](command, qpos, qvel)` itself (a call a step
+    less), with the state it read as tuples in MuJoCo's layout (the quaternion of unit length,
+    as MuJoCo keeps it), and `reject` on a KeyError; a handler returns the same tuple, raises
+    the same ControllerError for non-finite rotor thrusts, and TypeError, ValueError or
+    ArithmeticError (a zero quaternion) for an unusable field."""
 
     def __init__(self, vehicle: Vehicle, gains: Gains = Gains()):
         if len(vehicle.thrust_max) != 4:
@@ -50,9 +51,9 @@ class Actuation:
         # Only the inner loops read the state (its attitude and body rates).
         qpos, qvel = mujoco_layout(state) if type(command) in INNER_LEVELS else (None, None)
         handler = self.handlers.get(type(command)) or self.reject(command)
-        try:  # a field of the wrong type (an array, a string, None) fails in the handler or the mixer
+        try:  # a field of the wrong type (an array, a string, None) or value (a zero quaternion) fails in there
             return handler(command, qpos, qvel)
-        except (TypeError, ValueError) as e:
+        except (TypeError, ValueError, ArithmeticError) as e:
             raise ControllerError(f"update() returned an unusable {type(command).__name__}: {e}") from None
 
     def reject(self, command):
