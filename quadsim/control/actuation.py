@@ -98,7 +98,8 @@ def _handlers(mc, k_thrust: float, inner: InnerLoops, reject) -> dict:
             f1, f2, f3, f4 = command.thrusts
         else:  # RotorSpeeds: thrust = k_thrust w^2
             f1, f2, f3, f4 = command.speeds
-            f1, f2, f3, f4 = k_thrust * f1 * f1, k_thrust * f2 * f2, k_thrust * f3 * f3, k_thrust * f4 * f4
+            f1, f2 = k_thrust * f1 * f1, k_thrust * f2 * f2
+            f3, f4 = k_thrust * f3 * f3, k_thrust * f4 * f4
         # Clipped by comparisons, not min/max calls (a third of the cost); a NaN passes through
         # to the finiteness check.
         f1, f2 = lo if f1 < lo else hi if f1 > hi else f1, lo if f2 < lo else hi if f2 > hi else f2
@@ -127,9 +128,12 @@ def _handlers(mc, k_thrust: float, inner: InnerLoops, reject) -> dict:
             mx, my, mz = command.moments
         u1 = command.thrust
         if x:
-            t, mxc, myc, mzc = share * u1, cx * mx, cy * my, cz * mz
+            # (Assignments of at most three names: CPython builds a tuple for four.)
+            t = share * u1
+            mxc, myc, mzc = cx * mx, cy * my, cz * mz
             p, q = t - mxc, t + mxc
-            f1, f2, f3, f4 = p - myc - mzc, p + myc + mzc, q + myc - mzc, q - myc + mzc
+            f1, f2 = p - myc - mzc, p + myc + mzc
+            f3, f4 = q + myc - mzc, q - myc + mzc
             if lo <= f1 and f1 <= hi and lo <= f2 and f2 <= hi and lo <= f3 and f3 <= hi and lo <= f4 and f4 <= hi:
                 return u1, mx, my, mz, f1, f2, f3, f4
         f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
