@@ -28,9 +28,8 @@ class InnerLoops:
     error quaternion (w_e, v_e) = conj(q_d) q (attitude_error, the state's quaternion of unit
     length); the attitude gains a = -2 J K_R, the rate gains r = J K_w, and w x J w = (g_x w_y
     w_z, ...) with g = (J_z - J_y, J_x - J_z, J_y - J_x). Equal to the equations above within
-    rounding (tests/test_inner_loops.py).
-    _rate_moments is the law with its errors given, for loops that make their own (the
-    profiled path's attitude loop). Stateless, so reset() has nothing to forget."""
+    rounding (tests/test_inner_loops.py). _rate_moments is the law with its errors given, for
+    loops that make their own (the profiled path's attitude loop)."""
 
     def __init__(self, vehicle: Vehicle, gains: Gains = Gains()):
         self.inertia = jx, jy, jz = tuple(map(float, vehicle.inertia))
@@ -40,9 +39,6 @@ class InnerLoops:
         self.rate_gains = tuple(j * k for j, k in zip(self.inertia, self.k_rate))
         self.gyroscopic = (jz - jy, jx - jz, jy - jx)
         self._rate_moments = _rate_moments(self.inertia, self.k_rot, self.k_rate)
-
-    def reset(self) -> None:
-        pass
 
 
 def _rate_moments(inertia, k_rot, k_rate):
