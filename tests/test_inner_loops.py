@@ -1,9 +1,10 @@
-"""The function the plug-in loop calls every step (quadsim.control.actuation.Actuation.handlers:
-the inner loops and the mixer) at the wrench levels, against the documented equations written out independently with numpy:
-rotation matrices, e_R = 1/2 vee(R_d^T R - R^T R_d), M = J (-K_R e_R - K_w e_w) + w x J w, rotor
-thrusts = inverse allocation @ wrench. Its constants are folded and its mixer written out, so
-it must agree to rounding, at random states and commands, for the Crazyflie and for a rotor
-order the written-out mixer does not cover."""
+"""The function the plug-in loop calls every step at the wrench levels (the inner loops and
+the mixer: quadsim.control.actuation's handlers), against the documented equations written
+out independently with numpy: rotation matrices, e_R = 1/2 vee(R_d^T R - R^T R_d),
+M = J (-K_R e_R - K_w e_w) + w x J w, rotor thrusts = inverse allocation @ wrench. Its
+constants are folded and its mixer written out, so it must agree to rounding, at random
+states and commands, for the Crazyflie and for a rotor order the written-out mixer does not
+cover."""
 
 from __future__ import annotations
 
