@@ -12,42 +12,33 @@ applies the rotors' limits as for every other level. Plain floats: these run eve
 
 from __future__ import annotations
 
-from quadsim.control.protocol import CTBR, ThrustAttitude
+from math import sqrt
+
 from quadsim.control.se3 import Gains
 from quadsim.vehicle import Vehicle
 
 
 class InnerLoops:
-    """moments(command, state) -> (Mx, My, Mz) N m, body frame, for a CTBR or ThrustAttitude
-    command; stateless, so reset() has nothing to forget. rate_loop and attitude_loop are the
-    same per level on the vehicle's state in MuJoCo's layout (qpos (7,), qvel (6,) sequences
-    of floats; the position and velocity unused), which the simulator's loop has as tuples."""
+    """The inner loops' constants for a vehicle, folded once (quadsim.control.actuation flies
+    them on plain floats, with the mixer, in the function it calls every step):
+
+        M_x = a_x s v_ex - r_x e_wx + g_x w_y w_z,  and so on for y and z,
+
+    with e_w = w - w_cmd (CTBR) or w (attitude); e_R = 2 s v_e, s = w_e / |q_d|^2, from the
+    error quaternion (w_e, v_e) = conj(q_d) q (attitude_error, the state's quaternion of unit
+    length); the attitude gains a = -2 J K_R, the rate gains r = J K_w, and w x J w = (g_x w_y
+    w_z, ...) with g = (J_z - J_y, J_x - J_z, J_y - J_x). Equal to the equations above within
+    rounding (tests/test_inner_loops.py). _rate_moments is the law with its errors given, for
+    loops that make their own (the profiled path's attitude loop)."""
 
     def __init__(self, vehicle: Vehicle, gains: Gains = Gains()):
-        self.inertia = tuple(map(float, vehicle.inertia))
+        self.inertia = jx, jy, jz = tuple(map(float, vehicle.inertia))
         self.k_rot = tuple(map(float, gains.k_rot))
         self.k_rate = tuple(map(float, gains.k_rate))
+        self.attitude_gains = tuple(-2.0 * j * k for j, k in zip(self.inertia, self.k_rot))
+        self.rate_gains = tuple(j * k for j, k in zip(self.inertia, self.k_rate))
+        self.gyroscopic = (jz - jy, jx - jz, jy - jx)
         self._rate_moments = _rate_moments(self.inertia, self.k_rot, self.k_rate)
-
-    def reset(self) -> None:
-        pass
-
-    def moments(self, command, state) -> tuple[float, float, float]:
-        if isinstance(command, CTBR):
-            return self.rate_loop(command, mujoco_layout(state)[1])
-        if isinstance(command, ThrustAttitude):
-            return self.attitude_loop(command, *mujoco_layout(state))
-        raise TypeError(f"InnerLoops takes CTBR or ThrustAttitude, got {type(command).__name__}")
-
-    def rate_loop(self, command: CTBR, qvel) -> tuple[float, float, float]:
-        _, _, _, wx, wy, wz = qvel
-        px, py, pz = command.body_rates
-        return self._rate_moments(wx, wy, wz, wx - px, wy - py, wz - pz, 0.0, 0.0, 0.0)
-
-    def attitude_loop(self, command: ThrustAttitude, qpos, qvel) -> tuple[float, float, float]:
-        _, _, _, wx, wy, wz = qvel
-        ex, ey, ez = attitude_error(tuple(command.quaternion), qpos[3:7])
-        return self._rate_moments(wx, wy, wz, wx, wy, wz, ex, ey, ez)
 
 
 def _rate_moments(inertia, k_rot, k_rate):
@@ -68,8 +59,11 @@ def _rate_moments(inertia, k_rot, k_rate):
 
 def mujoco_layout(state) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """(qpos, qvel) in MuJoCo's layout with the attitude and body rates of `state` (a
-    quadsim.control.protocol.State); the position and velocity slots are zero."""
-    return (0.0, 0.0, 0.0, *state.quaternion.tolist()), (0.0, 0.0, 0.0, *state.angular_velocity.tolist())
+    quadsim.control.protocol.State), the quaternion normalised (an estimate's may not be
+    of unit length); the position and velocity slots are zero."""
+    w, x, y, z = state.quaternion.tolist()
+    n = sqrt(w * w + x * x + y * y + z * z) or 1.0
+    return (0.0, 0.0, 0.0, w / n, x / n, y / n, z / n), (0.0, 0.0, 0.0, *state.angular_velocity.tolist())
 
 
 def attitude_error(desired, actual) -> tuple[float, float, float]:
