@@ -35,34 +35,53 @@ def kernel_constants(c, mc, lim) -> np.ndarray:
 
 
 @inline_when_compiled
-def flight_step(consts, k, ncon, qpos, qvel, act, ref, ctrl, row):
-    """End the flight (return its termination code) or fly control step k: write the rotor
-    thrusts to ctrl and the log row (qpos, qvel, act, u1 Mx My Mz, rotor commands) to row."""
-    code = termination(consts[MC_END:LIM_END], k, ncon, qpos, qvel)
+def split_constants(consts):
+    """(c, mc, lim, integral): consts' se3 constants, mixer constants, limits and integral,
+    split once a compiled call. The limits as a tuple: termination stays a call (inlined, numba
+    warns on its SSA), and a call on tuples updates no reference counts."""
+    lim = consts[MC_END:LIM_END]
+    return (consts[0:C_END], consts[C_END:MC_END],
+            (lim[0], lim[1], lim[2], lim[3], lim[4], lim[5], lim[6], lim[7], lim[8], lim[9], lim[10], lim[11],
+             lim[12], lim[13], lim[14]),
+            consts[LIM_END:CONSTANTS])
+
+
+@inline_when_compiled
+def flight_step(c, mc, lim, integral, k, ncon, qpos, qvel, act, table, ctrl, log):
+    """End the flight (return its termination code) or fly control step k on reference row
+    table[k]: write the rotor thrusts to ctrl and log row k (qpos, qvel, act, u1 Mx My Mz, rotor
+    commands). Rows are read and written by index: a row view would update a reference count
+    twice a step (~0.1 us for the step's views)."""
+    q = (qpos[0], qpos[1], qpos[2], qpos[3], qpos[4], qpos[5], qpos[6])
+    v = (qvel[0], qvel[1], qvel[2], qvel[3], qvel[4], qvel[5])
+    code = termination(lim, k, ncon, q, v)
     if code != FLYING:
         return code
-    u1, mx, my, mz = se3_wrench(consts[0:C_END], consts[LIM_END:CONSTANTS], qpos, qvel, ref)
-    f1, f2, f3, f4 = mix(consts[C_END:MC_END], u1, mx, my, mz)
+    ref = (table[k, 0], table[k, 1], table[k, 2], table[k, 3], table[k, 4], table[k, 5], table[k, 6], table[k, 7],
+           table[k, 8], table[k, 9], table[k, 10], table[k, 11], table[k, 12], table[k, 13], table[k, 14],
+           table[k, 15], table[k, 16])
+    u1, mx, my, mz = se3_wrench(c, integral, q, v, ref)
+    f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
     ctrl[0] = f1
     ctrl[1] = f2
     ctrl[2] = f3
     ctrl[3] = f4
     for i in range(QPOS):
-        row[i] = qpos[i]
+        log[k, i] = q[i]
     for i in range(QVEL):
-        row[QPOS + i] = qvel[i]
+        log[k, QPOS + i] = v[i]
     j = QPOS + QVEL
     for i in range(act.shape[0]):
-        row[j + i] = act[i]
+        log[k, j + i] = act[i]
     j += act.shape[0]
-    row[j] = u1
-    row[j + 1] = mx
-    row[j + 2] = my
-    row[j + 3] = mz
-    row[j + 4] = f1
-    row[j + 5] = f2
-    row[j + 6] = f3
-    row[j + 7] = f4
+    log[k, j] = u1
+    log[k, j + 1] = mx
+    log[k, j + 2] = my
+    log[k, j + 3] = mz
+    log[k, j + 4] = f1
+    log[k, j + 5] = f2
+    log[k, j + 6] = f3
+    log[k, j + 7] = f4
     return FLYING
 
 
@@ -72,7 +91,7 @@ def inlined_functions() -> tuple:
     from quadsim.control import mixer
     from quadsim.sim import termination as term
 
-    return (flight_step, se3_wrench, mix, mixer._headroom, mixer._room, term.termination)
+    return (split_constants, flight_step, se3_wrench, mix, mixer._headroom, mixer._room, term.termination)
 
 
 def compile_with_flight_step(fn):
@@ -88,7 +107,8 @@ def single(consts, k, ncon, qpos, qvel, act, table, ctrl, log):
     once the flight ends): the per-step engine, where quadsim.sim.native is not available."""
     if k >= table.shape[0]:  # the end of the reference: termination ends the flight
         return termination(consts[MC_END:LIM_END], k, ncon, qpos, qvel)
-    return flight_step(consts, k, ncon, qpos, qvel, act, table[k], ctrl, log[k])
+    c, mc, lim, integral = split_constants(consts)
+    return flight_step(c, mc, lim, integral, k, ncon, qpos, qvel, act, table, ctrl, log)
 
 
 @functools.cache

@@ -11,7 +11,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from quadsim.sim.kernels import LIM_END, MC_END, flight_step
+from quadsim.sim.kernels import LIM_END, MC_END, flight_step, split_constants
 from quadsim.sim.termination import FLYING, termination
 
 _BYTE_POINTER = ir.IntType(8).as_pointer()
@@ -54,13 +54,14 @@ def fly(fn, model, data, ncon_at, substeps, consts, qpos, qvel, act, table, ctrl
     qpos, qvel, act and ctrl are `data`'s own arrays. at[0] is kept equal to the rows written.
     Returns the termination code (FLYING: step k1 is reached and the flight goes on)."""
     n = table.shape[0]
+    c, mc, lim, integral = split_constants(consts)
     for k in range(k0, k1):
         ncon = read_int32(data + ncon_at)
         # kernels.single's step, written out: called, it would pay a reference count per array
         # argument each step; inlined (itself holding inlined calls), it doubled the compile.
         if k >= n:  # the end of the reference: termination ends the flight
             return termination(consts[MC_END:LIM_END], k, ncon, qpos, qvel)
-        code = flight_step(consts, k, ncon, qpos, qvel, act, table[k], ctrl, log[k])
+        code = flight_step(c, mc, lim, integral, k, ncon, qpos, qvel, act, table, ctrl, log)
         if code != FLYING:
             return code
         at[0] = k + 1
