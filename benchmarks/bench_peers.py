@@ -91,9 +91,41 @@ def worker_quadsim(ns, repeats):
     for n in ns:
         flights = fly_batch([sim] * n, [circle] * n, engine="numba")
         rms = circle_error(flights[0].log.time, flights[0].log.position)
+        # Each batch's logs (~2.5 MB a flight) are let go before the next is timed, as a sweep
+        # keeps metrics, not logs: memory the VM has never backed costs ~9 us a page to touch.
+        del flights
         for _ in range(repeats):
             w, c, fs = timed(lambda: fly_batch([sim] * n, [circle] * n, engine="numba"))
             yield row("fly_batch, engine numba", n, w, c, sum(len(f.log) for f in fs) / RATE, rms)
+            del fs
+    yield from vector_env(ns, repeats)
+
+
+def vector_env(ns, repeats):
+    """quadsim/Hover-v0's vector env (one compiled call an env step over every copy): CTBR
+    hover actions with seeded noise at 100 Hz, five 2 ms MuJoCo steps an env step, SECONDS of
+    simulated time a copy (episodes that end are reset inside the step, as in training)."""
+    import gymnasium as gym
+    import numpy as np
+
+    import quadsim.envs  # noqa: F401  (registers the envs)
+
+    steps = round(SECONDS * 100)
+    for n in ns:
+        env = gym.make_vec("quadsim/Hover-v0", num_envs=n, vectorization_mode="vector_entry_point")
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        actions = env.copies.actions.hover + rng.uniform(-0.05, 0.05, (steps, n, 4)).astype(np.float32)
+
+        def episode():
+            for action in actions:
+                env.step(action)
+
+        episode()
+        for _ in range(repeats):
+            w, c, _ = timed(episode)
+            yield row("vector env Hover-v0, CTBR, 500 Hz physics", n, w, c, n * SECONDS)
+        env.close()
 
 
 def worker_floors(ns, repeats):
