@@ -93,10 +93,15 @@ def compile_kernel(fn, inlined=()):
     import numba
 
     previous = numba.config.CACHE_DIR
-    # How the inlined functions are registered shapes the machine code too: it is digested.
-    numba.config.CACHE_DIR = str(cache_dir((fn, *inlined, register_inlined, inline_when_compiled)))  # read when caching is set up
+    # How the inlined functions are registered and the options below shape the machine code
+    # too: they are digested.
+    numba.config.CACHE_DIR = str(cache_dir((fn, *inlined, register_inlined, inline_when_compiled,
+                                            compile_kernel)))  # read when caching is set up
     try:
-        kernel = numba.njit(cache=True, nogil=True)(fn)
+        # error_model "numpy": a float division by zero gives inf or NaN (which termination
+        # catches) rather than a test and a branch before every division (~50 ns a control
+        # step of the se3 law and mixer); the kernels divide only by guarded non-zero values.
+        kernel = numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
         _kernels.append(kernel)
         return kernel
     finally:
