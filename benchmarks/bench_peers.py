@@ -84,9 +84,11 @@ def worker_quadsim(ns, repeats):
         sim = Simulator(world, SimConfig(engine=engine))
         flight = sim.run(circle)  # warm-up: numba compiles or loads its cache
         rms = circle_error(flight.log.time, flight.log.position)
+        del flight  # as for batches below: no log held while the next flight is timed
         for _ in range(repeats):
             w, c, f = timed(lambda: sim.run(circle))
             yield row(f"Simulator.run, engine {engine}", 1, w, c, len(f.log) / RATE, rms)
+            del f
     sim = Simulator(world, SimConfig(engine="numba"))
     for n in ns:
         flights = fly_batch([sim] * n, [circle] * n, engine="numba")
