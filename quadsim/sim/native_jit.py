@@ -11,7 +11,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from quadsim.sim.kernels import flight_step, split_constants
+from quadsim.sim.kernels import flight_step, split_constants, state_tuples
 from quadsim.sim.termination import FLYING, termination
 
 _BYTE_POINTER = ir.IntType(8).as_pointer()
@@ -60,8 +60,8 @@ def fly(fn, model, data, ncon_at, substeps, consts, qpos, qvel, act, table, ctrl
         # kernels.single's step, written out: called, it would pay a reference count per array
         # argument each step; inlined (itself holding inlined calls), it doubled the compile.
         if k >= n:  # the end of the reference: termination ends the flight
-            return termination(lim, k, ncon, (qpos[0], qpos[1], qpos[2], qpos[3], qpos[4], qpos[5], qpos[6]),
-                               (qvel[0], qvel[1], qvel[2], qvel[3], qvel[4], qvel[5]))
+            q, v = state_tuples(qpos, qvel)
+            return termination(lim, k, ncon, q, v)
         code = flight_step(c, mc, lim, integral, k, ncon, qpos, qvel, act, table, ctrl, log)
         if code != FLYING:
             return code
