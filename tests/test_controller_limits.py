@@ -76,3 +76,21 @@ def test_limits_that_are_not_feasibility_limits_are_one_error_line(tmp_path, run
     assert code == 2 and out == ""
     assert err.strip().splitlines() == [f"error: controller '{path}:Slow': feasibility_limits must be a "
                                         "quadsim.planning.feasibility.FeasibilityLimits (or absent), not dict"]
+
+
+def test_plan_shows_the_plan_fly_flies_for_a_controller(tmp_path, run_cli):
+    code, out, err = run_cli("plan", "map2", "--controller", "pid", "--json")
+    shown = json.loads(out)
+    flown = quadsim.fly(quadsim.load_world("map2"), speed=1.5, controller="pid")
+    assert code == 0 and shown["controller"] == "pid" and shown["speed_capped"] is True
+    assert shown["total_time"] == flown.plan.total_time and shown["waypoints"] == flown.plan.waypoints.tolist()
+    assert shown["controller_limits"] == {"max_tilt": math.radians(15.0), "max_speed": 1.0}
+    assert "the controller's limits: max_tilt 15 deg, max_speed 1 m/s" in err
+    path = tmp_path / "slow.py"
+    path.write_text(SLOW)
+    code, out, _ = run_cli("plan", "map1", "--controller", f"{path}:Slow")
+    assert code == 0 and f"controller   {path}:Slow  (planned within its limits: max_speed 0.8 m/s)" in out
+    code, out, err = run_cli("plan", "map1", "--controller", "nope")
+    assert code == 2 and out == "" and err.strip().splitlines() == [
+        "error: --controller: controller 'nope' is not a built-in; use one of se3, mellinger, pid, or FILE.py:Class "
+        "or module:Class"]

@@ -8,7 +8,8 @@ import warnings
 
 from quadsim.atomic import write_atomically
 from quadsim.cli.common import add_plan_args, json_safe, planner_from_args, writable_arg
-from quadsim.errors import QuadsimError
+from quadsim.control.plugins import controller_label, controller_limits
+from quadsim.errors import ControllerError, QuadsimError
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
 from quadsim.planning.pipeline import STAGES, plan
 from quadsim.planning.plugin import is_spec
@@ -25,6 +26,10 @@ def add_parser(sub) -> None:
                     "constraint, the certified clearance and the wall time of each stage; warns when the "
                     "requested speed was capped. Exit 2 on bad input, 3 if no path exists.")
     add_plan_args(p)
+    p.add_argument("--controller", default="se3", metavar="SPEC",
+                   help="plan for this controller as `quadsim fly --controller SPEC` does: within the "
+                        "feasibility limits it declares (pid: 1 m/s, 15 deg), if any (default se3: the "
+                        "vehicle's own limits)")
     p.add_argument("--json", action="store_true", help="print a JSON object instead of text")
     p.add_argument("--export", metavar="TRAJ.csv",
                    help="write the trajectory as a Crazyflie polynomial CSV (uav_trajectories / "
@@ -36,7 +41,12 @@ def run(args) -> int:
     world = load_world(args.map)
     if args.export:
         writable_arg(args.export, "--export", inputs=[resolve_map_path(args.map)])
-    result = plan(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal)
+    try:
+        limits = controller_limits(args.controller)
+    except ControllerError as e:
+        raise QuadsimError(f"--controller: {e}") from None
+    result = plan(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal,
+                  limits=limits)
     warn_if_capped(result)
     if args.export:
         if not hasattr(result.trajectory, "coefficients"):
@@ -67,6 +77,8 @@ def _as_dict(result, args) -> dict:
     return {
         "map": args.map,
         "planner": result.planner,
+        "controller": controller_label(args.controller),
+        "controller_limits": None if result.controller_limits is None else result.controller_limits.declared(),
         "speed": args.speed,
         "start": result.path[0].tolist(),
         "goal": result.path[-1].tolist(),
@@ -98,6 +110,9 @@ def _print_text(result, args) -> None:
 
     print(f"map          {args.map}")
     print(f"planner      {result.planner}  (speed {args.speed:g} m/s)")
+    declared = "" if result.controller_limits is None else result.controller_limits.describe()
+    if declared:
+        print(f"controller   {controller_label(args.controller)}  (planned within its limits: {declared})")
     searched = "user planner" if is_spec(result.planner) else "A* path"
     print(f"waypoints    {len(result.waypoints)}  ({searched}: {len(result.path)} points, "
           f"{result.astar_cost:.2f} m)")
