@@ -20,6 +20,8 @@ class FlightMetrics:
     """flight_time: s. path_length: m flown. mean_speed, max_speed: m/s. min_clearance: m from
     the vehicle's centre to the nearest obstacle over the flown path. peak_rotor_saturation:
     largest commanded rotor thrust as a fraction of its limit (1 = saturated).
+    rotor_limit_steps: the fraction of control steps with a rotor commanded at its thrust limit
+    or floor (the mixer gave up part of the wrench, or a rotor-level command was clipped).
     mean_abs_position_error, mean_abs_velocity_error: [x, y, z] m and m/s (Table I)."""
 
     flight_time: float
@@ -28,6 +30,7 @@ class FlightMetrics:
     max_speed: float
     min_clearance: float
     peak_rotor_saturation: float
+    rotor_limit_steps: float
     mean_abs_position_error: tuple[float, float, float]
     mean_abs_velocity_error: tuple[float, float, float]
 
@@ -51,7 +54,7 @@ def flight_metrics(flight: Flight, world: World, vehicle: Vehicle) -> FlightMetr
     log = flight.log
     if len(log) == 0:  # ended before its first control step
         zero = (0.0, 0.0, 0.0)
-        return FlightMetrics(0.0, 0.0, 0.0, 0.0, float("inf"), 0.0, zero, zero)
+        return FlightMetrics(0.0, 0.0, 0.0, 0.0, float("inf"), 0.0, 0.0, zero, zero)
     speed = np.linalg.norm(log.velocity, axis=1)
     return FlightMetrics(
         flight_time=float(flight.end_time),
@@ -60,6 +63,9 @@ def flight_metrics(flight: Flight, world: World, vehicle: Vehicle) -> FlightMetr
         max_speed=float(speed.max()),
         min_clearance=min_clearance(world, log.position),
         peak_rotor_saturation=float((log.rotor_commands / vehicle.thrust_max).max()),
+        # The mixer and the rotor levels clip to exactly these bounds (quadsim.control.mixer).
+        rotor_limit_steps=float(((log.rotor_commands >= vehicle.thrust_max.min())
+                                 | (log.rotor_commands <= vehicle.thrust_min.max())).any(axis=1).mean()),
         mean_abs_position_error=tuple(np.abs(log.position - log.desired_position).mean(axis=0).tolist()),
         mean_abs_velocity_error=tuple(np.abs(log.velocity - log.desired_velocity).mean(axis=0).tolist()),
     )

@@ -51,7 +51,8 @@ def print_result(r: FlightResult) -> None:
     print(f"path length       {m.path_length:.3f} m flown (planned {r.plan.path_length:.3f} m)")
     print(f"speed             mean {m.mean_speed:.3f} m/s, max {m.max_speed:.3f} m/s")
     print(f"min clearance     {m.min_clearance:.3f} m (vehicle centre to nearest obstacle)")
-    print(f"rotor saturation  {m.peak_rotor_saturation:.0%} of the thrust limit at peak")
+    print(f"rotor saturation  {m.peak_rotor_saturation:.0%} of the thrust limit at peak; a rotor at a limit in "
+          f"{m.rotor_limit_steps:.1%} of the control steps")
     print(f"wall time         planning {r.planning_time * 1e3:.1f} ms, simulation {r.simulation_time * 1e3:.1f} ms "
           f"({m.flight_time / max(r.simulation_time, 1e-9):.0f}x real time)")
     print("tracking error    mean absolute (the report's Table I)")

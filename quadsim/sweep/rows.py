@@ -26,6 +26,7 @@ WALL_TIME_COLUMNS = ("planning_time", "simulation_time", "wall_time")  # all tha
 COLUMNS = (
     *KEY_COLUMNS, "status", "message", "collided_with",
     "flight_time", "path_length", "mean_speed", "max_speed", "min_clearance", "peak_rotor_saturation",
+    "rotor_limit_steps",
     *(f"{name}_{axis}" for name in VECTOR_COLUMNS for axis in "xyz"),
     "planned_path_length", "planned_time", "planned_mean_speed", "speed_capped", *WALL_TIME_COLUMNS, "record",
     "settings",  # quadsim.sweep.tasks.settings_of: the profile and simulation settings flown
