@@ -467,6 +467,16 @@ def test_a_file_that_is_not_a_sweep_is_left_alone(tmp_path):
     assert out.read_text() == "a,b\n1,2\n"
 
 
+def test_another_versions_table_is_named_as_such_and_left_alone(tmp_path):
+    out = tmp_path / "old.csv"
+    header = ",".join(c for c in sweep.COLUMNS if c != "rotor_limit_steps") + ",extra_metric\n"
+    out.write_text(header)
+    with pytest.raises(sweep.SweepError, match=r"another quadsim version's sweep table \(missing rotor_limit_steps; "
+                                               r"unknown extra_metric\); resume it with that version"):
+        RowTable(out, resume=True)
+    assert out.read_text() == header
+
+
 def test_a_sweep_that_never_starts_leaves_no_file(tmp_path):
     out = tmp_path / "rows.csv"
     with pytest.raises(sweep.SweepError, match="workers must be a whole number >= 1"):

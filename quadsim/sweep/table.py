@@ -67,7 +67,8 @@ class _LineFile:
             if self.csv:
                 reader = csv.DictReader(lines)
                 if tuple(reader.fieldnames or ())[:len(COLUMNS)] != COLUMNS:
-                    raise SweepError(f"{self.path}: its columns are not a quadsim sweep's; choose another file")
+                    raise SweepError(_not_these_columns(
+                        self.path, reader.fieldnames or (), "its columns are not a quadsim sweep's"))
                 for record in reader:
                     if None in record or None in record.values():  # more or fewer cells than columns
                         raise SweepError(f"{self.path}: the row on line {reader.line_num} is torn (not "
@@ -82,7 +83,8 @@ class _LineFile:
                         raise SweepError(f"{self.path}: not a quadsim sweep's results (line {n} is not JSON); "
                                          "choose another file") from None
                     if not isinstance(row, dict) or tuple(row)[:len(COLUMNS)] != COLUMNS:
-                        raise SweepError(f"{self.path}: line {n} is not a quadsim sweep row; choose another file")
+                        raise SweepError(_not_these_columns(self.path, row if isinstance(row, dict) else (),
+                                                            f"line {n} is not a quadsim sweep row"))
                     yield row
 
     def drop_partial_tail(self) -> None:
@@ -124,12 +126,26 @@ def _pyarrow():
     return pa, importlib.import_module("pyarrow.parquet")
 
 
+def _not_these_columns(path, columns, foreign: str) -> str:
+    """Why a file with these columns is no sweep table of this version: another version's (it
+    starts with the key columns) names what differs; anything else is `foreign`."""
+    columns = tuple(columns)
+    if columns[:len(KEY_COLUMNS)] != KEY_COLUMNS:
+        return f"{path}: {foreign}; choose another file"
+    missing = ", ".join(c for c in COLUMNS if c not in columns)
+    extra = ", ".join(c for c in columns if c not in COLUMNS)
+    differ = "; ".join(part for part in (missing and f"missing {missing}", extra and f"unknown {extra}") if part)
+    return (f"{path}: another quadsim version's sweep table ({differ or 'columns in another order'}); "
+            "resume it with that version, or choose another file")
+
+
 def _read_parquet(path: Path) -> Iterator[dict]:
     pa, pq = _pyarrow()
     try:
         parquet = pq.ParquetFile(path)
         if tuple(parquet.schema_arrow.names) != COLUMNS:
-            raise SweepError(f"{path}: its columns are not a quadsim sweep's; choose another file")
+            raise SweepError(_not_these_columns(path, parquet.schema_arrow.names,
+                                                "its columns are not a quadsim sweep's"))
         for batch in parquet.iter_batches():
             yield from batch.to_pylist()
     except pa.ArrowException as e:
