@@ -20,8 +20,9 @@ class FlightMetrics:
     """flight_time: s. path_length: m flown. mean_speed, max_speed: m/s. min_clearance: m from
     the vehicle's centre to the nearest obstacle over the flown path. peak_rotor_saturation:
     largest commanded rotor thrust as a fraction of its limit (1 = saturated).
-    rotor_limit_steps: the fraction of control steps with a rotor commanded at its thrust limit
-    or floor (the mixer gave up part of the wrench, or a rotor-level command was clipped).
+    rotor_limit_steps: the fraction of control steps with a rotor commanded at the thrust limit
+    or floor the mixer clips to (the tightest rotor's): the mixer gave up part of the wrench, or
+    a rotor-level command was clipped. All four at the floor is motors off, not counted.
     mean_abs_position_error, mean_abs_velocity_error: [x, y, z] m and m/s (Table I)."""
 
     flight_time: float
@@ -63,12 +64,18 @@ def flight_metrics(flight: Flight, world: World, vehicle: Vehicle) -> FlightMetr
         max_speed=float(speed.max()),
         min_clearance=min_clearance(world, log.position),
         peak_rotor_saturation=float((log.rotor_commands / vehicle.thrust_max).max()),
-        # The mixer and the rotor levels clip to exactly these bounds (quadsim.control.mixer).
-        rotor_limit_steps=float(((log.rotor_commands >= vehicle.thrust_max.min())
-                                 | (log.rotor_commands <= vehicle.thrust_min.max())).any(axis=1).mean()),
+        rotor_limit_steps=rotor_limit_steps(log.rotor_commands, vehicle),
         mean_abs_position_error=tuple(np.abs(log.position - log.desired_position).mean(axis=0).tolist()),
         mean_abs_velocity_error=tuple(np.abs(log.velocity - log.desired_velocity).mean(axis=0).tolist()),
     )
+
+
+def rotor_limit_steps(rotor_commands: np.ndarray, vehicle: Vehicle) -> float:
+    """FlightMetrics.rotor_limit_steps of (N, 4) rotor commands, N."""
+    # The mixer and the rotor levels clip to exactly these bounds (quadsim.control.mixer).
+    at_floor = rotor_commands <= vehicle.thrust_min.max()
+    at_limit = (rotor_commands >= vehicle.thrust_max.min()) | at_floor
+    return float((at_limit.any(axis=1) & ~at_floor.all(axis=1)).mean())
 
 
 def path_deviation(positions: np.ndarray, trajectory, rate: float = 1000.0) -> np.ndarray:

@@ -90,7 +90,14 @@ def test_plan_shows_the_plan_fly_flies_for_a_controller(tmp_path, run_cli):
     path.write_text(SLOW)
     code, out, _ = run_cli("plan", "map1", "--controller", f"{path}:Slow")
     assert code == 0 and f"controller   {path}:Slow  (planned within its limits: max_speed 0.8 m/s)" in out
-    code, out, err = run_cli("plan", "map1", "--controller", "nope")
-    assert code == 2 and out == "" and err.strip().splitlines() == [
-        "error: --controller: controller 'nope' is not a built-in; use one of se3, mellinger, pid, or FILE.py:Class "
-        "or module:Class"]
+    code, out, _ = run_cli("plan", "map1", "--planner", "report", "--controller", "pid", "--json")
+    report = json.loads(out)  # the report planner never retimes: nothing was fitted to the limits
+    assert code == 0 and report["controller_limits"] is None and report["max_speed"] > 1.0
+    code, out, _ = run_cli("plan", "map1", "--planner", "report", "--controller", "pid")
+    assert "planner 'report' keeps its own timing" in out
+    for spec, says in (("nope", "controller 'nope' is not a built-in; use one of se3, mellinger, pid, or "
+                                "FILE.py:Class or module:Class"),
+                       ("json:loads", "controller 'json:loads' is not a controller: it needs reset() and update(")):
+        code, out, err = run_cli("plan", "map1", "--controller", spec)
+        assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+        assert err.startswith(f"error: --controller: {says}")

@@ -115,7 +115,7 @@ BAD_PLUGINS = {
     "no such module": ("no_such_module_here:PD", "no module named 'no_such_module_here'"),
     "not a controller": ("{dir}/ctl.py:NotOne", "is not a controller: it needs reset() and update("),
     "wrong command type": ("{dir}/ctl.py:Tuple", "update() returned tuple; return one of RotorThrusts"),
-    "NaN command": ("{dir}/ctl.py:NaN", "non-finite command"),
+    "NaN command": ("{dir}/ctl.py:NaN", "': update() returned a non-finite command: ThrustMoments(thrust=nan"),
     "wrong length": ("{dir}/ctl.py:ThreeRotors", "unusable RotorThrusts"),
     "raises when built": ("{dir}/ctl.py:Broken", "building it as Broken(vehicle) raised KeyError"),
     "raises on its first update": ("{dir}/ctl.py:FirstUpdate", "its first update raised ZeroDivisionError"),

@@ -177,17 +177,22 @@ def test_record_rate_keeps_every_nth_control_step(tiny_map, tmp_path, run_cli):
 def test_rotor_limit_steps_counts_the_steps_a_rotor_was_clipped(run_cli):
     """The lab profile's flight hits the rotors' limits in a few percent of its steps; counted
     here one step at a time against the model's actuator range, and printed by the CLI."""
+    from quadsim.metrics import rotor_limit_steps
     from quadsim.profiles import load_profile
-
     from quadsim.scene import compile_scene
+    from quadsim.vehicle import vehicle_from_model
 
     result = fly(load_world("map1"), speed=1.5, profile=load_profile("lab"))
     ctrlrange = compile_scene(result.world).actuator_ctrlrange
     low, high = ctrlrange[:, 0].max(), ctrlrange[:, 1].min()
     commands = result.flight.log.rotor_commands
-    clipped = sum(1 for row in commands if any(f >= high or f <= low for f in row))
+    clipped = sum(1 for row in commands if any(f >= high or f <= low for f in row) and not all(f <= low for f in row))
     assert 0 < clipped < len(commands)
     assert result.metrics.rotor_limit_steps == clipped / len(commands)
     assert fly(load_world("map1"), speed=1.5).metrics.rotor_limit_steps == 0.0  # ideal: never clipped
+    vehicle = vehicle_from_model(compile_scene(result.world))
+    hover = float(vehicle.hover_thrust)
+    rows = np.array([[low] * 4, [low, hover, hover, hover], [hover, hover, hover, high], [hover] * 4])
+    assert rotor_limit_steps(rows, vehicle) == 0.5  # motors off (all four at the floor) is no clipping
     code, out, _ = run_cli("fly", "map1", "--profile", "lab")
     assert code == 0 and f"a rotor at a limit in {clipped / len(commands):.1%} of the control steps" in out

@@ -7,9 +7,9 @@ import math
 import warnings
 
 from quadsim.atomic import write_atomically
-from quadsim.cli.common import add_plan_args, json_safe, planner_from_args, writable_arg
+from quadsim.cli.common import add_plan_args, controller_from_args, json_safe, planner_from_args, writable_arg
 from quadsim.control.plugins import controller_label, controller_limits
-from quadsim.errors import ControllerError, QuadsimError
+from quadsim.errors import QuadsimError
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
 from quadsim.planning.pipeline import STAGES, plan
 from quadsim.planning.plugin import is_spec
@@ -28,8 +28,8 @@ def add_parser(sub) -> None:
     add_plan_args(p)
     p.add_argument("--controller", default="se3", metavar="SPEC",
                    help="plan for this controller as `quadsim fly --controller SPEC` does: within the "
-                        "feasibility limits it declares (pid: 1 m/s, 15 deg), if any (default se3: the "
-                        "vehicle's own limits)")
+                        "feasibility limits it declares, if any (pid: the firmware's velocity and tilt caps; "
+                        "default se3: the vehicle's own limits); checked as fly checks it")
     p.add_argument("--json", action="store_true", help="print a JSON object instead of text")
     p.add_argument("--export", metavar="TRAJ.csv",
                    help="write the trajectory as a Crazyflie polynomial CSV (uav_trajectories / "
@@ -41,12 +41,9 @@ def run(args) -> int:
     world = load_world(args.map)
     if args.export:
         writable_arg(args.export, "--export", inputs=[resolve_map_path(args.map)])
-    try:
-        limits = controller_limits(args.controller)
-    except ControllerError as e:
-        raise QuadsimError(f"--controller: {e}") from None
+    controller = controller_from_args(args)
     result = plan(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal,
-                  limits=limits)
+                  limits=controller_limits(controller))
     warn_if_capped(result)
     if args.export:
         if not hasattr(result.trajectory, "coefficients"):
@@ -110,9 +107,11 @@ def _print_text(result, args) -> None:
 
     print(f"map          {args.map}")
     print(f"planner      {result.planner}  (speed {args.speed:g} m/s)")
-    declared = "" if result.controller_limits is None else result.controller_limits.describe()
-    if declared:
-        print(f"controller   {controller_label(args.controller)}  (planned within its limits: {declared})")
+    declared = controller_limits(args.controller)
+    if declared is not None and declared.describe():
+        how = ("planned within its limits: {}" if result.controller_limits is not None
+               else f"its limits: {{}}; planner '{result.planner}' keeps its own timing")
+        print(f"controller   {controller_label(args.controller)}  ({how.format(declared.describe())})")
     searched = "user planner" if is_spec(result.planner) else "A* path"
     print(f"waypoints    {len(result.waypoints)}  ({searched}: {len(result.path)} points, "
           f"{result.astar_cost:.2f} m)")

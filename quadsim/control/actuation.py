@@ -3,8 +3,10 @@
     RotorThrusts     clipped to each rotor's thrust range
     RotorSpeeds      thrust = k_thrust w^2, then clipped
     ThrustMoments    the mixer (quadsim.control.mixer: prioritised saturation)
-    CTBR             the built-in body-rate loop (quadsim.control.inner), then the mixer
+    CTBR             the built-in body-rate loop, then the mixer
     ThrustAttitude   the built-in attitude loop, then the mixer
+
+(the inner loops' law and its folded constants: quadsim.control.inner)
 
 Plain floats: this runs every control step of a plug-in controller.
 """
@@ -53,6 +55,8 @@ class Actuation:
         handler = self.handlers.get(type(command)) or self.reject(command)
         try:  # a field of the wrong type (an array, a string, None) or value (a zero quaternion) fails in there
             return handler(command, qpos, qvel)
+        except ControllerError:  # a non-finite command: reject's own words
+            raise
         except (TypeError, ValueError, ArithmeticError) as e:
             raise ControllerError(f"update() returned an unusable {type(command).__name__}: {e}") from None
 
@@ -90,7 +94,7 @@ def _handlers(mc, k_thrust: float, inner: InnerLoops, reject) -> dict:
     ax, ay, az = inner.attitude_gains
     rx, ry, rz = inner.rate_gains
     gx, gy, gz = inner.gyroscopic
-    x = x_layout(mc)
+    x_mixer = x_layout(mc)
     share, cx, cy, cz = abs(mc[0]), abs(mc[1]), abs(mc[2]), abs(mc[3])  # the X's magnitudes
 
     def rotors(command, qpos, qvel):
@@ -127,13 +131,13 @@ def _handlers(mc, k_thrust: float, inner: InnerLoops, reject) -> dict:
         else:  # ThrustMoments
             mx, my, mz = command.moments
         u1 = command.thrust
-        if x:
+        if x_mixer:
             # (Assignments of at most three names: CPython builds a tuple for four.)
             t = share * u1
             mxc, myc, mzc = cx * mx, cy * my, cz * mz
-            p, q = t - mxc, t + mxc
-            f1, f2 = p - myc - mzc, p + myc + mzc
-            f3, f4 = q + myc - mzc, q - myc + mzc
+            rotors12, rotors34 = t - mxc, t + mxc  # the roll moment's share, rotors 1-2 and 3-4
+            f1, f2 = rotors12 - myc - mzc, rotors12 + myc + mzc
+            f3, f4 = rotors34 + myc - mzc, rotors34 - myc + mzc
             if lo <= f1 and f1 <= hi and lo <= f2 and f2 <= hi and lo <= f3 and f3 <= hi and lo <= f4 and f4 <= hi:
                 return u1, mx, my, mz, f1, f2, f3, f4
         f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)

@@ -1,4 +1,5 @@
-"""Built-in inner loops: the CTBR and thrust + attitude command levels turned into body moments.
+"""Built-in inner loops' law and constants: the CTBR and thrust + attitude command levels turned
+into body moments (flown every step by quadsim.control.actuation, the constants folded here).
 
 Both are the attitude half of the report's geometric controller (Lee et al.), with its gains:
 
@@ -7,7 +8,7 @@ Both are the attitude half of the report's geometric controller (Lee et al.), wi
 
 K_R = diag(4000, 4000, 3000) 1/s^2 and K_w = diag(170, 170, 325) 1/s (the report's section II),
 multiplied by the inertia J. The collective thrust passes through unchanged; the mixer then
-applies the rotors' limits as for every other level. Plain floats: these run every step.
+applies the rotors' limits as for every other level.
 """
 
 from __future__ import annotations

@@ -45,7 +45,11 @@ def controller_limits(controller):
     if is_builtin_se3(controller):
         return None
     found = controller_class(controller) if isinstance(controller, str) else controller
-    limits = getattr(found, "feasibility_limits", None)
+    try:
+        limits = getattr(found, "feasibility_limits", None)
+    except Exception as e:  # a property or metaclass of the plug-in's that raises
+        raise ControllerError(f"controller '{controller_label(controller)}': reading its feasibility_limits raised "
+                              f"{type(e).__name__}: {e}") from None
     if limits is not None and not isinstance(limits, FeasibilityLimits):
         raise ControllerError(f"controller '{controller_label(controller)}': feasibility_limits must be a "
                               f"quadsim.planning.feasibility.FeasibilityLimits (or absent), not "

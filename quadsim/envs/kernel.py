@@ -7,8 +7,8 @@ around `mujoco.rollout` (quadsim.envs.core), so that both give the same transiti
     aero_force     the profile's rotor and body drag in the wind, world frame (physics.aero)
     finish         reward, goal reached / next goal, and the observation of one copy
 
-The inner loops are quadsim.control.inner's law, written here on floats (InnerLoops keeps it
-as a method); tests/test_envs.py checks both give the same thrusts on random states.
+The inner loops are quadsim.control.inner's law, written here on floats (quadsim.control.actuation
+flies it for plug-ins); tests/test_envs.py checks both give the same thrusts on random states.
 
 A copy's state row is MuJoCo's mjSTATE_FULLPHYSICS: time, qpos (7), qvel (6), act (4).
 """

@@ -129,7 +129,8 @@ class Plan:
     time_stretch: the uniform slow-down factor (>= 1) of the last feasibility step (1: none).
     speed_capped: the requested speed was infeasible and the trajectory was slowed.
     controller_limits: the flying controller's limits the plan was fitted within (besides the
-        planner's), or None.
+        planner's), or None: none declared, or a planner that fits nothing (report, a user's
+        trajectory) flew its timing as it was.
     requested_speed: m/s, what was asked for.
     astar_cost: m, length of the A* voxel-centre chain (what A* minimised).
     timings_ms: wall time of each stage in STAGES, plus "total"; "safety" includes repairs,
@@ -248,7 +249,7 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     clock = _Clock(timings)
     if user is not None:
         label = planner if isinstance(planner, str) else getattr(user, "__name__", "user planner")
-        return _user_plan(world, speed, user, label, config, clock, t_begin, limits)
+        return _user_plan(world, speed, user, label, config, clock, t_begin, limits if config.feasible else None)
 
     ends = np.stack([world.start, world.goal])
     grid = _free_voxels(build_occupancy(world), ends)
@@ -308,7 +309,7 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     feasibility = assess(trajectory, default_vehicle(), config.limits)
     clock.lap("feasibility")
     return _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, speed,
-                 found.cost, timings, config.name, t_begin, config.certified, limits)
+                 found.cost, timings, config.name, t_begin, config.certified, limits if config.feasible else None)
 
 
 def _fit_to_vehicle(trajectory: MinSnapTrajectory, speed: float, config: PlannerConfig, verify,
@@ -357,8 +358,7 @@ def _user_plan(world, speed, user, label, config, clock, t_begin, controller_lim
             clock.lap(stage)
         feasibility = assess(out, default_vehicle(), config.limits)
         clock.lap("feasibility")
-        return _plan(ends, out, grid, world, feasibility, 0, 1.0, False, speed, 0.0, clock.timings,
-                     label, t_begin, controller_limits=controller_limits)
+        return _plan(ends, out, grid, world, feasibility, 0, 1.0, False, speed, 0.0, clock.timings, label, t_begin)
     points = _with_ends(out, world)
     durations = segment_durations(points, speed, config.timing, config.alpha)
     clock.lap("timing")
