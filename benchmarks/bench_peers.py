@@ -174,8 +174,13 @@ def worker_floors(ns, repeats):
     # open loop (a flying Crazyflie costs MuJoCo more a step than a hovering one).
     circle = Circle((0.0, 0.0, HEIGHT), RADIUS, SPEED, laps=SECONDS * SPEED / (2 * math.pi * RADIUS))
     flown = sim.run(circle, engine="python").log.rotor_commands[:nstep]
-    for name, commands in (("hovering", np.full((nstep, model.nu), sim.vehicle.hover_thrust)),
-                           ("flown commands", flown)):
+    hover = np.full((nstep, model.nu), sim.vehicle.hover_thrust)
+    # The same hover turned about the vertical: a level body at rest takes MuJoCo's shortcuts
+    # for the null quaternion (bench_physics.py), a turned one does not.
+    yawed = state0.copy()
+    yawed[1 + 3:1 + 7] = (math.cos(0.25), 0.0, 0.0, math.sin(0.25))  # 0.5 rad; the state's time comes first
+    for name, commands, start in (("hovering", hover, state0), ("hovering, yawed 0.5 rad", hover, yawed),
+                                  ("flown commands", flown, state0)):
         for n in ns:
             control = np.ascontiguousarray(np.broadcast_to(commands, (n, nstep, model.nu)))
             out = np.empty((n, chunk, len(state0)))
@@ -183,7 +188,7 @@ def worker_floors(ns, repeats):
             datas = [mujoco.MjData(model)]
 
             def rollout():
-                states = np.tile(state0, (n, 1))
+                states = np.tile(start, (n, 1))
                 for j in range(nstep // chunk):
                     roll.rollout([model] * n, datas, states, control[:, j * chunk:(j + 1) * chunk], nstep=chunk,
                                  state=out, sensordata=sens, skip_checks=True)
