@@ -47,19 +47,14 @@ def split_constants(consts):
 
 
 @inline_when_compiled
-def state_tuples(qpos, qvel):
-    """qpos (7,) and qvel (6,) as tuples, which termination reads (see split_constants)."""
-    return ((qpos[0], qpos[1], qpos[2], qpos[3], qpos[4], qpos[5], qpos[6]),
-            (qvel[0], qvel[1], qvel[2], qvel[3], qvel[4], qvel[5]))
-
-
-@inline_when_compiled
 def flight_step(c, mc, lim, integral, k, ncon, qpos, qvel, act, table, ctrl, log):
     """End the flight (return its termination code) or fly control step k on reference row
     table[k]: write the rotor thrusts to ctrl and log row k (qpos, qvel, act, u1 Mx My Mz, rotor
-    commands). Rows are read and written by index: a row view would update a reference count
-    twice a step (~0.1 us for the step's views)."""
-    q, v = state_tuples(qpos, qvel)
+    commands). Termination comes first and ends every flight by k = len(table) (its k_end), so
+    no row past the table is read. Rows are read and written by index: a row view would update
+    a reference count twice a step (~0.1 us for the step's views)."""
+    q = (qpos[0], qpos[1], qpos[2], qpos[3], qpos[4], qpos[5], qpos[6])
+    v = (qvel[0], qvel[1], qvel[2], qvel[3], qvel[4], qvel[5])
     code = termination(lim, k, ncon, q, v)
     if code != FLYING:
         return code
@@ -97,7 +92,7 @@ def inlined_functions() -> tuple:
     from quadsim.control import mixer
     from quadsim.sim import termination as term
 
-    return (split_constants, state_tuples, flight_step, se3_wrench, mix, mixer._headroom, mixer._room, term.termination)
+    return (split_constants, flight_step, se3_wrench, mix, mixer._headroom, mixer._room, term.termination)
 
 
 def compile_with_flight_step(fn):
@@ -109,12 +104,8 @@ def compile_with_flight_step(fn):
 
 
 def single(consts, k, ncon, qpos, qvel, act, table, ctrl, log):
-    """flight_step on reference row table[k] and log row log[k] (the table needs no row k
-    once the flight ends): the per-step engine, where quadsim.sim.native is not available."""
+    """flight_step at step k: the per-step engine, where quadsim.sim.native is not available."""
     c, mc, lim, integral = split_constants(consts)
-    if k >= table.shape[0]:  # the end of the reference: termination ends the flight
-        q, v = state_tuples(qpos, qvel)
-        return termination(lim, k, ncon, q, v)
     return flight_step(c, mc, lim, integral, k, ncon, qpos, qvel, act, table, ctrl, log)
 
 

@@ -11,8 +11,8 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from quadsim.sim.kernels import flight_step, split_constants, state_tuples
-from quadsim.sim.termination import FLYING, termination
+from quadsim.sim.kernels import flight_step, split_constants
+from quadsim.sim.termination import FLYING
 
 _BYTE_POINTER = ir.IntType(8).as_pointer()
 
@@ -53,16 +53,9 @@ def fly(fn, model, data, ncon_at, substeps, consts, qpos, qvel, act, table, ctrl
     reference row table[k], log row log[k]), each followed by `substeps` mj_steps of `data`;
     qpos, qvel, act and ctrl are `data`'s own arrays. at[0] is kept equal to the rows written.
     Returns the termination code (FLYING: step k1 is reached and the flight goes on)."""
-    n = table.shape[0]
-    c, mc, lim, integral = split_constants(consts)
+    c, mc, lim, integral = split_constants(consts)  # once a call, not once a step as kernels.single
     for k in range(k0, k1):
-        ncon = read_int32(data + ncon_at)
-        # kernels.single's step, written out: called, it would pay a reference count per array
-        # argument each step; inlined (itself holding inlined calls), it doubled the compile.
-        if k >= n:  # the end of the reference: termination ends the flight
-            q, v = state_tuples(qpos, qvel)
-            return termination(lim, k, ncon, q, v)
-        code = flight_step(c, mc, lim, integral, k, ncon, qpos, qvel, act, table, ctrl, log)
+        code = flight_step(c, mc, lim, integral, k, read_int32(data + ncon_at), qpos, qvel, act, table, ctrl, log)
         if code != FLYING:
             return code
         at[0] = k + 1
