@@ -42,8 +42,9 @@ def run(args) -> int:
     if args.export:
         writable_arg(args.export, "--export", inputs=[resolve_map_path(args.map)])
     controller = controller_from_args(args)
+    declared = controller_limits(controller)
     result = plan(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal,
-                  limits=controller_limits(controller))
+                  limits=declared)
     warn_if_capped(result)
     if args.export:
         if not hasattr(result.trajectory, "coefficients"):
@@ -55,9 +56,9 @@ def run(args) -> int:
                           stacklevel=1)
         write_atomically(args.export, crazyflie_csv(result.trajectory).encode(), inputs=[resolve_map_path(args.map)])
     if args.json:
-        print(json.dumps(json_safe(_as_dict(result, args)), allow_nan=False))
+        print(json.dumps(json_safe(_as_dict(result, args, controller)), allow_nan=False))
     else:
-        _print_text(result, args)
+        _print_text(result, args, controller, declared)
     return 0
 
 
@@ -68,13 +69,13 @@ def warn_if_capped(result) -> None:
         warnings.warn(message, stacklevel=1)
 
 
-def _as_dict(result, args) -> dict:
+def _as_dict(result, args, controller: str) -> dict:
     collision = None if result.safety is None else result.safety.first
     clearance = result.clearance
     return {
         "map": args.map,
         "planner": result.planner,
-        "controller": controller_label(args.controller),
+        "controller": controller_label(controller),
         "controller_limits": None if result.controller_limits is None else result.controller_limits.declared(),
         "speed": args.speed,
         "start": result.path[0].tolist(),
@@ -101,17 +102,17 @@ def _as_dict(result, args) -> dict:
     }
 
 
-def _print_text(result, args) -> None:
+def _print_text(result, args, controller: str, declared) -> None:
     def vec(v) -> str:
         return "[" + ", ".join(f"{x:7.3f}" for x in v) + "]"
 
     print(f"map          {args.map}")
     print(f"planner      {result.planner}  (speed {args.speed:g} m/s)")
-    declared = controller_limits(args.controller)
-    if declared is not None and declared.describe():
-        how = ("planned within its limits: {}" if result.controller_limits is not None
-               else f"its limits: {{}}; planner '{result.planner}' keeps its own timing")
-        print(f"controller   {controller_label(args.controller)}  ({how.format(declared.describe())})")
+    if declared is not None and declared.describe():  # the controller's feasibility_limits
+        said = declared.describe()
+        how = (f"planned within its limits: {said}" if result.controller_limits is not None
+               else f"its limits: {said}; planner '{result.planner}' keeps its own timing")
+        print(f"controller   {controller_label(controller)}  ({how})")
     searched = "user planner" if is_spec(result.planner) else "A* path"
     print(f"waypoints    {len(result.waypoints)}  ({searched}: {len(result.path)} points, "
           f"{result.astar_cost:.2f} m)")

@@ -46,8 +46,8 @@ class Actuation:
             raise ValueError("the command levels drive four rotors; this vehicle has "
                              f"{len(vehicle.thrust_max)}")
         self.allocation = vehicle.allocation_matrix()
-        self.mc = mixer_constants(vehicle)
-        self.handlers = _handlers(self.mc, float(vehicle.k_thrust), InnerLoops(vehicle, gains), self.reject)
+        self.handlers = _handlers(mixer_constants(vehicle), float(vehicle.k_thrust), InnerLoops(vehicle, gains),
+                                  self.reject)
 
     def __call__(self, command, state):
         # Only the inner loops read the state (its attitude and body rates).
