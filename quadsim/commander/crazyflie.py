@@ -28,7 +28,7 @@ from quadsim.layout import REF_COLUMNS
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, load_crazyflie_csv
 from quadsim.planning.polynomial import PiecewisePolynomial
 from quadsim.scene import FLOOR
-from quadsim.sim import SimConfig, Simulator, flight_log
+from quadsim.sim import SimConfig, Simulator, flight_log, timers
 from quadsim.sim.loop import ReferenceView, StateView
 from quadsim.sim.termination import FLYING, failure_limits, outcome, termination
 from quadsim.world import World
@@ -202,10 +202,11 @@ class SimCrazyflie:
     def _advance(self, steps: int) -> None:
         """`steps` control steps (fewer if the flight ends): termination, setpoint, SE(3), motors.
         The planner's rows come a block at a time: no command can come in during a sleep."""
-        while steps > 0 and self._ended is None:
-            n = min(steps, _BLOCK)
-            self._fly(*self.planner.table((self.k + np.arange(n)) * self.dt))
-            steps -= n
+        with timers.off():
+            while steps > 0 and self._ended is None:
+                n = min(steps, _BLOCK)
+                self._fly(*self.planner.table((self.k + np.arange(n)) * self.dt))
+                steps -= n
 
     def _fly(self, table: np.ndarray, flying: np.ndarray) -> None:
         d, model, nstep = self.data, self.model, self.substeps

@@ -52,7 +52,7 @@ from quadsim.jit import resolve_engine
 from quadsim.physics.actuation import PAYLOAD_BODY
 from quadsim.physics.wind import wind_series
 from quadsim.scene import build_spec
-from quadsim.sim import SimConfig, Simulator, native
+from quadsim.sim import SimConfig, Simulator, native, timers
 from quadsim.sim.profiled import profiled_model
 from quadsim.sim.termination import COLLISION, Contacts, failure_limits, outcome, termination
 
@@ -231,7 +231,8 @@ class Copies:
         actions = np.asarray(actions, dtype=np.float64).reshape(n, -1)
         codes = np.zeros(n, dtype=np.int64)
         reward, done = np.zeros(n), np.zeros(n, dtype=bool)
-        (self._step_native if self.native else self._step_python)(actions, cols, codes, reward, done)
+        with timers.off():
+            (self._step_native if self.native else self._step_python)(actions, cols, codes, reward, done)
         status, message, collided = self._flying.copy(), self._blank.copy(), self._blank.copy()
         failed = codes != 0
         terminated = failed | done

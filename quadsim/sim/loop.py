@@ -41,7 +41,7 @@ from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERA
                             REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY, LogRow, QPOS, QVEL)
 from quadsim.scene import compile_scene
 from quadsim.sim.config import SimConfig
-from quadsim.sim import native
+from quadsim.sim import native, timers
 from quadsim.sim.kernels import kernel_constants, single_kernel
 from quadsim.sim.profiled import fly_profiled, profiled_model, sensed_log
 from quadsim.sim.termination import FLYING, Contacts, limits, outcome, termination
@@ -143,6 +143,8 @@ class Simulator:
         self.profile = profile if profile is not None and not profile.is_ideal else None
         if self.profile is not None:
             self.model = profiled_model(world, config.physics_timestep, self.profile)
+        else:  # no loop here reads MuJoCo's sensors, which only output: skipping them changes no state
+            self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
         if profile is not None and profile.goal_tolerance is not None:
             self.config = config = dataclasses.replace(config, goal_tolerance=profile.goal_tolerance)
         if list(self.vehicle.actuator_ids) != list(range(self.model.nu)):
@@ -223,7 +225,8 @@ class Simulator:
         progress = [0, None, 0]  # steps begun, the log (bytearray or array), its rows (array)
         code, failure = FLYING, None
         try:
-            code = fly(data, table, lim, progress)
+            with timers.off():
+                code = fly(data, table, lim, progress)
         except ControllerError as e:
             if progress[0] == 0 and not isinstance(e, _ControllerRaised):
                 raise  # the first command is unusable: a plug-in error, before anything flew
