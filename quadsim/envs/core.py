@@ -173,6 +173,7 @@ class Copies:
             from quadsim.envs.native import kernels
 
             self._step_kernel, self._observe_kernel = kernels()
+            self._scratch = np.empty((2, 4))  # the compiled step's action and command
             self._lim_array = np.array(self.lim)
 
     # -- episodes -----------------------------------------------------------------------
@@ -260,7 +261,7 @@ class Copies:
                           self.rotor_scale, self.disturbances.drag, self.drag, self.wind, self._ended_at, codes,
                           reward, done, self._task, self._weights, self.last_action, self.goals, self.n_goals,
                           self.goal_index, self.goal, self.steps, self.matrix, self.noise, occupied, origin,
-                          resolution, shape, radius, offsets, self.obs)
+                          resolution, shape, radius, offsets, self.obs, self._scratch)
 
     def _step_python(self, actions, cols, codes, reward, done):
         """The compiled step's work in CPython, the physics of all the copies in one rollout

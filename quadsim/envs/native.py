@@ -16,11 +16,10 @@ from __future__ import annotations
 
 import functools
 
-import numpy as np
 from numba import carray
 
 from quadsim.envs.kernel import ACT, aero_force, finish, observe, rotor_thrusts
-from quadsim.sim.native_jit import call_step, doubles, read_int32
+from quadsim.sim.native_jit import call_step, doubles, read_int32, unowned
 from quadsim.sim.termination import termination
 
 # The shared mjData's addresses (an int64 array): the struct, qpos, qvel, act, ctrl and the body's xfrc_applied.
@@ -30,11 +29,22 @@ DATA_AT, QPOS_AT, QVEL_AT, ACT_AT, CTRL_AT, XFRC_AT = range(6)
 def env_step(fn, ncon_at, models, ptrs, level, c, actions, gain, offset, alive, repeat, substeps,
              timestep, lim, state, pre, rotor_scale, drag_on, drag, wind, ended_at, codes, reward, done,
              task, weights, last_action, goals, n_goals, goal_index, goal, steps, matrix, noise,
-             occupied, origin, resolution, shape, radius, offsets, out):
+             occupied, origin, resolution, shape, radius, offsets, out, scratch):
     """One agent step of the copies `alive`: fills codes (termination, 0 flying), ended_at
-    (the control step a copy ended), reward, done (last goal reached) and out (observations)."""
+    (the control step a copy ended), reward, done (last goal reached) and out (observations).
+    scratch: a (2, 4) array for the clipped action and the command. Every array is used as
+    an unowned view (quadsim.sim.native_jit.unowned): the caller holds them for the call."""
+    models, ptrs, c, actions, gain, offset = (unowned(models), unowned(ptrs), unowned(c), unowned(actions),
+                                              unowned(gain), unowned(offset))
+    alive, lim, state, pre, rotor_scale = unowned(alive), unowned(lim), unowned(state), unowned(pre), unowned(rotor_scale)
+    drag, wind, ended_at, codes, reward = unowned(drag), unowned(wind), unowned(ended_at), unowned(codes), unowned(reward)
+    done, task, weights, last_action = unowned(done), unowned(task), unowned(weights), unowned(last_action)
+    goals, n_goals, goal_index, goal, steps = (unowned(goals), unowned(n_goals), unowned(goal_index), unowned(goal),
+                                               unowned(steps))
+    noise, occupied, origin, resolution = unowned(noise), unowned(occupied), unowned(origin), unowned(resolution)
+    shape, offsets, out, scratch = unowned(shape), unowned(offsets), unowned(out), unowned(scratch)
     readout = (occupied, origin, resolution, shape, radius, offsets)
-    a, cmd = np.empty(4), np.empty(4)
+    a, cmd = scratch[0], scratch[1]
     nstate = state.shape[1]
     data, ncon = ptrs[DATA_AT], ptrs[DATA_AT] + ncon_at
     qpos, qvel = carray(doubles(ptrs[QPOS_AT]), 7), carray(doubles(ptrs[QVEL_AT]), 6)
@@ -46,9 +56,14 @@ def env_step(fn, ncon_at, models, ptrs, level, c, actions, gain, offset, alive, 
         for k in range(4):
             a[k] = min(max(actions[i, k], -1.0), 1.0)
             cmd[k] = (a[k] + offset[k]) * gain[k]
-        qpos[:] = s[1:8]
-        qvel[:] = s[8:14]
-        act[:] = s[ACT:ACT + 4]
+        # Element by element: a slice assignment between arrays that may overlap copies
+        # through a temporary (an allocation a physics step).
+        for k in range(7):
+            qpos[k] = s[1 + k]
+        for k in range(6):
+            qvel[k] = s[8 + k]
+        for k in range(4):
+            act[k] = s[ACT + k]
         code = 0
         for r in range(repeat):
             f = rotor_thrusts(level, c, cmd, s)
@@ -61,9 +76,12 @@ def env_step(fn, ncon_at, models, ptrs, level, c, actions, gain, offset, alive, 
                     pre[i, k] = s[k]
                 call_step(fn, models[i], data)
                 s[0] += timestep
-                s[1:8] = qpos
-                s[8:14] = qvel
-                s[ACT:ACT + 4] = act
+                for k in range(7):
+                    s[1 + k] = qpos[k]
+                for k in range(6):
+                    s[8 + k] = qvel[k]
+                for k in range(4):
+                    s[ACT + k] = act[k]
             code = termination(lim, 0, read_int32(ncon), s[1:8], s[8:14])
             if code:
                 ended_at[i] = steps[i] * repeat + r + 1

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from quadsim.sim.kernels import flight_step, split_constants
@@ -48,11 +49,30 @@ def probe(fn, model, data, ncon_at, n):
     return read_int32(data + ncon_at)
 
 
+@intrinsic
+def unowned(typingctx, a):
+    """The array a as a view that holds no reference (a null meminfo): numba then updates no
+    reference count (an atomic add, ~10 ns) where inlined code binds or drops it, several times
+    a control step. The caller keeps a alive for the call."""
+    if not isinstance(a, types.Array):
+        return None
+
+    def codegen(context, builder, signature, args):
+        view = context.make_array(signature.args[0])(context, builder, value=args[0])
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        view.parent = cgutils.get_null_value(view.parent.type)
+        return view._getvalue()
+
+    return a(a), codegen
+
+
 def fly(fn, model, data, ncon_at, substeps, consts, qpos, qvel, act, table, ctrl, log, k0, k1, at):
     """Control steps k0 <= k < k1 of a built-in se3 flight (quadsim.sim.kernels.flight_step on
     reference row table[k], log row log[k]), each followed by `substeps` mj_steps of `data`;
     qpos, qvel, act and ctrl are `data`'s own arrays. at[0] is kept equal to the rows written.
     Returns the termination code (FLYING: step k1 is reached and the flight goes on)."""
+    consts, qpos, qvel, act = unowned(consts), unowned(qpos), unowned(qvel), unowned(act)
+    table, ctrl, log = unowned(table), unowned(ctrl), unowned(log)
     c, mc, lim, integral = split_constants(consts)  # once a call, not once a step as kernels.single
     for k in range(k0, k1):
         code = flight_step(c, mc, lim, integral, k, read_int32(data + ncon_at), qpos, qvel, act, table, ctrl, log)
