@@ -18,9 +18,12 @@ start, from rest onto a moving reference, is a transient each controller meets i
 The floors, in quadsim's scene (the open world's Crazyflie, hovering at the circle's start):
 a bare `mj_step` Python loop, one `mj_step(nstep=5000)` call, and `mujoco.rollout` of N
 worlds for 5000 steps in calls of 100 steps: physics and nothing else, what a closed loop can approach.
-The rollout runs twice: hovering (the floor the issue names), and replaying quadsim's own
-rotor commands of the circle open loop (the physics of this very flight, which costs MuJoCo
-more a step than a hover: the fair floor for a flying closed loop).
+The rollout runs three ways: hovering (the floor the issue names), the same hover turned
+0.5 rad about the vertical, and replaying quadsim's own rotor commands of the circle open loop
+(the physics of this very flight, which costs MuJoCo more a step than a level hover: the fair
+floor for a flying closed loop). Every floor is timed twice: as the mujoco package steps by
+default, its stage timers reading a clock ~20 times a step (the issue's floors), and with those
+timers off (quadsim.sim.timers.off), as quadsim's own flights step: the physics alone.
 PyFlyt, whose cost grows linearly with N, runs N <= SLOW_MAX_N only; RotorPy N = 1.
 A contender whose interpreter is missing, or whose package is not installed there, is
 reported as skipped with the reason; one that fails prints its error line.
@@ -29,6 +32,7 @@ reported as skipped with the reason; one that fails prints its error line.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -135,11 +139,11 @@ def worker_floors(ns, repeats):
     import mujoco.rollout
     import numpy as np
 
-    from quadsim.sim import Simulator, open_world
+    from quadsim.sim import Simulator, open_world, timers
     from quadsim.trajectory import Circle
 
     sim = Simulator(open_world())
-    model = sim.model
+    model = sim.model  # as the flights step it: sensors off
     data = mujoco.MjData(model)
     data.qpos[0:3] = (RADIUS, 0.0, HEIGHT)
     data.act[:] = data.ctrl[:] = sim.vehicle.hover_thrust
@@ -161,13 +165,17 @@ def worker_floors(ns, repeats):
     def one_call():
         mujoco.mj_step(model, data, nstep=nstep)
 
+    # As the mujoco package steps (its clock in mjcb_time), and as quadsim's flights step.
+    timings = (("", contextlib.nullcontext), (", stage timers off", timers.off))
     for name, fn in (("bare mj_step loop", loop), (f"one mj_step(nstep={nstep}) call", one_call)):
-        reset()
-        fn()
-        for _ in range(repeats):
-            reset()
-            w, c, _ = timed(fn)
-            yield row(name, 1, w, c, SECONDS)
+        for suffix, timing in timings:
+            with timing():
+                reset()
+                fn()
+                for _ in range(repeats):
+                    reset()
+                    w, c, _ = timed(fn)
+                    yield row(name + suffix, 1, w, c, SECONDS)
     roll = mujoco.rollout.Rollout(nthread=0)
     chunk = 100  # steps a rollout call: the whole flight's states of 1024 worlds would take 0.7 GB
     # The physics of the flight itself: quadsim's own rotor commands of the circle, replayed
@@ -194,10 +202,12 @@ def worker_floors(ns, repeats):
                                  state=out, sensordata=sens, skip_checks=True)
                     states = out[:, -1]
 
-            rollout()
-            for _ in range(repeats):
-                w, c, _ = timed(rollout)
-                yield row(f"mujoco.rollout, {chunk} steps a call, {name}", n, w, c, n * SECONDS)
+            for suffix, timing in timings:
+                with timing():
+                    rollout()
+                    for _ in range(repeats):
+                        w, c, _ = timed(rollout)
+                        yield row(f"mujoco.rollout, {chunk} steps a call, {name}{suffix}", n, w, c, n * SECONDS)
 
 
 def circle_reference(n_steps: int = STEPS):
@@ -403,12 +413,12 @@ def report(rows: list[dict]) -> None:
     for r in rows:
         if "skipped" not in r:
             groups.setdefault((r["contender"], r["variant"], r["n"]), []).append(r)
-    print(f"{'contender / variant':52s} {'N':>5s} {'wall s, median (min-max)':>26s} {'cpu s':>8s} "
+    print(f"{'contender / variant':80s} {'N':>5s} {'wall s, median (min-max)':>26s} {'cpu s':>8s} "
           f"{'drone-s/s wall':>15s} {'by cpu':>8s} {'RMS cm':>7s} {'2-10 s':>7s}")
     for (contender, variant, n), rs in groups.items():
         wall, cpu = [r["wall"] for r in rs], [r["cpu"] for r in rs]
         sim_s = rs[0]["sim_seconds"]
-        print(f"{contender + ': ' + variant:52s} {n:5d} {spread(wall):>26s} {statistics.median(cpu):8.3f} "
+        print(f"{contender + ': ' + variant:80s} {n:5d} {spread(wall):>26s} {statistics.median(cpu):8.3f} "
               f"{sim_s / statistics.median(wall):15.0f} {sim_s / statistics.median(cpu):8.0f} "
               f"{rs[0]['rms_cm']:7.2f} {rs[0]['rms_late_cm']:7.2f}")
     for (contender, variant, n), rs in groups.items():

@@ -7,7 +7,10 @@ Replays, open loop in a Python `mj_step` loop on quadsim's open-world scene, (a)
 commands of the circle flight of bench_peers (1 m, 1.5 m/s, 11 s with settling), (b) hover
 thrust from rest at the identity attitude (bench_peers' hovering floor), (c) the same hover
 yawed by 0.5 rad. Prints CPU us a step (median of the rounds) and MuJoCo's stage timers
-(`data.timer`, us a step) for each: why the hovering floor is cheaper than any flight.
+(`data.timer`, us a step) for each: why the hovering floor is cheaper than any flight. Each
+replay runs twice, as the mujoco package steps (its clock in mjcb_time, which the stage timers
+read ~20 times a step) and with the timers off as quadsim's flights step (quadsim.sim.timers):
+the difference is what the timers themselves cost.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import time
 import mujoco
 import numpy as np
 
-from quadsim.sim import SimConfig, Simulator, open_world
+from quadsim.sim import SimConfig, Simulator, open_world, timers
 from quadsim.trajectory import Circle
 
 
@@ -55,19 +58,24 @@ def main() -> None:
         return c, {t: data.timer[int(getattr(mujoco.mjtTimer, t))].duration / n * 1e6 for t in stages}
 
     cpu: dict[str, list[float]] = {name: [] for name in cases}
-    timers: dict[str, list[dict]] = {name: [] for name in cases}
+    untimed: dict[str, list[float]] = {name: [] for name in cases}
+    stage_times: dict[str, list[dict]] = {name: [] for name in cases}
     for _ in range(args.rounds):
         for name, (commands, yaw) in cases.items():
             c, stage_us = replay(commands, yaw)
             cpu[name].append(c)
-            timers[name].append(stage_us)
-    print(f"{n} steps a replay, {args.rounds} rounds; CPU us a step, median (min-max):")
-    for name, xs in cpu.items():
-        us = [x / n * 1e6 for x in xs]
-        print(f"  {name:26s} {statistics.median(us):.3f} ({min(us):.3f}-{max(us):.3f})")
+            stage_times[name].append(stage_us)
+            with timers.off():
+                untimed[name].append(replay(commands, yaw)[0])
+    print(f"{n} steps a replay, {args.rounds} rounds; CPU us a step, median (min-max), "
+          "stage timers on | off:")
+    for name in cases:
+        on, off = ([x / n * 1e6 for x in xs] for xs in (cpu[name], untimed[name]))
+        print(f"  {name:26s} {statistics.median(on):.3f} ({min(on):.3f}-{max(on):.3f}) | "
+              f"{statistics.median(off):.3f} ({min(off):.3f}-{max(off):.3f})")
     print("MuJoCo's timers, us a step, median of the rounds: " + " | ".join(cases))
     for t in stages:
-        values = [statistics.median(r[t] for r in timers[name]) for name in cases]
+        values = [statistics.median(r[t] for r in stage_times[name]) for name in cases]
         if any(values):
             print(f"  {t[8:]:16s} " + "  ".join(f"{v:6.3f}" for v in values))
 
