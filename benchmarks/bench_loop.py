@@ -6,12 +6,14 @@
 
 Prints medians over repeats (each repeat runs every variant once, interleaved, so machine
 load hits them alike), with targets:
-  1. bare `mj_step` in a Python loop, hovering in the map's scene: us a step;
+  1. bare `mj_step` in a Python loop, hovering in the map's scene: us a step, as the mujoco
+     package steps (its clock in mjcb_time: the floor the targets were set against) and with
+     the stage timers off, as quadsim's flights step (quadsim.sim.timers);
   2. `Simulator.run` on the planned map flight, recording off, for each engine available
      ("python"; "numba" with the fast extra): us a control step (the whole flight, reference
-     table and log built included), real-time factor, and its ratio to (1);
+     table and log built included), real-time factor, and its ratios to both loops of (1);
   3. `Simulator.run` with a plug-in controller that returns a constant command, and what
-     the general path costs a step beyond that controller's own code (run - bare - update),
+     the general path costs a step beyond that controller's own code (run - untimed bare - update),
      then the loop alone (mj_step a no-op) with a constant command at each command level;
   4. a cProfile of the real `Simulator.run` for each: us a step in each function it calls.
 Wall times on a shared 2-core machine move with its load: read the ratios, which are measured
@@ -22,6 +24,7 @@ waiting for a core.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import cProfile
 import os
 import platform
@@ -37,7 +40,7 @@ import quadsim
 
 from quadsim.control import CTBR, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
 from quadsim.planning.pipeline import plan
-from quadsim.sim import SimConfig, Simulator
+from quadsim.sim import SimConfig, Simulator, timers
 from quadsim.trajectory import Hover
 from quadsim.world import load_world, resolve_map_path
 
@@ -78,16 +81,18 @@ def engines() -> list[str]:
     return ["python", "numba"]
 
 
-def bare_loop(sim: Simulator, n: int) -> None:
-    """n bare mj_step calls hovering at the map's start (no contacts), as a Python loop."""
+def bare_loop(sim: Simulator, n: int, timing=contextlib.nullcontext) -> None:
+    """n bare mj_step calls hovering at the map's start (no contacts), as a Python loop; within
+    `timing` (timers.off: MuJoCo's stage timers off, as the flights step)."""
     model = sim.model
     data = mujoco.MjData(model)
     data.qpos[0:3] = sim.world.start if sim.world.start is not None else model.qpos0[0:3]
     data.act[:] = data.ctrl[:] = sim.vehicle.hover_thrust
     mujoco.mj_forward(model, data)
     step = mujoco.mj_step
-    for _ in range(n):
-        step(model, data)
+    with timing():
+        for _ in range(n):
+            step(model, data)
 
 
 class ConstantCommand:
@@ -229,38 +234,51 @@ def main(argv=None) -> None:
           f"{1 / dt:g} Hz ({n_steps * dt:.2f} s simulated), physics dt {first.model.opt.timestep} s, "
           f"{first.substeps} substep(s); {args.repeats} repeats\n")
 
-    bare_w, bare_c, own = [], [], []
+    # The bare loop as the mujoco package steps (its clock read by the stage timers: the floor
+    # the targets were set against) and untimed, as the flights step (the physics alone).
+    bare_w, bare_c, untimed_w, untimed_c, own = [], [], [], [], []
     run_w = {e: [] for e in sims}
     run_c = {e: [] for e in sims}
     ratios = {e: [] for e in sims}
+    untimed_ratios = {e: [] for e in sims}
     for _ in range(args.repeats):
         w, c, _ = timed(bare_loop, first, n_steps)
         bare_w.append(w / n_steps * 1e6)
         bare_c.append(c / n_steps * 1e6)
+        w, c, _ = timed(bare_loop, first, n_steps, timers.off)
+        untimed_w.append(w / n_steps * 1e6)
+        untimed_c.append(c / n_steps * 1e6)
         for e, sim in sims.items():
             w, c, flight = timed(sim.run, trajectory)  # the plug-in hovers where it starts: its own steps
             run_w[e].append(w / len(flight.log) * 1e6)
             run_c[e].append(c / len(flight.log) * 1e6)
             ratios[e].append(run_w[e][-1] / bare_w[-1])
+            untimed_ratios[e].append(run_w[e][-1] / untimed_w[-1])
         own.append(update_cost(sims["plug-in, constant command"], n_steps))
-    print(f"{'':34s} {'wall us/step':>12s} {'cpu us/step':>12s} {'x real time':>12s} {'/ bare':>8s}")
-    print(f"{'bare mj_step loop':34s} {median(bare_w):12.2f} {median(bare_c):12.2f} "
+    print(f"{'':38s} {'wall us/step':>12s} {'cpu us/step':>12s} {'x real time':>12s} {'/ bare':>8s} "
+          f"{'/ untimed':>10s}")
+    print(f"{'bare mj_step loop':38s} {median(bare_w):12.2f} {median(bare_c):12.2f} "
           f"{dt * 1e6 / median(bare_w):12.0f}")
+    print(f"{'bare mj_step loop, stage timers off':38s} {median(untimed_w):12.2f} {median(untimed_c):12.2f} "
+          f"{dt * 1e6 / median(untimed_w):12.0f}")
     for e in sims:
         rt = dt * 1e6 / median(run_w[e])
-        print(f"{'Simulator.run, ' + e:34s} {median(run_w[e]):12.2f} {median(run_c[e]):12.2f} "
-              f"{rt:12.0f} {median(ratios[e]):8.2f}")
-    print(f"targets: >= {REALTIME_TARGET:g}x real time; closed loop <= {RATIO_TARGET:g}x bare mj_step\n")
+        print(f"{'Simulator.run, ' + e:38s} {median(run_w[e]):12.2f} {median(run_c[e]):12.2f} "
+              f"{rt:12.0f} {median(ratios[e]):8.2f} {median(untimed_ratios[e]):10.2f}")
+    print(f"targets: >= {REALTIME_TARGET:g}x real time; closed loop <= {RATIO_TARGET:g}x bare mj_step "
+          "(as the mujoco package steps)\n")
     for e in sims:
         rt = dt * 1e6 / median(run_w[e])
         print(f"  {e}: real time {'MET' if rt >= REALTIME_TARGET else 'MISSED'} ({rt:.0f}x), "
-              f"ratio {'MET' if median(ratios[e]) <= RATIO_TARGET else 'MISSED'} ({median(ratios[e]):.2f}x)")
-    print(f"\nplug-in path beyond its controller's own code (run - bare - update; target <= {PLUGIN_TARGET:g} us "
+              f"ratio {'MET' if median(ratios[e]) <= RATIO_TARGET else 'MISSED'} ({median(ratios[e]):.2f}x; "
+              f"{median(untimed_ratios[e]):.2f}x the untimed loop)")
+    print(f"\nplug-in path beyond its controller's own code (run - untimed bare - update; target <= {PLUGIN_TARGET:g} us "
           f"a control step; the constant controller's update call itself: {min(own):.2f} us, least of {len(own)}):")
     name = "plug-in, constant command"
-    wall = median([p - b - o for p, b, o in zip(run_w[name], bare_w, own)])
-    cpu = median([p - b - o for p, b, o in zip(run_c[name], bare_c, own)])
-    least = min(run_c[name]) - min(bare_c) - min(own)
+    # Against the untimed loop: the flight steps untimed too.
+    wall = median([p - b - o for p, b, o in zip(run_w[name], untimed_w, own)])
+    cpu = median([p - b - o for p, b, o in zip(run_c[name], untimed_c, own)])
+    least = min(run_c[name]) - min(untimed_c) - min(own)
     print(f"  {wall:.2f} us wall, {cpu:.2f} us CPU (medians), {least:.2f} us CPU (least of each)")
     print_levels(world, min(own), args.repeats)
     print(f"    {'built-in se3, engine python':38s} {loop_cost(sims['engine python'], args.repeats):.2f} us "
