@@ -6,9 +6,9 @@
 
 Prints medians over repeats (each repeat runs every variant once, interleaved, so machine
 load hits them alike), with targets:
-  1. bare `mj_step` in a Python loop, hovering in the map's scene: us a step, as the mujoco
-     package steps (its clock in mjcb_time: the floor the targets were set against) and with
-     the stage timers off, as quadsim's flights step (quadsim.sim.timers);
+  1. bare `mj_step` in a Python loop, hovering in the map's scene as the flights step it
+     (sensors off): us a step, with the mujoco package's default stage timers (its clock in
+     mjcb_time) and with them off, as quadsim's flights step (quadsim.sim.timers): like for like;
   2. `Simulator.run` on the planned map flight, recording off, for each engine available
      ("python"; "numba" with the fast extra): us a control step (the whole flight, reference
      table and log built included), real-time factor, and its ratios to both loops of (1);
@@ -234,8 +234,8 @@ def main(argv=None) -> None:
           f"{1 / dt:g} Hz ({n_steps * dt:.2f} s simulated), physics dt {first.model.opt.timestep} s, "
           f"{first.substeps} substep(s); {args.repeats} repeats\n")
 
-    # The bare loop as the mujoco package steps (its clock read by the stage timers: the floor
-    # the targets were set against) and untimed, as the flights step (the physics alone).
+    # The bare loop with the package's default stage timers (its clock read ~20 times a step)
+    # and untimed, as the flights step: the like-for-like floor.
     bare_w, bare_c, untimed_w, untimed_c, own = [], [], [], [], []
     run_w = {e: [] for e in sims}
     run_c = {e: [] for e in sims}
@@ -265,13 +265,14 @@ def main(argv=None) -> None:
         rt = dt * 1e6 / median(run_w[e])
         print(f"{'Simulator.run, ' + e:38s} {median(run_w[e]):12.2f} {median(run_c[e]):12.2f} "
               f"{rt:12.0f} {median(ratios[e]):8.2f} {median(untimed_ratios[e]):10.2f}")
-    print(f"targets: >= {REALTIME_TARGET:g}x real time; closed loop <= {RATIO_TARGET:g}x bare mj_step "
-          "(as the mujoco package steps)\n")
+    print(f"targets: >= {REALTIME_TARGET:g}x real time; closed loop <= {RATIO_TARGET:g}x bare mj_step\n")
     for e in sims:
         rt = dt * 1e6 / median(run_w[e])
+        verdicts = [f"{'MET' if median(r) <= RATIO_TARGET else 'MISSED'} ({median(r):.2f}x {what})"
+                    for r, what in ((untimed_ratios[e], "like for like, both untimed"),
+                                    (ratios[e], "the loop with default timers"))]
         print(f"  {e}: real time {'MET' if rt >= REALTIME_TARGET else 'MISSED'} ({rt:.0f}x), "
-              f"ratio {'MET' if median(ratios[e]) <= RATIO_TARGET else 'MISSED'} ({median(ratios[e]):.2f}x; "
-              f"{median(untimed_ratios[e]):.2f}x the untimed loop)")
+              f"ratio {verdicts[0]}; {verdicts[1]}")
     print(f"\nplug-in path beyond its controller's own code (run - untimed bare - update; target <= {PLUGIN_TARGET:g} us "
           f"a control step; the constant controller's update call itself: {min(own):.2f} us, least of {len(own)}):")
     name = "plug-in, constant command"

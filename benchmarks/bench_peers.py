@@ -21,9 +21,10 @@ worlds for 5000 steps in calls of 100 steps: physics and nothing else, what a cl
 The rollout runs three ways: hovering (the floor the issue names), the same hover turned
 0.5 rad about the vertical, and replaying quadsim's own rotor commands of the circle open loop
 (the physics of this very flight, which costs MuJoCo more a step than a level hover: the fair
-floor for a flying closed loop). Every floor is timed twice: as the mujoco package steps by
-default, its stage timers reading a clock ~20 times a step (the issue's floors), and with those
-timers off (quadsim.sim.timers.off), as quadsim's own flights step: the physics alone.
+floor for a flying closed loop). Every floor steps the Simulator's model (sensors off, as the
+flights step it) and is timed twice: with the mujoco package's default stage timers, which
+read a clock ~20 times a step (the issue's floors had them, and sensors on), and with those
+timers off (quadsim.sim.timers.off), as quadsim's own flights step: like for like.
 PyFlyt, whose cost grows linearly with N, runs N <= SLOW_MAX_N only; RotorPy N = 1.
 A contender whose interpreter is missing, or whose package is not installed there, is
 reported as skipped with the reason; one that fails prints its error line.
@@ -168,14 +169,14 @@ def worker_floors(ns, repeats):
     # As the mujoco package steps (its clock in mjcb_time), and as quadsim's flights step.
     timings = (("", contextlib.nullcontext), (", stage timers off", timers.off))
     for name, fn in (("bare mj_step loop", loop), (f"one mj_step(nstep={nstep}) call", one_call)):
-        for suffix, timing in timings:
-            with timing():
+        reset()
+        fn()
+        for _ in range(repeats):
+            for suffix, timing in timings:  # alternated: load hits both alike
                 reset()
-                fn()
-                for _ in range(repeats):
-                    reset()
+                with timing():
                     w, c, _ = timed(fn)
-                    yield row(name + suffix, 1, w, c, SECONDS)
+                yield row(name + suffix, 1, w, c, SECONDS)
     roll = mujoco.rollout.Rollout(nthread=0)
     chunk = 100  # steps a rollout call: the whole flight's states of 1024 worlds would take 0.7 GB
     # The physics of the flight itself: quadsim's own rotor commands of the circle, replayed
@@ -202,12 +203,12 @@ def worker_floors(ns, repeats):
                                  state=out, sensordata=sens, skip_checks=True)
                     states = out[:, -1]
 
-            for suffix, timing in timings:
-                with timing():
-                    rollout()
-                    for _ in range(repeats):
+            rollout()
+            for _ in range(repeats):
+                for suffix, timing in timings:
+                    with timing():
                         w, c, _ = timed(rollout)
-                        yield row(f"mujoco.rollout, {chunk} steps a call, {name}{suffix}", n, w, c, n * SECONDS)
+                    yield row(f"mujoco.rollout, {chunk} steps a call, {name}{suffix}", n, w, c, n * SECONDS)
 
 
 def circle_reference(n_steps: int = STEPS):

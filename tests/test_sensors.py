@@ -111,7 +111,7 @@ def test_the_loops_gyro_is_mujocos_gyro_of_the_current_state():
     from quadsim.sim import Simulator, open_world
 
     model = Simulator(open_world()).model
-    model.opt.disableflags &= ~mujoco.mjtDisableBit.mjDSBL_SENSOR.value  # its flights read none, so skip them
+    model.opt.disableflags &= ~mujoco.mjtDisableBit.mjDSBL_SENSOR.value  # the Simulator skips them (its flights read none): on, to read the gyro
     data = mujoco.MjData(model)
     rng = np.random.default_rng(4)
     adr = model.sensor("gyro").adr[0]

@@ -4,6 +4,7 @@ same flights with them on, back afterwards, and a timer the user installed left 
 from __future__ import annotations
 
 import contextlib
+import threading
 
 import mujoco
 import numpy as np
@@ -88,7 +89,7 @@ def test_a_timer_the_user_installed_keeps_timing_the_flight():
     assert step_duration(Simulator(open_world()).model) > 0  # None puts the package's clock back
 
 
-def test_environment_steps_and_the_commander_give_the_timers_back():
+def test_environment_steps_and_the_commander_step_untimed_and_give_the_timers_back():
     gym = pytest.importorskip("gymnasium")
     import quadsim.envs  # noqa: F401  (registers the environments)
     from quadsim.commander import SimCrazyflie
@@ -98,8 +99,56 @@ def test_environment_steps_and_the_commander_give_the_timers_back():
     env.reset(seed=0)
     for _ in range(5):
         env.step(env.action_space.sample())
+    copies = env.unwrapped.copies
+    stepped = copies._data if copies.native else copies._rollout_data[0]
+    assert stepped.timer[mujoco.mjtTimer.mjTIMER_STEP].number > 0
+    assert stepped.timer[mujoco.mjtTimer.mjTIMER_STEP].duration == 0
     assert step_duration(model) > 0
     cf = SimCrazyflie(open_world())
     cf.high_level_commander.takeoff(1.0, 1.0)
     cf.sleep(0.2)
+    assert cf.data.timer[mujoco.mjtTimer.mjTIMER_STEP].number > 0
+    assert cf.data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration == 0
     assert step_duration(model) > 0
+
+
+def test_the_clock_comes_back_when_the_last_of_two_overlapping_flights_ends():
+    """Thread a turns the timers off, then b; a ends while b still flies (still untimed), then b."""
+    model = Simulator(open_world()).model
+    a_in, a_out, b_out = threading.Event(), threading.Event(), threading.Event()
+    seen = {}
+
+    def a():
+        with timers.off():
+            a_in.set()
+            a_out.wait()
+        seen["after a"] = step_duration(model)
+        b_out.set()
+
+    def b():
+        a_in.wait()
+        with timers.off():
+            a_out.set()
+            b_out.wait()
+        seen["after b"] = step_duration(model)
+
+    threads = [threading.Thread(target=a), threading.Thread(target=b)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert seen["after a"] == 0 and seen["after b"] > 0
+
+
+def test_an_interrupted_flight_gives_the_timers_back():
+    class Interrupting(TimerProbe):
+        def update(self, t, state, reference):
+            if t > 0.01:
+                raise KeyboardInterrupt
+            return super().update(t, state, reference)
+
+    sim = Simulator(open_world(), SimConfig())
+    with pytest.raises(KeyboardInterrupt):
+        Simulator(open_world(), SimConfig(), controller=Interrupting(sim.vehicle, sim.model)).run(
+            Hover((0.0, 0.0, 1.5), 0.05))
+    assert step_duration(sim.model) > 0

@@ -53,7 +53,8 @@ def probe(fn, model, data, ncon_at, n):
 def unowned(typingctx, a):
     """The array a as a view that holds no reference (a null meminfo): numba then updates no
     reference count (an atomic add, ~10 ns) where inlined code binds or drops it, several times
-    a control step. The caller keeps a alive for the call."""
+    a control step. Valid while a is: only for arguments of the compiled call (the caller holds
+    them), and the view and its slices never escape the call (not returned, not stored)."""
     if not isinstance(a, types.Array):
         return None
 
