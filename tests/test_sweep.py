@@ -243,6 +243,28 @@ def die_at_two(task: SweepTask) -> dict:
     return sweep.fly_task(task)
 
 
+def thread_pools(task: SweepTask) -> dict:
+    """The task's row, its message the threads of every BLAS and OpenMP pool in the worker."""
+    import threadpoolctl
+
+    row = sweep.fly_task(task)
+    row["message"] = json.dumps([(i["internal_api"], i["num_threads"]) for i in threadpoolctl.threadpool_info()])
+    return row
+
+
+@pytest.mark.skipif((len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()) < 2,
+                    reason="on one core BLAS runs one thread anyway")
+def test_a_workers_blas_and_openmp_run_one_thread(tmp_path, monkeypatch):
+    """A pool has a worker a core: a BLAS pool of a thread a core would spin on the others'."""
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):  # the worker's libraries start with 2, whatever the machine
+        monkeypatch.setenv(name, "2")
+    with RowTable(tmp_path / "t.csv") as table:
+        run_sweep(make_tasks(["map1"], (2.0, 3.0), ("default",)), table, workers=1, flight=thread_pools, batch=1)
+    pools = [json.loads(r["message"]) for r in read_table(tmp_path / "t.csv")]
+    assert len(pools) == 2 and all(pools)
+    assert all(threads == 1 for flown in pools for _, threads in flown), pools
+
+
 def hang(task: SweepTask) -> dict:
     time.sleep(60)
     raise AssertionError("the wall-time limit did not stop the flight")

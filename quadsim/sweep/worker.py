@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
+from threadpoolctl import threadpool_limits
+
 from quadsim.control.plugins import controller_limits
 from quadsim.jit import numba_available
 from quadsim.sim.batch import fly_batch
@@ -237,7 +239,13 @@ def _fly_chunk(tasks: list[SweepTask]) -> list[dict | None]:
 
 def run_work(work: SweepTask | tuple[SweepTask, ...], flight_timeout: float,
              flight: Callable[[SweepTask], dict]) -> dict | list[dict]:
-    """What a worker runs: a task's row (`run_task`), or a chunk's rows (`run_chunk`)."""
+    """What a worker runs: a task's row (`run_task`), or a chunk's rows (`run_chunk`).
+
+    A worker has a core to itself (a pool has a worker a core, Ray a CPU a task): the BLAS and
+    OpenMP libraries loaded so far (numpy's, scipy's, CoACD's) get one thread each. Their own
+    pools, a thread a core, spin on the other workers' cores for no gain here (benchmarks/
+    README.md, bench_sweep). Set at every call (~0.3 ms): a task may load another library."""
+    threadpool_limits(1)
     if isinstance(work, tuple):
         return run_chunk(work, flight_timeout, flight)
     return run_task(work, flight_timeout, flight)
