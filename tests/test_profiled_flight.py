@@ -230,6 +230,23 @@ def test_the_lab_attitude_loop_reads_the_gyro_of_the_step_it_flies():
         fractions.append(saturated_fraction(sim, flight))
     assert fractions[0] < 0.1 and fractions[1] > 0.5
 
+def test_an_onboard_controller_flies_on_the_vehicles_own_attitude_not_the_mocaps():
+    """Onboard, the whole controller runs on the vehicle: position and velocity from the lab's
+    filter of its mocap frames, the attitude from the vehicle's own estimate. Flown on the
+    mocap's attitude (10-14 ms old here), the attitude loop rang into the rotor limits."""
+    import reference_logs as ref
+
+    world = ref.load_world(ref.ROOT / "maps" / "map1.json")
+    fractions = []
+    for latency in (0.004, 0.010):  # the lab's Vicon latency, and a slower link
+        sim = Simulator(world, SimConfig(), profile=load_profile("lab", {"architecture": "onboard",
+                                                                         "mocap": {"latency": latency}}))
+        flight = sim.run(ref.planned("map1", 1.5))
+        assert flight.status is Status.REACHED_GOAL
+        fractions.append(saturated_fraction(sim, flight))
+    assert max(fractions) < 0.1, fractions
+
+
 # Same seed, same flight, bit for bit, across changes to the profiled loop: digests of flights
 # through every branch of it (offboard and onboard, each estimator, motor dead time and noise,
 # dropout, IMU bias, body drag, wind zones, a plug-in), saved from the loop as it flew them.
@@ -250,7 +267,7 @@ PROFILED_DIGESTS = {  # log digest, sensed digest, rows, status
     "map1 lab": "6db250b564dbe27924366d06b9f8c807 3253 reached_goal",
     "map1 windy": "dae781df07350f92916f432dd5feede1 3253 reached_goal",
     "map1 low_battery": "faa574b29d834421a471a5fc151dea02 5754 timeout",
-    "circle lab kalman_imu onboard": "ac85f5f610b5d5d370a736c562639d5d 525 timeout",
+    "circle lab kalman_imu onboard": "8a34174032c877804c60b5092c3d6a9f 525 timeout",
     "circle lab truth, every effect": "3b40798e7601ae1444278493c9292e95 525 timeout",
     "circle lab plug-in": "8417732bfa7b525a29ecb064160b28f8 525 timeout",
 }

@@ -188,8 +188,10 @@ class Profile:
     mocap: Mocap = section(Mocap)
     imu: Imu = section(Imu)
     estimator: Estimator = section(Estimator)
-    architecture: str = choice("onboard", ARCHITECTURES, "onboard: the whole controller at the control rate; "
-                                                         "offboard: position loop at the mocap rate over a radio")
+    architecture: str = choice("onboard", ARCHITECTURES, "onboard: the whole controller at the control rate, on the "
+                                                         "estimate's position and velocity and the vehicle's own "
+                                                         "attitude; offboard: position loop at the mocap rate over a "
+                                                         "radio")
     radio: Radio = section(Radio)
     goal_tolerance: float | None = num(None, "m", 0.0, open_lo=True, optional=True,
                                        doc="how near the goal a flight must settle to reach it (null: SimConfig's)")

@@ -5,7 +5,8 @@ Each control step, in this order (the same termination and log row as the other 
     true state ─▶ termination, log
                ─▶ mocap frame (rate, latency, noise, dropout), IMU sample
                ─▶ estimator (truth, or a Kalman filter of the mocap positions)
-               ─▶ controller:  onboard  - the controller on the estimate, every control step
+               ─▶ controller:  onboard  - the controller every control step, on the estimate's
+                                          position and velocity and the vehicle's own attitude
                                offboard - the built-in se3 split as the report's lab flew it:
                                           its position loop on the estimate, once a mocap frame,
                                           its thrust + attitude over the radio (latency) to the
@@ -242,8 +243,10 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         if run_outer:  # what the (outer) controller sees
             if kind == "truth":
                 est_qpos, est_qvel = qpos, qvel
-            else:
-                est_qpos = [*kf.p, *seen[1]]
+            else:  # the filter's position and velocity; the attitude: the last mocap frame's on
+                # the lab's computer (offboard), the vehicle's own estimate onboard (the true
+                # attitude, as the onboard attitude loop's)
+                est_qpos = [*kf.p, *(seen[1] if offboard else qpos[3:7])]
                 est_qvel = [*kf.v, wx, wy, wz]
 
         # Control.
