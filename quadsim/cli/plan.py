@@ -108,8 +108,8 @@ def _print_text(result, args, controller: str, declared) -> None:
 
     print(f"map          {args.map}")
     print(f"planner      {result.planner}  (speed {args.speed:g} m/s)")
-    if declared is not None and declared.describe():  # the controller's feasibility_limits
-        said = declared.describe()
+    said = declared.describe() if declared is not None else ""  # the controller's feasibility_limits
+    if said:
         how = (f"planned within its limits: {said}" if result.controller_limits is not None
                else f"its limits: {said}; planner '{result.planner}' keeps its own timing")
         print(f"controller   {controller_label(controller)}  ({how})")
