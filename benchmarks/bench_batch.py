@@ -20,9 +20,9 @@ import dataclasses
 import numpy as np
 from bench_loop import engines, machine, median, timed
 
-from quadsim.sim.batch import fly_batch
 from quadsim.planning.pipeline import plan
 from quadsim.sim import SimConfig, Simulator
+from quadsim.sim.batch import fly_batch
 from quadsim.world import load_world, shipped_maps
 
 REALTIME_TARGET = 300.0  # x real time per core, aggregated over 64 flights

@@ -38,8 +38,8 @@ def child(repeats: int) -> dict:
     import mujoco
 
     import quadsim
+    from quadsim.planning.trajectory import Circle, Hover
     from quadsim.sim import SimConfig, Simulator, open_world
-    from quadsim.trajectory import Circle, Hover
 
     world, start = open_world(), (0.0, 0.0, 1.5)
     trajectory = Circle(start, radius=1.0, speed=1.5, laps=2.0)

@@ -8,7 +8,7 @@ mellinger and pid on the default planner, and pid on the fast one. The plan keep
 limits a controller declares (pid: 1 m/s, 15 degrees), so a cell marked * was slowed below
 the request. Prints (Markdown) one table, maps by controller: flight time, planned mean speed,
 mean distance from the reference and largest distance from the planned path
-(quadsim.metrics.path_deviation), or the status of a failed flight, then the CPU
+(quadsim.record.metrics.path_deviation), or the status of a failed flight, then the CPU
 seconds each column took (planning and flying; the machine, printed first, may be shared).
 Flight results are deterministic; times are not.
 """
@@ -19,11 +19,11 @@ import argparse
 import time
 
 import numpy as np
+from bench_planners import machine
 
 import quadsim
-from bench_planners import machine
-from quadsim.flightlog import Status
-from quadsim.metrics import path_deviation
+from quadsim.record.metrics import path_deviation
+from quadsim.sim.flightlog import Status
 from quadsim.world import shipped_maps
 
 COLUMNS = (("se3", "default"), ("mellinger", "default"), ("pid", "default"), ("pid", "fast"))

@@ -37,11 +37,10 @@ import mujoco
 import numpy as np
 
 import quadsim
-
 from quadsim.control import CTBR, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
 from quadsim.planning.pipeline import plan
+from quadsim.planning.trajectory import Hover
 from quadsim.sim import SimConfig, Simulator, timers
-from quadsim.trajectory import Hover
 from quadsim.world import load_world, resolve_map_path
 
 REALTIME_TARGET = 100.0  # x real time, single flight, recording off

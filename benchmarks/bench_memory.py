@@ -50,8 +50,8 @@ def peak_rss() -> float:
 
 
 def phase_flight60() -> dict:
+    from quadsim.planning.trajectory import Circle
     from quadsim.sim import SimConfig, Simulator, open_world
-    from quadsim.trajectory import Circle
 
     circle = Circle((0.0, 0.0, 1.5), radius=1.0, speed=1.5, laps=60.0 * 1.5 / (2 * np.pi))
     sim = Simulator(open_world(), SimConfig(settle_time=0.0))
@@ -99,8 +99,8 @@ def phase_sweep(n: int) -> dict:
 def phase_batches(repeats: int) -> dict:
     from bench_batch import workload
 
-    from quadsim.sim.batch import fly_batch
     from quadsim.sim import Simulator
+    from quadsim.sim.batch import fly_batch
 
     jobs = workload(64)
     sims = {id(w): Simulator(w) for w, _ in jobs}

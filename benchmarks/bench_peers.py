@@ -79,9 +79,9 @@ def row(variant, n, wall, cpu, sim_seconds, rms=(float("nan"), float("nan")), **
 
 # -- workers: each yields rows; `repeats` timed runs after one untimed warm-up
 def worker_quadsim(ns, repeats):
+    from quadsim.planning.trajectory import Circle
     from quadsim.sim import SimConfig, Simulator, open_world
     from quadsim.sim.batch import fly_batch
-    from quadsim.trajectory import Circle
 
     circle = Circle((0.0, 0.0, HEIGHT), RADIUS, SPEED, laps=SECONDS * SPEED / (2 * math.pi * RADIUS))
     world = open_world()
@@ -140,8 +140,8 @@ def worker_floors(ns, repeats):
     import mujoco.rollout
     import numpy as np
 
+    from quadsim.planning.trajectory import Circle
     from quadsim.sim import Simulator, open_world, timers
-    from quadsim.trajectory import Circle
 
     sim = Simulator(open_world())
     model = sim.model  # as the flights step it: sensors off

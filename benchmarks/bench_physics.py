@@ -23,8 +23,8 @@ import time
 import mujoco
 import numpy as np
 
+from quadsim.planning.trajectory import Circle
 from quadsim.sim import SimConfig, Simulator, open_world, timers
-from quadsim.trajectory import Circle
 
 
 def main() -> None:

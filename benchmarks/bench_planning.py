@@ -130,7 +130,7 @@ def scaled_map(kind: str, voxels: float, seed: int = 0) -> dict:
     """A generated map of `kind` at 0.2 m with about `voxels` voxels: the kind's default map
     scaled by k in every direction, its obstacle count growing with it (density, lots and cells
     stay; walls and hoops grow k-fold, hoops k times as large)."""
-    from quadsim.generate import GENERATORS, generate
+    from quadsim.world.generate import GENERATORS, generate
 
     module = GENERATORS[kind]
     size = np.asarray(module.DEFAULT_SIZE)
@@ -145,8 +145,8 @@ def scaled_map(kind: str, voxels: float, seed: int = 0) -> dict:
 
 
 def bench_generated(repeats: int) -> None:
-    from quadsim.generate import GENERATORS
     from quadsim.sim import Simulator
+    from quadsim.world.generate import GENERATORS
 
     print(f"\n5. generated maps at 0.2 m, default planner at 1.5 m/s: generation (with its A* check), "
           f"planning (median of {repeats}, 1 run from 3e6 voxels) and, at 1e7, one flight")

@@ -24,11 +24,11 @@ import numpy as np
 from bench_loop import machine, median
 
 from quadsim.control.se3 import Gains
-from quadsim.experiments import HOVER_POINT, step_metrics, waypoint_response
-from quadsim.metrics import flight_metrics
 from quadsim.planning.pipeline import plan
 from quadsim.profiles import load_profile
+from quadsim.record.metrics import flight_metrics
 from quadsim.sim import SimConfig, Simulator
+from quadsim.sim.experiments import HOVER_POINT, step_metrics, waypoint_response
 from quadsim.world import load_world
 
 MISS = 0.30

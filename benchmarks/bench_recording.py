@@ -29,10 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.recording import record_flight
+from quadsim.planning.trajectory import Circle
+from quadsim.record.recording import record_flight
 from quadsim.sim import Simulator, open_world
-from quadsim.trajectory import Circle
-
 
 EVERY = (1, 5)  # recorded rows: every control step (the default), and every 5th (--record-rate 100)
 
@@ -68,7 +67,7 @@ def phases(world, flight, out_dir: Path, repeats: int) -> None:
     """record_flight's steps, timed one by one (they use the module's internal helpers)."""
     import rerun as rr
 
-    from quadsim import recording as R
+    from quadsim.record import recording as R
 
     names = ["stream + open file", "time series (9 entities)", "event", "static scene",
              "blueprint", "close (flush + footer)", "rename"]

@@ -14,7 +14,7 @@ spent waiting for a core, so it moves less on a shared machine.
 --part engine measures, each in fresh processes (median of --runs, CPU time of the flight
 itself): the control step of each engine on the map1 flight, the time numba takes before its
 first step with its kernel in the disk cache and with an empty cache, and prints the flight
-length from which numba pays for itself, beside quadsim.jit's constants that engine "auto"
+length from which numba pays for itself, beside quadsim.sim.jit's constants that engine "auto"
 decides with.
 """
 
@@ -109,7 +109,7 @@ def part_startup(runs: int, exe: list[str]) -> None:
 
 
 def part_engine(runs: int, exe: list[str]) -> None:
-    from quadsim import jit
+    from quadsim.sim import jit
 
     samples = {"python": [], "numba": [], "cold": []}
     for _ in range(runs):
@@ -130,7 +130,7 @@ def part_engine(runs: int, exe: list[str]) -> None:
     load = med("numba", "first") - med("numba", "second")
     compile_ = med("cold", "first") - med("cold", "second")
     print(f"\nengines on the map1 flight ({steps} control steps), CPU time, median of {runs} fresh processes\n")
-    print("| quantity | measured | quadsim.jit |")
+    print("| quantity | measured | quadsim.sim.jit |")
     print("| --- | --- | --- |")
     print(f"| control step, python engine | {py_step * 1e6:.2f} us | |")
     print(f"| control step, numba engine | {nb_step * 1e6:.2f} us | |")

@@ -77,8 +77,8 @@ class Flip:
 
 def main(argv=None):
     import quadsim
+    from quadsim.planning.trajectory import Hover
     from quadsim.sim import SimConfig, Simulator, open_world
-    from quadsim.trajectory import Hover
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--record", metavar="FILE.rrd", help="write the flight to a rerun recording")

@@ -118,7 +118,6 @@ def main() -> None:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-
     from stable_baselines3.common.vec_env import VecNormalize
 
     torch.set_num_threads(1)

@@ -12,13 +12,13 @@ __version__ = "0.1.0"
 
 _HOMES = {  # public name -> the module that defines it ("sweep" is the subpackage itself)
     "World": "quadsim.world", "load_world": "quadsim.world", "world_from_dict": "quadsim.world",
-    "compile_scene": "quadsim.scene", "scene_xml": "quadsim.scene",
+    "compile_scene": "quadsim.world.scene", "scene_xml": "quadsim.world.scene",
     "plan": "quadsim.planning.pipeline", "Plan": "quadsim.planning.pipeline",
     "PLANNERS": "quadsim.planning.pipeline",
     "fly": "quadsim.mission", "FlightResult": "quadsim.mission",
-    "Flight": "quadsim.flightlog", "FlightLog": "quadsim.flightlog", "Status": "quadsim.flightlog",
+    "Flight": "quadsim.sim.flightlog", "FlightLog": "quadsim.sim.flightlog", "Status": "quadsim.sim.flightlog",
     "Simulator": "quadsim.sim", "SimConfig": "quadsim.sim", "Gains": "quadsim.control.se3",
-    "fly_batch": "quadsim.sim.batch", "record_flight": "quadsim.recording", "sweep": "quadsim.sweep",
+    "fly_batch": "quadsim.sim.batch", "record_flight": "quadsim.record.recording", "sweep": "quadsim.sweep",
     "MapError": "quadsim.errors", "PlanningError": "quadsim.errors", "QuadsimError": "quadsim.errors",
 }
 

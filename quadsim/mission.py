@@ -5,14 +5,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from quadsim.flightlog import Flight
-from quadsim.metrics import FlightMetrics, flight_metrics
 from quadsim.control.plugins import controller_label, controller_limits
-from quadsim.planning.pipeline import Plan, plan
 from quadsim.limits import check_speed
+from quadsim.planning.pipeline import Plan, plan
 from quadsim.profiles import as_profile
+from quadsim.record.metrics import FlightMetrics, flight_metrics
 from quadsim.sim import FlightStopped, SimConfig, Simulator
-from quadsim.world import World, require_world
+from quadsim.sim.flightlog import Flight
+from quadsim.world import World, require_world, with_endpoints
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,7 +66,7 @@ def fly(world: World, speed: float = 1.5, planner: str = "default", start=None, 
     a list of them, or a Profile; None is ideal)."""
     require_world(world, "fly")
     speed = check_speed(speed)  # a float from here on: numpy scalars too print as JSON
-    flown_world = world.with_endpoints(start, goal)  # validated once, planned and flown
+    flown_world = with_endpoints(world, start, goal)  # validated once, planned and flown
     t0 = time.perf_counter()
     the_plan = plan(flown_world, speed=speed, planner=planner, limits=controller_limits(controller))
     t1 = time.perf_counter()

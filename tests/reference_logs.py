@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.flightlog import FlightLog
 from quadsim.planning.pipeline import plan
 from quadsim.planning.polynomial import PiecewisePolynomial
+from quadsim.sim.flightlog import FlightLog
 from quadsim.world import load_world
 
 MAPS = ("map1", "map2", "map3", "forest", "over_under", "switchback")
@@ -54,8 +54,8 @@ def map_flight(name: str, speed: float, engine: str):
 
 
 def step_flight(engine: str):
-    from quadsim.experiments import step_response
     from quadsim.sim import SimConfig
+    from quadsim.sim.experiments import step_response
 
     axis, size, duration = STEP
     flight, _ = step_response(axis, size, duration, SimConfig(engine=engine))

@@ -10,13 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsim.sim import batch
-from quadsim.sim.batch import fly_batch
 from quadsim.control.se3 import Gains
-from quadsim.flightlog import Status
-from quadsim.jit import numba_available
-from quadsim.sim import SimConfig, Simulator, open_world
-from quadsim.trajectory import Circle, Hover, Setpoints, flat_outputs
+from quadsim.planning.trajectory import Circle, Hover, Setpoints, flat_outputs
+from quadsim.sim import SimConfig, Simulator, batch, open_world
+from quadsim.sim.batch import fly_batch
+from quadsim.sim.flightlog import Status
+from quadsim.sim.jit import numba_available
 from quadsim.world import world_from_dict
 
 ENGINES = ["python"] + (["numba"] if numba_available() else [])

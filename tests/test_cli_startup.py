@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 import quadsim
-from quadsim import jit
 from quadsim.cli import COMMANDS, build_parser
+from quadsim.sim import jit
 
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("numpy", "scipy", "mujoco", "rerun", "numba", "matplotlib")
@@ -41,7 +41,7 @@ def test_public_names_load_on_first_use():
         assert getattr(quadsim, name) is not None
         assert name in dir(quadsim)
     assert quadsim.sweep.__name__ == "quadsim.sweep"
-    assert quadsim.load_world.__module__ == "quadsim.world"
+    assert quadsim.load_world.__module__ == "quadsim.world.files"
     with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
         quadsim.no_such_name  # noqa: B018
 

@@ -11,17 +11,17 @@ from hypothesis import strategies as st
 from scipy import signal
 from scipy.spatial.transform import Rotation
 
+from quadsim.control.layout import REF_YAW
 from quadsim.control.mixer import Mixer
-from quadsim.layout import REF_YAW
 from quadsim.control.se3 import SE3, THRUST_HEADROOM, Gains
-from quadsim.experiments import step_response
 from quadsim.errors import QuadsimError
-from quadsim.flightlog import Status
-from quadsim.scene import compile_scene
+from quadsim.planning.trajectory import Circle, Hover, flat_outputs
 from quadsim.sim import SimConfig, Simulator, open_world
-from quadsim.trajectory import Circle, Hover, flat_outputs
-from quadsim.vehicle import vehicle_from_model
+from quadsim.sim.experiments import step_response
+from quadsim.sim.flightlog import Status
 from quadsim.world import world_from_dict
+from quadsim.world.scene import compile_scene
+from quadsim.world.vehicle import vehicle_from_model
 
 
 @pytest.fixture(scope="module")
@@ -254,8 +254,8 @@ def test_numba_engine_gives_the_identical_log():
 def test_numba_cache_folder_follows_every_inlined_source():
     """A cached kernel must never outlive an edit of the controller, mixer or termination
     checks it inlines."""
-    from quadsim.jit import cache_dir
     from quadsim.sim import kernels
+    from quadsim.sim.jit import cache_dir
 
     inlined = kernels.inlined_functions()
     full = cache_dir(inlined)

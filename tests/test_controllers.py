@@ -13,10 +13,10 @@ from quadsim.control import CTBR, RotorSpeeds, RotorThrusts, ThrustAttitude, Thr
 from quadsim.control.inner import attitude_error
 from quadsim.control.se3 import SE3
 from quadsim.errors import ControllerError
-from quadsim.flightlog import Status
-from quadsim.jit import numba_available
+from quadsim.planning.trajectory import Circle
 from quadsim.sim import SimConfig, Simulator, open_world
-from quadsim.trajectory import Circle
+from quadsim.sim.flightlog import Status
+from quadsim.sim.jit import numba_available
 
 CENTER = (0.0, 0.0, 1.5)
 KP, KD = 13.0, 7.0  # 1/s^2, 1/s: the position loop of every test controller

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from quadsim.control.se3 import SE3
-from quadsim.flightlog import Status
+from quadsim.planning.trajectory import Circle
 from quadsim.sim import SimConfig, Simulator, native
-from quadsim.trajectory import Circle
+from quadsim.sim.flightlog import Status
 from quadsim.world import world_from_dict
 
 WALL = {"bounds": {"extents": [-3, 3, -3, 3, 0, 3]}, "margin": 0.0,

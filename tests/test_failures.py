@@ -17,17 +17,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import TINY_MAP
 
 from quadsim import atomic, sweep
 from quadsim.cli import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_WRITE_FAILED
 from quadsim.errors import LimitError, MapError, WriteError
 from quadsim.limits import MAX_FLIGHT_TIME, MAX_SPEED
-from quadsim.metrics import min_clearance
-from quadsim.recording import record_flight
+from quadsim.record.metrics import min_clearance
+from quadsim.record.recording import record_flight
 from quadsim.sweep import RowTable, read_table
-from quadsim.world import MAX_MAP_BYTES, World, load_world, world_from_dict
-
-from conftest import TINY_MAP
+from quadsim.world import World, load_world, world_from_dict
+from quadsim.world.files import MAX_MAP_BYTES
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadsim.planning.feasibility import (FeasibilityLimits, assess, default_vehicle, flat_state,
-                                          global_time_scale)
+from quadsim.planning.feasibility import FeasibilityLimits, assess, default_vehicle, flat_state, global_time_scale
 from quadsim.planning.minsnap import minimum_snap
-from quadsim.trajectory import Circle
+from quadsim.planning.trajectory import Circle
 
 
 def _random_trajectory(seed: int, speed: float = 3.0):

@@ -14,14 +14,14 @@ import quadsim
 from quadsim.control import ThrustMoments, firmware, mellinger, pid
 from quadsim.control.mellinger import Mellinger, MellingerGains, flat_body_rates
 from quadsim.control.pid import PID, FirmwarePid, LoopGains, LowPass2, PIDVelocityFeedforward
-from quadsim.experiments import step_metrics
-from quadsim.flightlog import Status
-from quadsim.metrics import path_deviation
-from quadsim.scene import compile_scene
+from quadsim.planning.trajectory import Circle, Hover, Setpoints
+from quadsim.record.metrics import path_deviation
 from quadsim.sim import SimConfig, Simulator, open_world
-from quadsim.trajectory import Circle, Hover, Setpoints
-from quadsim.vehicle import vehicle_from_model
+from quadsim.sim.experiments import step_metrics
+from quadsim.sim.flightlog import Status
 from quadsim.world import shipped_maps
+from quadsim.world.scene import compile_scene
+from quadsim.world.vehicle import vehicle_from_model
 
 # The firmware's defaults, as read from github:bitcraze/crazyflie-firmware (file, name, value);
 # the closing note of issue 11 lists the same table.

@@ -6,11 +6,10 @@ import json
 
 import numpy as np
 import pytest
+from conftest import TINY_MAP
 
 from quadsim.mission import fly
 from quadsim.world import load_world, shipped_maps, world_from_dict
-
-from conftest import TINY_MAP
 
 
 @pytest.mark.parametrize("speed", [1.5, 3.0])
@@ -125,7 +124,7 @@ def test_interrupted_or_raising_flight_still_records_a_complete_file(tiny_map, t
 
     from rerun.chunk import RrdReader
 
-    from quadsim.replay import rerun_executable
+    from quadsim.record.replay import rerun_executable
 
     (tmp_path / "out").mkdir()
     out = tmp_path / "out" / "partial.rrd"
@@ -177,10 +176,10 @@ def test_record_rate_keeps_every_nth_control_step(tiny_map, tmp_path, run_cli):
 def test_rotor_limit_steps_counts_the_steps_a_rotor_was_clipped(run_cli):
     """The lab profile's flight hits the rotors' limits in a few percent of its steps; counted
     here one step at a time against the model's actuator range, and printed by the CLI."""
-    from quadsim.metrics import rotor_limit_steps
     from quadsim.profiles import load_profile
-    from quadsim.scene import compile_scene
-    from quadsim.vehicle import vehicle_from_model
+    from quadsim.record.metrics import rotor_limit_steps
+    from quadsim.world.scene import compile_scene
+    from quadsim.world.vehicle import vehicle_from_model
 
     result = fly(load_world("map1"), speed=1.5, profile=load_profile("lab"))
     ctrlrange = compile_scene(result.world).actuator_ctrlrange

@@ -66,8 +66,8 @@ def test_fly_view_streams_the_flight_to_a_running_rerun_server(rerun_server, run
 
 
 def test_realtime_paces_the_flight_and_streams_it_as_flown(rerun_server):
-    from quadsim.live import LiveStream, open_stream
     from quadsim.planning.polynomial import PiecewisePolynomial
+    from quadsim.record.live import LiveStream, open_stream
     from quadsim.sim import SimConfig, Simulator, open_world
 
     url, saved, proc = rerun_server

@@ -6,8 +6,9 @@ import os
 
 import pytest
 
-from quadsim import replay, sweep
-from quadsim.recording import record_flight
+from quadsim import sweep
+from quadsim.record import replay
+from quadsim.record.recording import record_flight
 from quadsim.sweep import RowTable
 from quadsim.sweep.tasks import SweepTask
 

@@ -11,9 +11,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadsim.jit import numba_available
+from quadsim.planning.trajectory import Circle, Setpoints
 from quadsim.sim import SimConfig, Simulator, native, open_world
-from quadsim.trajectory import Circle, Setpoints
+from quadsim.sim.jit import numba_available
 from quadsim.world import world_from_dict
 
 pytestmark = pytest.mark.skipif(not numba_available(), reason="the compiled loop needs numba")

@@ -11,10 +11,12 @@ import pytest
 from quadsim.physics.actuation import Motors, add_payload, battery_factor
 from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, aero_wrench, ground_effect_gain
 from quadsim.physics.wind import dryden_series, gust_series, in_zones, wind_series
-from quadsim.profiles.schema import Battery, Dryden, Gusts, Motors as MotorsProfile, Payload, Wind
-from quadsim.scene import build_spec
+from quadsim.profiles.schema import Battery, Dryden, Gusts
+from quadsim.profiles.schema import Motors as MotorsProfile
+from quadsim.profiles.schema import Payload, Wind
 from quadsim.sim import open_world
-from quadsim.vehicle import vehicle_from_model
+from quadsim.world.scene import build_spec
+from quadsim.world.vehicle import vehicle_from_model
 
 FIXTURE = Path(__file__).parent / "data" / "rotorpy_aero.json"
 

@@ -4,8 +4,8 @@ import csv
 
 import numpy as np
 import pytest
-
 from conftest import TINY_MAP
+
 from quadsim.errors import QuadsimError
 from quadsim.planning.export import HEADER, crazyflie_csv, load_crazyflie_csv
 from quadsim.planning.pipeline import plan

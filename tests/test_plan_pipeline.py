@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import TINY_MAP
 
 from quadsim.errors import MapError, PlanningError, QuadsimError
 from quadsim.planning import waypoints as prune
@@ -11,7 +12,6 @@ from quadsim.planning.occupancy import build_occupancy
 from quadsim.planning.pipeline import PLANNERS, STAGES, Plan, PlannerConfig, _free_voxels, plan
 from quadsim.planning.timing import segment_durations
 from quadsim.world import load_world, shipped_maps, world_from_dict
-from conftest import TINY_MAP
 
 SHIPPED = shipped_maps()
 

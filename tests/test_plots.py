@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("matplotlib")
 from matplotlib.image import imread  # noqa: E402
 
-from quadsim.plots import FLOWN  # noqa: E402
+from quadsim.record.plots import FLOWN  # noqa: E402
 
 W, H = 800, 700  # the step figure, 8 x 7 in at 100 dpi
 

@@ -10,12 +10,12 @@ import pytest
 from quadsim.control.actuation import Actuation
 from quadsim.control.protocol import ThrustAttitude
 from quadsim.control.se3 import Gains, controller_constants, se3_wrench
-from quadsim.flightlog import Status
 from quadsim.physics.aero import ground_effect_gain
+from quadsim.planning.trajectory import Hover
 from quadsim.profiles import load_profile
 from quadsim.sim import SimConfig, Simulator, open_world
+from quadsim.sim.flightlog import Status
 from quadsim.sim.profiled import se3_thrust_attitude
-from quadsim.trajectory import Hover
 
 M, G, KP = 0.030, 9.81, 13.0
 K_D = 1.0251e-6
@@ -153,7 +153,7 @@ def test_fly_batch_flies_profiled_simulators_as_run_does():
 def test_a_profiled_flight_logs_and_records_what_the_sensors_and_estimator_gave(tmp_path):
     from rerun.chunk import RrdReader
 
-    from quadsim.recording import record_flight
+    from quadsim.record.recording import record_flight
 
     world = open_world()
     sim = Simulator(world, SimConfig(settle_time=0.0), profile=load_profile("lab", "windy"))
@@ -172,7 +172,7 @@ def test_a_profiled_flight_logs_and_records_what_the_sensors_and_estimator_gave(
 
 def test_a_plug_in_controller_flies_a_profile_and_its_failures_are_the_plug_in_paths():
     from quadsim.control.se3 import SE3
-    from quadsim.flightlog import Status
+    from quadsim.sim.flightlog import Status
 
     profile = load_profile({"payload": {"mass": 0.003}, "mocap": {"rate": 100}, "estimator": "kalman"})
     plugin = Simulator(open_world(), SimConfig(settle_time=0.0), controller=SE3, profile=profile)
@@ -196,7 +196,7 @@ def test_a_plug_in_controller_flies_a_profile_and_its_failures_are_the_plug_in_p
 @pytest.mark.parametrize("estimator", ["truth", "kalman", "kalman_imu"])
 @pytest.mark.parametrize("architecture", ["onboard", "offboard"])
 def test_every_estimator_and_architecture_tracks_a_circle(estimator, architecture):
-    from quadsim.trajectory import Circle
+    from quadsim.planning.trajectory import Circle
 
     profile = load_profile("lab", {"estimator": estimator, "architecture": architecture, "payload": {"mass": 0.0}})
     sim = Simulator(open_world(), SimConfig(settle_time=0.0), profile=profile)
@@ -277,7 +277,7 @@ def profiled_flight(what: str, profiles):
     import reference_logs as ref
 
     from quadsim.control.se3 import SE3
-    from quadsim.trajectory import Circle
+    from quadsim.planning.trajectory import Circle
 
     profile = load_profile(*profiles)
     if what == "map1":

@@ -8,12 +8,11 @@ import pytest
 from quadsim.control import ThrustAttitude, ThrustMoments
 from quadsim.control.plugins import check_controller
 from quadsim.errors import ControllerError
-from quadsim.flightlog import Status
+from quadsim.planning.trajectory import Circle, Hover
 from quadsim.profiles import load_profile
 from quadsim.sim import SimConfig, Simulator, open_world
-from quadsim.sweep import make_tasks, vary_tasks
-from quadsim.sweep import worker
-from quadsim.trajectory import Circle, Hover
+from quadsim.sim.flightlog import Status
+from quadsim.sweep import make_tasks, vary_tasks, worker
 
 WORLD = open_world((0.0, 0.0, 1.5))
 CONFIG = SimConfig(engine="python", settle_time=1.0)

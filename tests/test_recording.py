@@ -19,13 +19,13 @@ import pytest
 from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
-from quadsim import recording
 from quadsim.errors import QuadsimError, RecordingError
-from quadsim.flightlog import Flight, FlightLog, Status
-from quadsim.recording import TIMELINE, record_flight, xyzw_from_wxyz
-from quadsim.replay import rerun_executable
+from quadsim.planning.trajectory import Circle
+from quadsim.record import recording
+from quadsim.record.recording import TIMELINE, record_flight, xyzw_from_wxyz
+from quadsim.record.replay import rerun_executable
 from quadsim.sim import Simulator
-from quadsim.trajectory import Circle
+from quadsim.sim.flightlog import Flight, FlightLog, Status
 from quadsim.world import world_from_dict
 
 ROOM = {"bounds": {"extents": [-2, 2, -2, 2, 0, 3]}, "margin": 0.0, "resolution": 0.5,

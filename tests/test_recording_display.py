@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from quadsim.recording import DISPLAY_ENTITY, DISPLAY_SCALE, record_flight
+from quadsim.planning.trajectory import Hover
+from quadsim.record.recording import DISPLAY_ENTITY, DISPLAY_SCALE, record_flight
 from quadsim.sim import Simulator
-from quadsim.trajectory import Hover
 from quadsim.world import world_from_dict
 
 ROOM = {"bounds": {"extents": [-2, 2, -2, 2, 0, 3]}}

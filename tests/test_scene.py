@@ -8,10 +8,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadsim.scene import block_name, compile_scene
 from quadsim.sim import open_world
-from quadsim.vehicle import vehicle_from_model
 from quadsim.world import load_world, shipped_maps
+from quadsim.world.scene import block_name, compile_scene
+from quadsim.world.vehicle import vehicle_from_model
 
 
 @pytest.mark.parametrize("path", shipped_maps(), ids=lambda p: p.stem)

@@ -7,12 +7,11 @@ from __future__ import annotations
 import json
 
 import pytest
-
 import reference_logs as ref
 
 SAVED = json.loads(ref.FIXTURE.read_text())
 ENGINES = ["python", pytest.param("numba", marks=pytest.mark.skipif(
-    not __import__("quadsim.jit", fromlist=["numba_available"]).numba_available(), reason="needs the fast extra"))]
+    not __import__("quadsim.sim.jit", fromlist=["numba_available"]).numba_available(), reason="needs the fast extra"))]
 
 
 @pytest.mark.parametrize("engine", ENGINES)

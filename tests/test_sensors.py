@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from quadsim.profiles.schema import Estimator, Imu as ImuProfile, Mocap as MocapProfile
-from quadsim.sensors import Imu, KalmanFilter, Mocap, frame_steps, perturb_quaternion
+from quadsim.profiles.schema import Estimator
+from quadsim.profiles.schema import Imu as ImuProfile
+from quadsim.profiles.schema import Mocap as MocapProfile
+from quadsim.sim.sensors import Imu, KalmanFilter, Mocap, frame_steps, perturb_quaternion
 
 RATE = 500.0
 
@@ -91,7 +93,7 @@ def test_kalman_with_the_accelerometer_tracks_exactly_without_noise():
 
 
 def test_latencies_round_to_the_nearest_control_step_halves_up():
-    from quadsim.sensors import steps_of
+    from quadsim.sim.sensors import steps_of
 
     dt = 1.0 / 500.0  # the lab's 5 ms radio is 2.5 steps: 3, not round()'s 2
     assert [steps_of(s, dt) for s in (0.0, 0.001, 0.003, 0.004, 0.005, 0.0061)] == [0, 1, 2, 2, 3, 3]

@@ -140,7 +140,7 @@ def test_mesh_voxels_match_the_union_of_boxes_it_was_built_from(tmp_path, pos, q
 def test_shapes_compile_to_named_geoms_and_a_hoop_to_a_ring_of_capsules(tmp_path):
     import mujoco
 
-    from quadsim.scene import compile_scene, geom_obstacle
+    from quadsim.world.scene import compile_scene, geom_obstacle
 
     l_prism().export(tmp_path / "l.stl")
     w = world_from_dict({"bounds": {"extents": BOUNDS}, "shapes": [
@@ -207,7 +207,7 @@ def test_a_start_inside_an_inflated_shape_names_it():
 
 
 def test_a_non_convex_mesh_without_coacd_is_one_line_naming_the_extra(tmp_path, run_cli, monkeypatch):
-    from quadsim import shapes
+    from quadsim.world import shapes
 
     l_prism().export(tmp_path / "l.stl")
     path = tmp_path / "m.json"

@@ -8,13 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from quadsim import layout
-from quadsim.control import mixer, se3
+from quadsim.control import layout, mixer, se3
 from quadsim.errors import SimConfigError
-from quadsim.jit import ENGINES, numba_available, resolve_engine
-from quadsim.sim import MAX_STEPS, SimConfig, Simulator, open_world, termination
+from quadsim.planning.trajectory import Circle, Hover
+from quadsim.sim import MAX_STEPS, SimConfig, Simulator, flightlog, open_world, termination
 from quadsim.sim.batch import fly_batch
-from quadsim.trajectory import Circle, Hover
+from quadsim.sim.jit import ENGINES, numba_available, resolve_engine
 
 
 @pytest.mark.parametrize("field, value, fragment", [
@@ -62,13 +61,13 @@ def _locals(fn, first: int, count: int) -> tuple[str, ...]:
 def test_every_kernel_unpacks_the_layout_it_is_given():
     assert _locals(se3.se3_wrench, 5, len(layout.SE3_CONSTANTS)) == layout.SE3_CONSTANTS
     assert _locals(mixer.mix, 5, len(layout.MIXER_CONSTANTS)) == layout.MIXER_CONSTANTS
-    assert _locals(termination.termination, 5, len(layout.LIMITS)) == layout.LIMITS
+    assert _locals(termination.termination, 5, len(termination.LIMITS)) == termination.LIMITS
     vehicle = Simulator(open_world()).vehicle
     c = dict(zip(layout.SE3_CONSTANTS, se3.controller_constants(vehicle, se3.Gains(ki=(1.0, 2.0, 3.0)), 0.002)))
     assert (c["m"], c["jz"], c["kpx"], c["kdz"], c["kiy"], c["krz"], c["kwx"], c["dt"], c["integral_on"]) == \
         (vehicle.mass, vehicle.inertia[2], 13.0, 7.0, 2.0, 3000.0, 170.0, 0.002, 1.0)
     with pytest.raises(ValueError, match="missing or unknown"):
-        layout.pack(layout.LIMITS, xlo=0.0)
+        layout.pack(termination.LIMITS, xlo=0.0)
 
 
 def test_the_reference_row_and_the_log_row_round_trip():
@@ -80,7 +79,7 @@ def test_the_reference_row_and_the_log_row_round_trip():
                        ("acceleration", layout.REF_ACCELERATION), ("jerk", layout.REF_JERK),
                        ("snap", layout.REF_SNAP), ("yaw", layout.REF_YAW), ("yaw_rate", layout.REF_YAW_RATE)]:
         assert np.array_equal(table[:10, cols], getattr(s, name)), name
-    row = layout.LogRow(4)
+    row = flightlog.LogRow(4)
     assert (row.qpos, row.qvel, row.act, row.command, row.rotor_commands, row.columns) == \
         (slice(0, 7), slice(7, 13), slice(13, 17), slice(17, 21), slice(21, 25), 25)
 
@@ -103,7 +102,7 @@ def test_fly_batch_honours_the_engine_and_flies_plugins(engine):
 
 def _termination_by_the_rules(lim, k, ncon, qpos, qvel):
     """termination's rules written out plainly, in their documented order."""
-    d = dict(zip(layout.LIMITS, lim))
+    d = dict(zip(termination.LIMITS, lim))
     x, y, z = qpos[0:3]
     if ncon:
         return termination.COLLISION

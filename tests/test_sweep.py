@@ -13,15 +13,13 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import TINY_MAP
 
 from quadsim import sweep
 from quadsim.sim import SimConfig
-from quadsim.sweep import runner, worker
-from quadsim.sweep.tasks import settings_of
 from quadsim.sweep import (COLUMNS, ERROR, NO_PATH, OK, WALL_TIME_COLUMNS, WALL_TIMEOUT, RowTable, SweepTask,
-                           make_tasks, parse_speeds, read_table, run_sweep, run_task, summarize)
-
-from conftest import TINY_MAP
+                           make_tasks, parse_speeds, read_table, run_sweep, run_task, runner, summarize, worker)
+from quadsim.sweep.tasks import settings_of
 
 # The small grid every comparison uses: 4 speeds x 2 planners on map1, ~0.1 s a flight.
 GRID = dict(maps=["map1"], speeds=(1.5, 2.0, 2.5, 3.0), planners=("default", "report"))

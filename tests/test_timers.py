@@ -10,10 +10,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadsim.jit import numba_available
+from quadsim.planning.trajectory import Circle, Hover
 from quadsim.sim import SimConfig, Simulator, open_world, timers
 from quadsim.sim.batch import fly_batch
-from quadsim.trajectory import Circle, Hover
+from quadsim.sim.jit import numba_available
 
 ENGINES = ["python"] + (["numba"] if numba_available() else [])
 CIRCLE = Circle((0.0, 0.0, 1.5), 1.0, 1.5, laps=0.3)

@@ -8,14 +8,14 @@ import re
 
 import numpy as np
 import pytest
+from conftest import TINY_MAP
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from quadsim.errors import MapError
 from quadsim.planning.occupancy import build_occupancy
-from quadsim.world import MAX_VOXELS, load_world, shipped_maps, world_from_dict
-
-from conftest import TINY_MAP
+from quadsim.world import load_world, shipped_maps, world_from_dict
+from quadsim.world.model import MAX_VOXELS
 
 BAD_INPUTS = {
     "invalid json": ('{"bounds": {"extents": [0, 1, 0, 1, 0, 1]},\n "blocks": [}', r"line 2, column \d+"),

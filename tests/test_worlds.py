@@ -13,11 +13,11 @@ from hypothesis import strategies as st
 from scipy import ndimage
 
 from quadsim import QuadsimError, Simulator, Status, fly, fly_batch, load_world, world_from_dict
-from quadsim.generate import GENERATORS, generate
 from quadsim.planning.minsnap import minimum_snap
 from quadsim.planning.occupancy import build_occupancy
-from quadsim.trajectory import Setpoints
+from quadsim.planning.trajectory import Setpoints
 from quadsim.world import MAPS_DIR
+from quadsim.world.generate import GENERATORS, generate
 
 ROOM = {"bounds": {"extents": [0, 4, 0, 4, 0, 3]}, "margin": 0.0}
 HOOP = {"type": "hoop", "name": "big_hoop", "center": [2, 2, 1.5], "radius": 0.5, "thickness": 0.05,
@@ -168,7 +168,7 @@ def test_generate_cli_writes_the_same_file_for_the_same_seed(tmp_path, run_cli):
 ])
 def test_generate_bad_input_is_one_error_line(tmp_path, run_cli, args, message, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr("quadsim.generate.MAX_ATTEMPTS", 3)
+    monkeypatch.setattr("quadsim.world.generate.MAX_ATTEMPTS", 3)
     code, out, err = run_cli(*args)
     assert code == 2 and err.startswith("error:") and err.count("\n") == 1 and message in err, err
     assert ("no solvable map" in message) == ("fewer or smaller obstacles" in err)

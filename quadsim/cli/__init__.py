@@ -5,6 +5,7 @@ Start-up imports only the module of the command on the command line, and that mo
 the heavy libraries its command needs, so `quadsim --help` costs no numpy, scipy or mujoco.
 Exit codes: 0 success, 1 the flight failed, 2 bad input or usage, 3 no path, 4 a file (or
 stdout) could not be written in full, 130 interrupted (Ctrl-C or SIGTERM).
+It may import every other package.
 """
 
 from __future__ import annotations

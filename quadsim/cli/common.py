@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 from quadsim.atomic import check_writable
 from quadsim.errors import QuadsimError
-from quadsim.jit import ENGINES, resolve_engine
+from quadsim.sim.jit import ENGINES, resolve_engine
 
 if TYPE_CHECKING:
     from quadsim.sim import SimConfig
@@ -186,7 +186,7 @@ def add_record_rate_arg(p: argparse.ArgumentParser, needs: str) -> None:
 
 def record_every_from_args(args, recording: bool, needs: str) -> int:
     """Control steps a recording row stands for, from --record-rate (1: every step)."""
-    from quadsim.recording import steps_between_rows
+    from quadsim.record.recording import steps_between_rows
 
     if args.record_rate is not None and not recording:
         raise QuadsimError(f"--record-rate {args.record_rate:g}: there is nothing to record; add {needs}")
@@ -201,9 +201,9 @@ def controllers_from_args(args) -> tuple[str, ...]:
     on a hover state here, so that a bad plug-in is one error line before anything flies."""
     from quadsim.control.plugins import check_controller, is_builtin_se3
     from quadsim.errors import ControllerError
-    from quadsim.scene import compile_scene
     from quadsim.sim import open_world
-    from quadsim.vehicle import vehicle_from_model
+    from quadsim.world.scene import compile_scene
+    from quadsim.world.vehicle import vehicle_from_model
 
     specs = tuple(dict.fromkeys(s.strip() for s in args.controller.split(",")))
     if all(map(is_builtin_se3, specs)):
@@ -228,8 +228,8 @@ def controller_from_args(args) -> str:
 
 def sim_config_from_args(args) -> SimConfig:
     from quadsim.control.se3 import Gains
-    from quadsim.scene import vehicle_timestep
     from quadsim.sim import SimConfig
+    from quadsim.world.scene import vehicle_timestep
 
     gains = Gains(ki=(args.integral,) * 3).scaled(args.gain_scale)
     try:
@@ -256,7 +256,7 @@ def check_plot_arg(path: str | None) -> None:
     if not path.lower().endswith(".png"):
         raise QuadsimError(f"--plot {path}: the plot is a PNG; give a file ending in .png")
     writable_arg(path, "--plot")
-    from quadsim.plots import require_matplotlib
+    from quadsim.record.plots import require_matplotlib
 
     require_matplotlib("--plot")
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from quadsim.atomic import write_atomically
 from quadsim.cli.common import positive_float
-from quadsim.scene import scene_xml
 from quadsim.world import load_world, resolve_map_path
+from quadsim.world.scene import scene_xml
 
 
 def add_parser(sub) -> None:

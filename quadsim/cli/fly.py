@@ -6,10 +6,10 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from quadsim.cli.common import (add_controller_args, add_plan_args, add_plot_arg, add_profile_args, add_record_rate_arg,
-                                check_plot_arg, controller_from_args, planner_from_args, print_json,
-                                profile_from_args, record_every_from_args, sim_config_from_args, writable_arg)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_WRITE_FAILED
+from quadsim.cli.common import (add_controller_args, add_plan_args, add_plot_arg, add_profile_args, add_record_rate_arg,
+                                check_plot_arg, controller_from_args, planner_from_args, print_json, profile_from_args,
+                                record_every_from_args, sim_config_from_args, writable_arg)
 from quadsim.cli.plan import warn_if_capped
 from quadsim.control.plugins import controller_label
 from quadsim.errors import QuadsimError, WriteError
@@ -61,13 +61,13 @@ def print_result(r: FlightResult) -> None:
 
 
 def _record(path, result_world, flight, the_plan, every: int) -> None:
-    from quadsim.recording import record_flight
+    from quadsim.record.recording import record_flight
 
     record_flight(path, result_world, flight, the_plan, every=every)
 
 
 def _open_view(connect, world, realtime):
-    from quadsim.live import LiveStream, open_stream
+    from quadsim.record.live import LiveStream, open_stream
 
     return LiveStream(open_stream(connect), world, realtime)
 
@@ -114,7 +114,7 @@ def run(args) -> int:
         live.finish(result.flight, result.plan)
         result = dataclasses.replace(result, controller=controller_label(controller))  # not the streaming wrapper's
     if args.plot:
-        from quadsim.plots import plot_flight
+        from quadsim.record.plots import plot_flight
 
         plot_flight(result, args.plot)
     if args.json:

@@ -12,7 +12,7 @@ from quadsim.world import DEFAULT_MARGIN, DEFAULT_RESOLUTION
 
 
 def add_parser(sub) -> None:
-    from quadsim.generate import GENERATORS, MAX_ATTEMPTS, RANGE_WORDS
+    from quadsim.world.generate import GENERATORS, MAX_ATTEMPTS, RANGE_WORDS
 
     p = sub.add_parser("generate", help="write a generated map (forest, maze, windows, hoops, city)",
                        description="Generate a map from a seed (the same seed gives the same map) and write it "
@@ -48,7 +48,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from quadsim.generate import generate
+    from quadsim.world.generate import generate
 
     options = {name: getattr(args, name) for name in args.options}
     data = generate(args.kind, args.seed, size=args.size, resolution=args.resolution,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from quadsim.errors import RecordingError
-from quadsim.replay import SCREENSHOT_SIZE, VULKAN_HINT
+from quadsim.record.replay import SCREENSHOT_SIZE, VULKAN_HINT
 
 
 def add_parser(sub) -> None:
@@ -39,7 +39,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def run(args) -> int:
-    from quadsim import replay
+    from quadsim.record import replay
 
     if args.screenshot is None:
         if args.at is not None:

@@ -30,7 +30,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from quadsim.commander import run_script
-    from quadsim.metrics import flight_metrics
+    from quadsim.record.metrics import flight_metrics
 
     if args.record is not None:
         record = Path(args.record)
@@ -39,7 +39,7 @@ def run(args) -> int:
     world = load_world(args.map)
     cf, flight, wall = run_script(args.script, world, realtime=args.realtime)
     if args.record:
-        from quadsim.recording import record_flight
+        from quadsim.record.recording import record_flight
 
         record_flight(args.record, world, flight)
     metrics = flight_metrics(flight, world, cf.vehicle)

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from quadsim.cli.common import (add_controller_args, add_plot_arg, add_profile_args, check_plot_arg,
-                                controller_from_args, finite_float, print_json, profile_from_args,
-                                sim_config_from_args)
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
+from quadsim.cli.common import (add_controller_args, add_plot_arg, add_profile_args, check_plot_arg,
+                                controller_from_args, finite_float, print_json, profile_from_args, sim_config_from_args)
 from quadsim.errors import QuadsimError
-from quadsim.experiments import AXES, HOVER_POINT, step_response
 from quadsim.limits import check_flight_time
+from quadsim.sim.experiments import AXES, HOVER_POINT, step_response
 
 MIN_HEIGHT = 0.2  # m above the floor for any setpoint
 MIN_DWELL = 0.1  # s: a step needs time to respond before it can be measured
@@ -56,7 +55,7 @@ def run(args) -> int:
     flight, metrics = step_response(args.axis, args.size, args.duration, sim_config_from_args(args),
                                     controller_from_args(args), profile_from_args(args))
     if args.plot:
-        from quadsim.plots import plot_step_response
+        from quadsim.record.plots import plot_step_response
 
         target = list(HOVER_POINT)
         target[AXES[args.axis]] += args.size

@@ -18,8 +18,8 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from quadsim.errors import QuadsimError
-    from quadsim.live import NO_DISPLAY, RECORD_INSTEAD, display_available, view_scene
     from quadsim.mission import fly
+    from quadsim.record.live import NO_DISPLAY, RECORD_INSTEAD, display_available, view_scene
     from quadsim.world import load_world
 
     if not display_available():  # before planning and flying: one line, at once

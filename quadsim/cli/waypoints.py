@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
+from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.cli.common import (add_controller_args, add_plot_arg, add_profile_args, check_plot_arg,
                                 controller_from_args, point, positive_float, print_json, profile_from_args,
                                 sim_config_from_args)
 from quadsim.cli.step import MAX_STEP, MIN_DWELL, MIN_HEIGHT, print_metrics
-from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
 from quadsim.errors import QuadsimError
-from quadsim.experiments import waypoint_response
 from quadsim.limits import check_flight_time
+from quadsim.sim.experiments import waypoint_response
 
 
 def add_parser(sub) -> None:
@@ -46,7 +46,7 @@ def run(args) -> int:
     flight, metrics = waypoint_response(args.points, args.dwell, sim_config_from_args(args),
                                         controller_from_args(args), profile_from_args(args))
     if args.plot:
-        from quadsim.plots import plot_waypoint_response
+        from quadsim.record.plots import plot_waypoint_response
 
         plot_waypoint_response(flight, metrics, args.points, args.dwell, args.plot)
     if args.json:

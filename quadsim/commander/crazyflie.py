@@ -21,17 +21,17 @@ import mujoco
 import numpy as np
 
 from quadsim.commander.planner import IDLE, Planner, Setpoint
+from quadsim.control.layout import REF_COLUMNS
 from quadsim.control.se3 import SE3
 from quadsim.errors import QuadsimError
-from quadsim.flightlog import Flight, Status, end_message
-from quadsim.layout import REF_COLUMNS
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, load_crazyflie_csv
 from quadsim.planning.polynomial import PiecewisePolynomial
-from quadsim.scene import FLOOR
 from quadsim.sim import SimConfig, Simulator, flight_log, timers
-from quadsim.sim.loop import ReferenceView, StateView
+from quadsim.sim.flightlog import Flight, Status, end_message
+from quadsim.sim.plugins import ReferenceView, StateView
 from quadsim.sim.termination import FLYING, failure_limits, outcome, termination
 from quadsim.world import World
+from quadsim.world.scene import FLOOR
 
 TOUCHDOWN_SPEED = 0.5  # m/s: slower floor contact is resting or landing
 PIECE_BYTES = 132  # the firmware's poly4d: 4 x 8 float32 coefficients and a float32 duration

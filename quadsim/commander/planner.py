@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadsim.layout import REF_ACCELERATION, REF_COLUMNS, REF_JERK, REF_POSITION, REF_VELOCITY, REF_YAW, REF_YAW_RATE
+from quadsim.control.layout import (REF_ACCELERATION, REF_COLUMNS, REF_JERK, REF_POSITION, REF_VELOCITY, REF_YAW,
+                                    REF_YAW_RATE)
 from quadsim.planning.polynomial import N_COEFFS, PiecewisePolynomial
 
 IDLE, FLYING, LANDING = "idle", "flying", "landing"
@@ -105,7 +106,7 @@ class _Run:
         return self.t_begin + self.trajectory.duration * self.timescale
 
     def sample(self, times: np.ndarray) -> np.ndarray:
-        """(N, REF_COLUMNS) reference rows (quadsim.layout) at the (N,) times `times` (s)."""
+        """(N, REF_COLUMNS) reference rows (quadsim.control.layout) at the (N,) times `times` (s)."""
         traj, s = self.trajectory, self.timescale
         tau = (np.asarray(times, dtype=float) - self.t_begin) / s
         over = tau >= traj.duration

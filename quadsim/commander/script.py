@@ -13,9 +13,9 @@ from unittest import mock
 
 from quadsim.commander.crazyflie import SimCrazyflie
 from quadsim.errors import QuadsimError
-from quadsim.flightlog import Flight, Status
 from quadsim.sim import SimConfig
-from quadsim.sim.loop import describe
+from quadsim.sim.flightlog import Flight, Status
+from quadsim.sim.plugins import describe
 from quadsim.world import World
 
 

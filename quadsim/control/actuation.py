@@ -17,10 +17,10 @@ import math
 
 from quadsim.control.inner import InnerLoops, mujoco_layout
 from quadsim.control.mixer import mix, mixer_constants
-from quadsim.control.protocol import CTBR, COMMAND_TYPES, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
+from quadsim.control.protocol import COMMAND_TYPES, CTBR, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
 from quadsim.control.se3 import Gains
 from quadsim.errors import ControllerError
-from quadsim.vehicle import Vehicle
+from quadsim.world.vehicle import Vehicle
 
 NAN = math.nan
 INF = math.inf

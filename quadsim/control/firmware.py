@@ -40,7 +40,7 @@ from __future__ import annotations
 from math import asin, atan2, degrees, sqrt
 
 from quadsim.control.protocol import ThrustMoments
-from quadsim.vehicle import Vehicle
+from quadsim.world.vehicle import Vehicle
 
 # src/platform/interface/platform_defaults_cf2.h
 CF_MASS = 0.027  # kg

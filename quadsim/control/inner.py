@@ -16,7 +16,7 @@ from __future__ import annotations
 from math import sqrt
 
 from quadsim.control.se3 import Gains
-from quadsim.vehicle import Vehicle
+from quadsim.world.vehicle import Vehicle
 
 
 class InnerLoops:

@@ -35,7 +35,7 @@ from math import cos, sin, sqrt
 
 from quadsim.control.firmware import ATTITUDE_RATE, FirmwareUnits, RateGate, clamp
 from quadsim.control.protocol import ThrustMoments
-from quadsim.vehicle import Vehicle
+from quadsim.world.vehicle import Vehicle
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadsim.jit import inline_when_compiled
-from quadsim.layout import MIXER_CONSTANTS, pack
-from quadsim.vehicle import Vehicle
+from quadsim.control.layout import MIXER_CONSTANTS, pack
+from quadsim.world.vehicle import Vehicle
 
 
 def _room(s, base, delta, lo, hi):
@@ -30,7 +29,6 @@ def _headroom(b1, b2, b3, b4, d1, d2, d3, d4, lo, hi):
     return max(s, 0.0)
 
 
-@inline_when_compiled
 def mix(mc, u1, mx, my, mz):
     """Rotor thrusts (N) for the wrench (u1 N; Mx, My, Mz N m). mc: mixer_constants(...)."""
     (a0, a1, a2, a3, b0, b1, b2, b3, c0, c1, c2, c3, d0, d1, d2, d3, lo, hi, u1_min, u1_max) = mc
@@ -53,7 +51,7 @@ def mix(mc, u1, mx, my, mz):
 
 
 def mixer_constants(vehicle: Vehicle) -> tuple[float, ...]:
-    """The flat tuple `mix` reads (quadsim.layout.MIXER_CONSTANTS): the inverse allocation matrix row by row, the per-rotor
+    """The flat tuple `mix` reads (quadsim.control.layout.MIXER_CONSTANTS): the inverse allocation matrix row by row, the per-rotor
     thrust range, and the collective thrust range it allows."""
     inv = np.linalg.inv(vehicle.allocation_matrix())  # rotor thrusts = inv @ [u1, Mx, My, Mz]
     lo, hi = float(vehicle.thrust_min.max()), float(vehicle.thrust_max.min())

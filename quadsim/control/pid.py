@@ -38,11 +38,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from math import cos, degrees, pi, radians, sin, tan
 
-from quadsim.control.firmware import (ATTITUDE_RATE, INT16_MAX, POSITION_RATE, UINT16_MAX, FirmwareUnits,
-                                      RateGate, clamp, legacy_euler_degrees)
+from quadsim.control.firmware import (ATTITUDE_RATE, INT16_MAX, POSITION_RATE, UINT16_MAX, FirmwareUnits, RateGate,
+                                      clamp, legacy_euler_degrees)
 from quadsim.control.protocol import ThrustMoments
 from quadsim.planning.feasibility import FeasibilityLimits
-from quadsim.vehicle import Vehicle
+from quadsim.world.vehicle import Vehicle
 
 
 @dataclass(frozen=True)

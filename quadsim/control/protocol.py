@@ -104,7 +104,7 @@ COMMAND_TYPES = (RotorThrusts, RotorSpeeds, ThrustMoments, CTBR, ThrustAttitude)
 
 @runtime_checkable
 class Controller(Protocol):
-    """Built as `Class(vehicle)` (a quadsim.vehicle.Vehicle: mass, gravity, inertia, arm_length,
+    """Built as `Class(vehicle)` (a quadsim.world.vehicle.Vehicle: mass, gravity, inertia, arm_length,
     thrust_max, allocation_matrix(), ...), so that it hard-codes nothing about the airframe.
     May declare `feasibility_limits` (see the module's docstring)."""
 

@@ -19,10 +19,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from math import cos, sin, sqrt
 
+from quadsim.control.layout import SE3_CONSTANTS, pack
 from quadsim.control.protocol import ThrustMoments
-from quadsim.jit import inline_when_compiled
-from quadsim.layout import SE3_CONSTANTS, pack
-from quadsim.vehicle import Vehicle
+from quadsim.world.vehicle import Vehicle
 
 Vec3 = tuple[float, float, float]
 
@@ -51,7 +50,7 @@ THRUST_HEADROOM = 0.9  # fraction of the rotors' total thrust F_des may ask for;
 
 
 def controller_constants(vehicle: Vehicle, gains: Gains, dt: float) -> tuple[float, ...]:
-    """The flat tuple `se3_wrench` reads (quadsim.layout.SE3_CONSTANTS): mass, gravity,
+    """The flat tuple `se3_wrench` reads (quadsim.control.layout.SE3_CONSTANTS): mass, gravity,
     inertia, gains, thrust cap, dt, and whether the integral is on (1.0/0.0)."""
     g = gains
     axes = "xyz"
@@ -63,13 +62,12 @@ def controller_constants(vehicle: Vehicle, gains: Gains, dt: float) -> tuple[flo
                 integral_on=1.0 if any(g.ki) else 0.0)
 
 
-@inline_when_compiled
 def se3_wrench(c, integral, qpos, qvel, ref):
-    """The control law on plain floats (CPython and numba both run it; see quadsim.jit).
+    """The control law on plain floats (CPython and numba both run it; see quadsim.sim.jit).
 
     c: controller_constants(...). integral: [ix, iy, iz] m s, updated in place when the
     integral is on. qpos: [x, y, z, qw, qx, qy, qz] (MuJoCo's free joint); qvel: [vx, vy, vz
-    (world), wx, wy, wz (body)]; ref: a reference row (quadsim.layout). Returns (u1, Mx, My, Mz)."""
+    (world), wx, wy, wz (body)]; ref: a reference row (quadsim.control.layout). Returns (u1, Mx, My, Mz)."""
     (m, grav, jx, jy, jz, kpx, kpy, kpz, kdx, kdy, kdz, kix, kiy, kiz,
      krx, kry, krz, kwx, kwy, kwz, f_max, dt, integral_on) = c
     x, y, z, qw, qx, qy, qz = qpos

@@ -5,6 +5,7 @@
 `gymnasium.make(ID, action_level=..., attitude=...)` builds one (quadsim.envs.env.QuadEnv);
 `gymnasium.make_vec(ID, num_envs=n, vectorization_mode="vector_entry_point")` builds the
 native vector environment (quadsim.envs.vector.QuadVectorEnv). Needs the `gym` extra.
+It imports the layers up to quadsim.sim (its own loop reuses the simulator's pieces).
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from quadsim.errors import QuadsimError
-from quadsim.vehicle import Vehicle
+from quadsim.world.vehicle import Vehicle
 
 ACTION_LEVELS = ("ctbr", "rotor_thrusts", "thrust_attitude")
 MAX_BODY_RATE = 2 * math.pi  # rad/s at |a| = 1 (one turn a second)

@@ -47,14 +47,14 @@ from quadsim.envs.actions import ActionMap
 from quadsim.envs.disturbances import Disturbances, drag_row
 from quadsim.envs.tasks import Task
 from quadsim.errors import QuadsimError
-from quadsim.flightlog import Status
-from quadsim.jit import resolve_engine
-from quadsim.physics.actuation import PAYLOAD_BODY
+from quadsim.physics.actuation import PAYLOAD_BODY, set_motor_lag
 from quadsim.physics.wind import wind_series
-from quadsim.scene import build_spec
 from quadsim.sim import SimConfig, Simulator, native, timers
+from quadsim.sim.flightlog import Status
+from quadsim.sim.jit import resolve_engine
 from quadsim.sim.profiled import profiled_model
 from quadsim.sim.termination import COLLISION, Contacts, failure_limits, outcome, termination
+from quadsim.world.scene import build_spec
 
 AGENT_RATE = 100.0
 ATTITUDES = ("matrix", "quaternion")
@@ -64,7 +64,7 @@ REPORT_RATE = 500.0  # Hz the report's inner-loop gains are for
 # K_R 1/s^2, K_w 1/s: at 100 Hz a 0.2 rad attitude step holds 0.200 +- 0.006 rad and a 1 rad/s
 # rate step 0.99 +- 0.04 rad/s (benchmarks/README.md)
 LOW_RATE_GAINS = {"k_rot": (600.0, 600.0, 600.0), "k_rate": (40.0, 40.0, 40.0)}
-TRAINING_STEPS = 10**7  # control steps an environment is stepped for: numba pays for itself (quadsim.jit)
+TRAINING_STEPS = 10**7  # control steps an environment is stepped for: numba pays for itself (quadsim.sim.jit)
 
 
 @dataclass(frozen=True)
@@ -209,7 +209,7 @@ class Copies:
             if self.payload_id >= 0:
                 m.body_mass[self.payload_id] = p.payload.mass
                 m.body_pos[self.payload_id] = p.payload.offset
-            m.actuator_dynprm[:, 0] = self._lag if p.motors.time_constant is None else p.motors.time_constant
+            set_motor_lag(m, p.motors, self._lag)
             mujoco.mj_setConst(m, self.scratch)
         self.rotor_scale[i] = p.motors.thrust_scale
         self.drag[i] = drag_row(p)

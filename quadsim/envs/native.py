@@ -106,14 +106,14 @@ def kernels():
     from quadsim.control import inner, mixer
     from quadsim.envs import actions, kernel
     from quadsim.physics import aero
-    from quadsim.jit import compile_kernel, register_inlined
     from quadsim.sim import native_jit
     from quadsim.sim import termination as term
+    from quadsim.sim.jit import compile_kernel, register_inlined
 
     inlined = (kernel.inner_moments, kernel.rotor_thrusts, kernel.rotation, kernel.aero_force, kernel.finish,
                kernel.observe, inner.attitude_error, actions.quaternion_from_euler, aero.aero_wrench,
                mixer.mix, mixer._headroom, mixer._room, term.termination)
-    register_inlined(inlined)
+    register_inlined(inlined, inline=(mixer.mix,))
     # native_jit's intrinsics live in another file than the kernels: digested with them, an
     # edit there compiles afresh (numba's own cache watches the kernel's file only).
     digested = (*inlined, native_jit.call_step, native_jit.doubles, native_jit.read_int32, native_jit.unowned)

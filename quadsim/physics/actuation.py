@@ -21,9 +21,11 @@ import math
 import mujoco
 import numpy as np
 
-from quadsim.profiles.schema import Battery, Motors as MotorsProfile, Payload
-from quadsim.scene import VEHICLE_BODY
-from quadsim.vehicle import Vehicle
+from quadsim.profiles.schema import Battery
+from quadsim.profiles.schema import Motors as MotorsProfile
+from quadsim.profiles.schema import Payload
+from quadsim.world.scene import VEHICLE_BODY
+from quadsim.world.vehicle import Vehicle
 
 PAYLOAD_BODY = "payload"
 POINT_INERTIA = 1e-12  # kg m^2: a point mass (MuJoCo needs a positive inertia)
@@ -42,10 +44,12 @@ def add_payload(spec: mujoco.MjSpec, payload: Payload, body: str = VEHICLE_BODY)
     child.inertia = [POINT_INERTIA] * 3
 
 
-def set_motor_time_constant(model: mujoco.MjModel, vehicle: Vehicle, motors: MotorsProfile) -> None:
-    """The actuators' first-order lag (s), when the profile sets one."""
-    if motors.time_constant is not None:
-        model.actuator_dynprm[vehicle.actuator_ids, 0] = motors.time_constant
+def set_motor_lag(model: mujoco.MjModel, motors: MotorsProfile, default=None) -> None:
+    """Every actuator's first-order lag (s): the profile's, else `default` ((nu,) s; None keeps
+    the model's own). The vehicle's rotors are the model's only actuators."""
+    lag = motors.time_constant if motors.time_constant is not None else default
+    if lag is not None:
+        model.actuator_dynprm[:, 0] = lag
 
 
 def battery_factor(battery: Battery, t: float) -> float:

@@ -27,7 +27,7 @@ from quadsim.planning.feasibility import (Feasibility, FeasibilityLimits, assess
                                           time_scale_and_feasibility)
 from quadsim.planning.minsnap import MinSnapTrajectory, minimum_snap
 from quadsim.planning.timing import segment_lengths
-from quadsim.vehicle import Vehicle
+from quadsim.world.vehicle import Vehicle
 
 SLOW_DOWN_ROUNDS = 4  # per-segment rounds before the uniform slow-down
 MIN_TIME_ITERATIONS = 12

@@ -29,9 +29,9 @@ import mujoco
 import numpy as np
 
 from quadsim.planning.polynomial import PiecewisePolynomial
-from quadsim.scene import VEHICLE_XML
-from quadsim.trajectory import FlatOutputs
-from quadsim.vehicle import Vehicle, vehicle_from_model
+from quadsim.planning.trajectory import FlatOutputs
+from quadsim.world.scene import VEHICLE_XML
+from quadsim.world.vehicle import Vehicle, vehicle_from_model
 
 CONSTRAINTS = ("rotor_max", "rotor_min", "tilt", "body_rate", "speed")
 SAMPLES_PER_PIECE = 48

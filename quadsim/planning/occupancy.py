@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim.errors import MapError
-from quadsim.shapes import grid_window as _window
-from quadsim.world import MAX_VOXELS, World
+from quadsim.world.model import MAX_VOXELS, World
+from quadsim.world.shapes import grid_window as _window
 
 
 @dataclass(frozen=True, eq=False)

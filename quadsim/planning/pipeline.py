@@ -29,8 +29,8 @@ from quadsim.planning import waypoints as prune
 from quadsim.planning.allocation import minimum_time, retimed, slow_to_feasible, split_durations
 from quadsim.planning.astar import HEURISTICS, astar
 from quadsim.planning.clearance import ClearanceCertificate, certify
-from quadsim.planning.feasibility import (DEFAULT_LIMITS, FAST_LIMITS, Feasibility, FeasibilityLimits,
-                                          assess, default_vehicle)
+from quadsim.planning.feasibility import (DEFAULT_LIMITS, FAST_LIMITS, Feasibility, FeasibilityLimits, assess,
+                                          default_vehicle)
 from quadsim.planning.minsnap import MinSnapTrajectory, minimum_snap
 from quadsim.planning.occupancy import OccupancyGrid, build_occupancy
 from quadsim.planning.plugin import is_spec, load_planner, user_waypoints_or_trajectory
@@ -38,8 +38,8 @@ from quadsim.planning.polynomial import PiecewisePolynomial
 from quadsim.planning.robust import TrackingProfile
 from quadsim.planning.safety import MAX_REPAIR_ROUNDS, SafetyReport, check, repair
 from quadsim.planning.timing import METHODS, REPORT_ALPHA, segment_durations
-from quadsim.trajectory import Trajectory
-from quadsim.world import World, require_world
+from quadsim.planning.trajectory import Trajectory
+from quadsim.world import World, require_world, with_endpoints
 
 PRUNERS = ("colinear+proximity", "line_of_sight")
 ALLOCATIONS = ("request", "minimum_time")
@@ -235,7 +235,7 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
     speed = check_speed(speed)
     require_world(world, "plan")
     if start is not None or goal is not None:
-        world = world.with_endpoints(start, goal)
+        world = with_endpoints(world, start, goal)
     for name, p in (("start", world.start), ("goal", world.goal)):
         if p is None:
             raise MapError(f"{world.name}: the map has no '{name}'; pass --{name} X Y Z "

@@ -4,7 +4,7 @@ spec `FILE.py:function` or `module:function` (what `--planner` takes besides the
 The function gets the World, the start and goal ((3,) m) and the requested speed (m/s), and
 returns either waypoints ((N, 3) m, N >= 2, from start to goal; quadsim times them, solves the
 minimum-snap trajectory and slows it to what the vehicle can fly) or an object with the
-`quadsim.trajectory.Trajectory` protocol (`duration`, `sample(t)`), flown as it is.
+`quadsim.planning.trajectory.Trajectory` protocol (`duration`, `sample(t)`), flown as it is.
 """
 
 from __future__ import annotations
@@ -90,6 +90,6 @@ def user_waypoints_or_trajectory(function: PlannerFunction, label: str, world, s
             or not np.all(np.isfinite(points)):
         shape = getattr(points, "shape", None) if points is not None else type(out).__name__
         raise QuadsimError(f"--planner {label}: the function must return waypoints, an (N, 3) array of "
-                           f"finite metres with N >= 2, or a quadsim.trajectory.Trajectory; it returned "
+                           f"finite metres with N >= 2, or a quadsim.planning.trajectory.Trajectory; it returned "
                            f"{shape}")
     return "waypoints", points

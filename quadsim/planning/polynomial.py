@@ -13,7 +13,7 @@ from math import factorial
 
 import numpy as np
 
-from quadsim.trajectory import FlatOutputs
+from quadsim.planning.trajectory import FlatOutputs
 
 DEGREE = 7
 N_COEFFS = DEGREE + 1
@@ -28,7 +28,7 @@ class PiecewisePolynomial:
     coefficients: (m, 8, 4): piece i, power k (ascending, of the seconds since piece i began),
         column x, y, z (m) or yaw (rad).
 
-    Implements the `quadsim.trajectory.Trajectory` protocol.
+    Implements the `quadsim.planning.trajectory.Trajectory` protocol.
     """
 
     durations: np.ndarray

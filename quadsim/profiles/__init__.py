@@ -10,6 +10,9 @@ A file holds any subset of the keys in quadsim.profiles.schema, plus `descriptio
 parameter a shipped profile sets has one). Files are checked one by one at the boundary: any
 problem is a ProfileError naming the file, the key and the fix; an unknown key is an error (a
 misspelt effect would otherwise fly silently without it) that suggests the closest known key.
+
+It imports quadsim.world (reading JSON files) and the bottom modules only; quadsim.physics and
+quadsim.sim read its schema.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ from pathlib import Path
 
 from quadsim.errors import ProfileError
 from quadsim.profiles.schema import Profile, parameter_keys
-from quadsim.world import _kind, did_you_mean, read_json_file, resolve_shipped
+from quadsim.world.files import read_json_file, resolve_shipped
+from quadsim.world.validate import _kind, did_you_mean
 
 PROFILES_DIR = Path(__file__).parent
 SPECIAL_KEYS = ("description", "seed", "sources", "comment")

@@ -22,11 +22,11 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from quadsim.flightlog import Flight, Status
-from quadsim.jit import resolve_engine
+from quadsim.planning.trajectory import Trajectory
 from quadsim.sim.config import SimConfig
+from quadsim.sim.flightlog import Flight, Status
+from quadsim.sim.jit import resolve_engine
 from quadsim.sim.loop import FlightInterrupted, Simulator, flight_log
-from quadsim.trajectory import Trajectory
 from quadsim.world import World
 
 
@@ -52,7 +52,7 @@ def fly_batch(flights: Sequence[Simulator | World], trajectories: Sequence[Traje
     stop_at_goal: one bool for all flights or one per flight (see Simulator.run).
     threads: 0 or 1 flies every flight on the calling thread (one core); n > 1 flies the
         built-in se3's numba flights on n threads at once.
-    engine: one of quadsim.jit.ENGINES; None: each flight's config.engine. "auto" is resolved
+    engine: one of quadsim.sim.jit.ENGINES; None: each flight's config.engine. "auto" is resolved
         against the steps of the whole batch.
     A KeyboardInterrupt raises BatchInterrupted carrying the flights so far.
     """

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 from quadsim.control.se3 import Gains
 from quadsim.errors import SimConfigError
-from quadsim.jit import ENGINES
+from quadsim.sim.jit import ENGINES
 
 # Control steps one flight may take: its reference table and log are allocated up front, at
 # ~0.3 kB a step, so this caps a flight at ~0.6 GB (67 min at 500 Hz).
@@ -23,7 +23,7 @@ class SimConfig:
     settle_time (s) after the reference ends. Faster than max_speed (m/s) or max_body_rate
     (rad/s), or any non-finite state, is a divergence. engine: "python" runs the built-in
     controller in CPython; "numba" compiles it (the `fast` extra; seconds to compile the
-    first time, cached on disk after that); "auto" picks (quadsim.jit.resolve_engine). A plug-in
+    first time, cached on disk after that); "auto" picks (quadsim.sim.jit.resolve_engine). A plug-in
     controller always runs in CPython. Every field is checked here (SimConfigError)."""
 
     control_rate: float = 500.0

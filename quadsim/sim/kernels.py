@@ -5,7 +5,7 @@ The compiled flight loop (quadsim.sim.native_jit.fly) and the per-step kernel
 (`single_kernel`) call the same `flight_step`; the python engine runs the same termination,
 law and mixer functions in CPython (quadsim.sim.loop). Constants travel as one array: the
 se3 constants, the mixer's, the termination limits and the integral state, sliced apart here
-(quadsim.layout names them).
+(quadsim.control.layout names them).
 """
 
 from __future__ import annotations
@@ -14,11 +14,10 @@ import functools
 
 import numpy as np
 
+from quadsim.control.layout import MIXER_CONSTANTS, QPOS, QVEL, SE3_CONSTANTS
 from quadsim.control.mixer import mix
 from quadsim.control.se3 import se3_wrench
-from quadsim.jit import inline_when_compiled
-from quadsim.layout import LIMITS, MIXER_CONSTANTS, QPOS, QVEL, SE3_CONSTANTS
-from quadsim.sim.termination import FLYING, termination
+from quadsim.sim.termination import FLYING, LIMITS, termination
 
 C_END = len(SE3_CONSTANTS)
 MC_END = C_END + len(MIXER_CONSTANTS)
@@ -34,7 +33,6 @@ def kernel_constants(c, mc, lim) -> np.ndarray:
     return consts
 
 
-@inline_when_compiled
 def split_constants(consts):
     """(c, mc, lim, integral): consts' se3 constants, mixer constants, limits and integral,
     split once a compiled call. The limits as a tuple: termination stays a call (inlined, numba
@@ -46,7 +44,6 @@ def split_constants(consts):
             consts[LIM_END:CONSTANTS])
 
 
-@inline_when_compiled
 def flight_step(c, mc, lim, integral, k, ncon, qpos, qvel, act, table, ctrl, log):
     """End the flight (return its termination code) or fly control step k on reference row
     table[k]: write the rotor thrusts to ctrl and log row k (qpos, qvel, act, u1 Mx My Mz, rotor
@@ -86,20 +83,25 @@ def flight_step(c, mc, lim, integral, k, ncon, qpos, qvel, act, table, ctrl, log
     return FLYING
 
 
+# The functions of inlined_functions() that take arrays, inlined into their callers
+# (quadsim.sim.jit.register_inlined); the rest are float-only calls.
+INLINED = (split_constants, flight_step, se3_wrench, mix)
+
+
 def inlined_functions() -> tuple:
-    """flight_step and every function it calls: compiled into the kernels (those marked
-    quadsim.jit.inline_when_compiled inlined), and digested into their cache folder."""
+    """flight_step and every function it calls: compiled into the kernels (INLINED inlined),
+    and digested into their cache folder."""
     from quadsim.control import mixer
     from quadsim.sim import termination as term
 
-    return (split_constants, flight_step, se3_wrench, mix, mixer._headroom, mixer._room, term.termination)
+    return (*INLINED, mixer._headroom, mixer._room, term.termination)
 
 
 def compile_with_flight_step(fn):
-    """fn compiled by quadsim.jit.compile_kernel with inlined_functions() compiled in."""
-    from quadsim.jit import compile_kernel, register_inlined
+    """fn compiled by quadsim.sim.jit.compile_kernel with inlined_functions() compiled in."""
+    from quadsim.sim.jit import compile_kernel, register_inlined
 
-    register_inlined(inlined_functions())
+    register_inlined(inlined_functions(), inline=INLINED)
     return compile_kernel(fn, inlined_functions())
 
 

@@ -1,6 +1,6 @@
 """The closed loop: a controller at its control rate against MuJoCo physics.
 
-The reference is sampled once, before the loop, at every control step (quadsim.layout's
+The reference is sampled once, before the loop, at every control step (quadsim.control.layout's
 reference row). Each step checks termination (quadsim.sim.termination), runs the controller,
 turns its command into four rotor thrusts, writes them and steps MuJoCo. Three paths share
 that order and those functions:
@@ -25,29 +25,28 @@ import io
 import math
 import struct
 import threading
-import traceback
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from quadsim.control.actuation import Actuation
+from quadsim.control.layout import (QPOS, QVEL, REF_ACCELERATION, REF_COLUMNS, REF_JERK, REF_POSITION, REF_SNAP,
+                                    REF_VELOCITY, REF_YAW, REF_YAW_RATE)
 from quadsim.control.mixer import Mixer, mix
 from quadsim.control.se3 import controller_constants, se3_wrench
 from quadsim.errors import ControllerError, QuadsimError
-from quadsim.flightlog import Flight, FlightLog, Status
-from quadsim.jit import resolve_engine
-from quadsim.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERATION, REF_COLUMNS, REF_JERK,
-                            REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY, LogRow, QPOS, QVEL)
-from quadsim.scene import compile_scene
-from quadsim.sim.config import SimConfig
+from quadsim.planning.trajectory import Trajectory
 from quadsim.sim import native, timers
+from quadsim.sim.config import SimConfig
+from quadsim.sim.flightlog import Flight, FlightLog, LogRow, Status
+from quadsim.sim.jit import resolve_engine
 from quadsim.sim.kernels import kernel_constants, single_kernel
+from quadsim.sim.plugins import ControllerRaised, ReferenceView, StateView, controller_failed, describe
 from quadsim.sim.profiled import fly_profiled, profiled_model, sensed_log
 from quadsim.sim.termination import FLYING, Contacts, limits, outcome, termination
-from quadsim.trajectory import Trajectory
-from quadsim.vehicle import Vehicle, vehicle_from_model
 from quadsim.world import World
+from quadsim.world.scene import compile_scene
+from quadsim.world.vehicle import Vehicle, vehicle_from_model
 
 NATIVE_CHUNK = 8192  # control steps a compiled call flies (~25 ms): Ctrl-C is seen between calls
 
@@ -85,40 +84,6 @@ class FlightInterrupted(FlightStopped, KeyboardInterrupt):
 class FlightError(FlightStopped, RuntimeError):
     """An exception inside the built-in loop (a bug, not a failed flight); flight.status is
     ERROR. A plug-in controller that raises ends its flight with status ERROR instead."""
-
-
-class StateView:
-    """What a plug-in controller reads (quadsim.control.protocol.State): views of MuJoCo's
-    arrays, so they hold the current step's values during update() and change after it."""
-
-    __slots__ = ("position", "velocity", "quaternion", "angular_velocity", "rotor_thrusts")
-
-    def __init__(self, data: mujoco.MjData):
-        self.position, self.quaternion = data.qpos[POSITION], data.qpos[QUATERNION]
-        self.velocity, self.angular_velocity = data.qvel[VELOCITY], data.qvel[ANGULAR_VELOCITY]
-        self.rotor_thrusts = data.act  # the vehicle's actuators are the model's only ones (Simulator checks)
-
-
-class ReferenceView:
-    """The reference row of the current step (quadsim.control.protocol.Reference), as views
-    of one buffer the loop refills each step."""
-
-    __slots__ = ("row", "position", "velocity", "acceleration", "jerk", "snap", "_mv")
-
-    def __init__(self):
-        self.row = np.zeros(REF_COLUMNS)
-        self._mv = memoryview(self.row)
-        r = self.row
-        self.position, self.velocity, self.acceleration = r[REF_POSITION], r[REF_VELOCITY], r[REF_ACCELERATION]
-        self.jerk, self.snap = r[REF_JERK], r[REF_SNAP]
-
-    @property
-    def yaw(self) -> float:
-        return self._mv[REF_YAW]
-
-    @property
-    def yaw_rate(self) -> float:
-        return self._mv[REF_YAW_RATE]
 
 
 class Simulator:
@@ -172,7 +137,7 @@ class Simulator:
 
     def reference_table(self, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
         """Control-step times (N,) up to the timeout and the (N, REF_COLUMNS) reference rows
-        (quadsim.layout). Only the moving part is sampled; the rows after it repeat the first
+        (quadsim.control.layout). Only the moving part is sampled; the rows after it repeat the first
         sample past the end. N is checked against the bound on a flight's steps first."""
         dt = self.config.control_dt
         n = self.config.flight_steps(trajectory.duration)
@@ -228,7 +193,7 @@ class Simulator:
             with timers.off():
                 code = fly(data, table, lim, progress)
         except ControllerError as e:
-            if progress[0] == 0 and not isinstance(e, _ControllerRaised):
+            if progress[0] == 0 and not isinstance(e, ControllerRaised):
                 raise  # the first command is unusable: a plug-in error, before anything flew
             failure = e
         except BaseException as e:  # Ctrl-C or a bug: keep what was flown, let the caller save it
@@ -246,7 +211,7 @@ class Simulator:
             flight = Flight(Status.INTERRUPTED, f"interrupted by the user at t={k * dt:.3f} s", k * dt, end, None, log,
                             sensed)
             raise FlightInterrupted(flight, self.world) from failure
-        if isinstance(failure, _ControllerRaised):  # a failed flight, as a crash is
+        if isinstance(failure, ControllerRaised):  # a failed flight, as a crash is
             cause = failure.__cause__
             return Flight(Status.ERROR, f"{describe(cause, 'the controller raised ')} at t={k * dt:.3f} s",
                           k * dt, end, None, log, sensed)
@@ -361,7 +326,7 @@ class Simulator:
                         reject(command)
                     u1, mx, my, mz, f1, f2, f3, f4 = handler(command, qpos, qvel)  # finite, or it raises
                 except Exception as e:
-                    raise _controller_failed(controller, k, e) from e
+                    raise controller_failed(controller, k, e) from e
                 write_ctrl(ctrl, 0, f1, f2, f3, f4)
                 log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
                 step(model, data, nstep)
@@ -406,25 +371,6 @@ class _ContactCount:
 
     def __getitem__(self, i: int) -> int:
         return self.data.ncon
-
-
-class _ControllerRaised(ControllerError):
-    """A plug-in controller's update (or its command) raised in flight; the cause is chained."""
-
-
-def _controller_failed(controller, k: int, e: Exception) -> ControllerError:
-    """What a plug-in's exception at step k becomes: at the first step a plug-in error (nothing
-    flew yet), later the end of its flight (status error)."""
-    if k == 0:
-        return ControllerError(f"controller {type(controller).__name__}: {describe(e, '')} on its first update")
-    return _ControllerRaised()
-
-
-def describe(e: BaseException, prefix: str) -> str:
-    """'ValueError: boom (at my_controller.py:12)': the exception and the line that raised it."""
-    frames = traceback.extract_tb(e.__traceback__)
-    where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
-    return f"{prefix}{type(e).__name__}: {e}{where}"
 
 
 def flight_log(times, table, rows, row: LogRow, vehicle: Vehicle, actuation: Actuation) -> FlightLog:

@@ -93,7 +93,7 @@ def mj_step_address() -> int | None:
 def available() -> bool:
     """Whether compiled code can step MuJoCo here: numba, mj_step's address and ncon's offset,
     and one compiled step of the probe equal to the bindings' mj_step."""
-    from quadsim.jit import numba_available
+    from quadsim.sim.jit import numba_available
 
     if not numba_available() or mj_step_address() is None or ncon_offset() is None:
         return False
@@ -108,8 +108,8 @@ def available() -> bool:
 
 @functools.cache
 def _probe_kernel():
-    from quadsim.jit import compile_kernel
     from quadsim.sim import native_jit
+    from quadsim.sim.jit import compile_kernel
 
     return compile_kernel(native_jit.probe)
 

@@ -38,19 +38,19 @@ import mujoco
 import numpy as np
 
 from quadsim.control.inner import InnerLoops
+from quadsim.control.layout import REF_COLUMNS
 from quadsim.control.mixer import mix
 from quadsim.control.protocol import ThrustAttitude
 from quadsim.control.se3 import controller_constants, se3_wrench
-from quadsim.errors import ControllerError
-from quadsim.flightlog import SensedLog
-from quadsim.layout import REF_COLUMNS
-from quadsim.physics.actuation import Motors, add_payload
+from quadsim.physics.actuation import Motors, add_payload, set_motor_lag
 from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, add_ground_effect, aero_wrench
 from quadsim.physics.wind import in_zones, wind_series
 from quadsim.profiles.schema import Profile
-from quadsim.scene import build_spec
-from quadsim.sensors import Imu, KalmanFilter, Mocap, steps_of
+from quadsim.sim.flightlog import SensedLog
+from quadsim.sim.plugins import ReferenceView, controller_failed
+from quadsim.sim.sensors import Imu, KalmanFilter, Mocap, steps_of
 from quadsim.sim.termination import termination
+from quadsim.world.scene import build_spec
 
 ZERO = (0.0, 0.0, 0.0)
 SENSED_COLUMNS = 12  # estimated position (3), estimated velocity (3), wind (3), last mocap position (3)
@@ -144,8 +144,7 @@ def profiled_model(world, timestep, profile: Profile) -> mujoco.MjModel:
     spec = build_spec(world, timestep=timestep)
     add_payload(spec, profile.payload)
     model = spec.compile()
-    if profile.motors.time_constant is not None:
-        model.actuator_dynprm[:, 0] = profile.motors.time_constant
+    set_motor_lag(model, profile.motors)
     if profile.estimator.type != "kalman_imu":
         model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     return model
@@ -207,7 +206,6 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     width = REF_COLUMNS
     ref_view = None
     if plugin is not None:
-        from quadsim.sim.loop import ReferenceView
         ref_view = ReferenceView()
         plugin.reset()
     log = progress[1] = bytearray()
@@ -334,11 +332,7 @@ def _guarded(k: int, plugin, call, *args):
     try:
         return call(*args)
     except Exception as e:
-        from quadsim.sim.loop import _ControllerRaised, describe
-
-        if k == 0:
-            raise ControllerError(f"controller {type(plugin).__name__}: {describe(e, '')} on its first update") from e
-        raise _ControllerRaised() from e
+        raise controller_failed(plugin, k, e) from e
 
 
 def _rotation(w, x, y, z):

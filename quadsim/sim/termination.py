@@ -12,15 +12,19 @@ import math
 
 import mujoco
 
-from quadsim.flightlog import RAN_TO_END, Status, end_message
-from quadsim.layout import LIMITS, pack
-from quadsim.scene import geom_obstacle
+from quadsim.control.layout import pack
+from quadsim.sim.flightlog import RAN_TO_END, Status, end_message
+from quadsim.world.scene import geom_obstacle
+
+# The tuple `termination` reads, in the order it unpacks it.
+LIMITS = ("xlo", "xhi", "ylo", "yhi", "zlo", "zhi", "v2max", "w2max", "gx", "gy", "gz", "tol2", "slow2",
+          "k_goal", "k_end")
 
 FLYING, COLLISION, OUT_OF_BOUNDS, NOT_FINITE, TOO_FAST, AT_GOAL, TIMED_OUT = range(7)
 
 
 def limits(config, bounds, goal, k_goal: int, k_end: int) -> tuple[float, ...]:
-    """The tuple `termination` reads (quadsim.layout.LIMITS): the world's bounds (6,) m, the
+    """The tuple `termination` reads (LIMITS): the world's bounds (6,) m, the
     speed limits, the goal (3,) m and its tolerances, the first step the goal counts (k_goal)
     and the step at which the reference and its settle time are over (k_end >= k_goal).
     The two step counts stay ints: CPython compares the int step k with an int several times

@@ -28,10 +28,12 @@ The package, a module a job (this file only re-exports their public names):
     summary  per map and planner: `summarize`, `summary_markdown`
     plot     `plot_sweep`
     extras   `require_extra`: the optional extras, with the pip line for a missing one
+
+It imports every layer up to quadsim.mission (a sweep row is a mission's result).
 """
 
 from quadsim.errors import SweepError
-from quadsim.jit import numba_available
+from quadsim.sim.jit import numba_available
 from quadsim.sweep.extras import EXTRAS, require_extra
 from quadsim.sweep.plot import plot_sweep
 from quadsim.sweep.rows import (BROKEN, COLUMNS, ERROR, INT_COLUMNS, KEY_COLUMNS, MESSAGE_LIMIT, NO_PATH, OK,

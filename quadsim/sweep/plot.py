@@ -12,6 +12,7 @@ from quadsim.sweep.extras import require_extra
 from quadsim.sweep.rows import OK
 from quadsim.sweep.table import _replace_atomically, extra_columns
 
+
 def plot_sweep(rows: Iterable[dict], path: str | Path) -> Path:
     """A PNG at `path`: per map a row of two panels against requested speed, a line a planner:
     the fraction of flights that reached the goal and the median flight time of those that did.

@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 from typing import TYPE_CHECKING
 
-from quadsim.flightlog import Status
+from quadsim.sim.flightlog import Status
 
 if TYPE_CHECKING:
     from quadsim.sweep.tasks import SweepTask

@@ -9,6 +9,7 @@ from typing import Iterable, Sequence
 
 from quadsim.sweep.rows import OK
 
+
 @dataclass(frozen=True)
 class SweepSummary:
     """One map, planner and controller over a sweep; speeds in m/s, times in s, None when nothing qualifies.

@@ -80,7 +80,7 @@ class SweepTask:
     config: controller and simulation settings. controller: the controller's spec (a string,
     so that a worker on any node resolves it: quadsim.control.plugins). profile: the world the
     flight meets (quadsim.profiles; None is ideal). record_dir: where to write a .rrd, or None;
-    record_every: its rows, one every n-th control step (see quadsim.recording.record_flight).
+    record_every: its rows, one every n-th control step (see quadsim.record.recording.record_flight).
     """
 
     map_name: str

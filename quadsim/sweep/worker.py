@@ -23,13 +23,13 @@ from typing import Callable, Sequence
 from threadpoolctl import threadpool_limits
 
 from quadsim.control.plugins import controller_limits
-from quadsim.jit import numba_available
-from quadsim.sim.batch import fly_batch
 from quadsim.errors import PlanningError, WriteError
-from quadsim.metrics import flight_metrics
 from quadsim.mission import FlightResult, fly
 from quadsim.planning.pipeline import Plan, plan
+from quadsim.record.metrics import flight_metrics
 from quadsim.sim import Simulator
+from quadsim.sim.batch import fly_batch
+from quadsim.sim.jit import numba_available
 from quadsim.sweep.rows import ERROR, NO_PATH, WALL_TIMEOUT, failed_row, row_from_result
 from quadsim.sweep.tasks import SweepTask
 from quadsim.world import World, world_from_dict
@@ -79,7 +79,7 @@ def _result_row(task: SweepTask, result: FlightResult) -> dict:
     """The row of a flown task, recording the flight first if the task asks."""
     record = None
     if task.record_dir is not None:
-        from quadsim.recording import record_flight
+        from quadsim.record.recording import record_flight
 
         folder = Path(task.record_dir)
         folder.mkdir(parents=True, exist_ok=True)  # here, so it exists on whichever node flew

@@ -56,7 +56,7 @@ import numpy as np
 
 from quadsim.atomic import replaced_atomically
 from quadsim.errors import QuadsimError, RecordingError, WriteError
-from quadsim.flightlog import Flight, FlightLog, SensedLog, Status
+from quadsim.sim.flightlog import Flight, FlightLog, SensedLog, Status
 from quadsim.world import World
 
 if TYPE_CHECKING:
@@ -234,7 +234,7 @@ def _time_column(seconds: np.ndarray):
 def _log_world(rec, world: World) -> None:
     import rerun as rr
 
-    from quadsim.scene import block_name
+    from quadsim.world.scene import block_name
 
     lo, hi = world.lower, world.upper
     rec.log("world/bounds", rr.Boxes3D(mins=[lo], sizes=[hi - lo], colors=[(160, 160, 170)],
@@ -295,7 +295,7 @@ def _vehicle_shapes() -> tuple:
     import mujoco
     import rerun as rr
 
-    from quadsim.scene import VEHICLE_BODY, VEHICLE_XML
+    from quadsim.world.scene import VEHICLE_BODY, VEHICLE_XML
 
     model = mujoco.MjModel.from_xml_path(str(VEHICLE_XML))
     body = model.body(VEHICLE_BODY).id

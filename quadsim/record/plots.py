@@ -13,8 +13,8 @@ import numpy as np
 
 from quadsim.atomic import replaced_atomically
 from quadsim.errors import QuadsimError
-from quadsim.experiments import SETTLING_BAND, StepMetrics, first_reaching, step_progress
-from quadsim.flightlog import Flight
+from quadsim.sim.experiments import SETTLING_BAND, StepMetrics, first_reaching, step_progress
+from quadsim.sim.flightlog import Flight
 
 AXIS_NAMES = "xyz"
 FLOWN, REFERENCE, MARK = "tab:blue", "black", "tab:red"

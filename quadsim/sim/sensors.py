@@ -17,7 +17,9 @@ import math
 
 import numpy as np
 
-from quadsim.profiles.schema import Estimator, Imu as ImuProfile, Mocap as MocapProfile
+from quadsim.profiles.schema import Estimator
+from quadsim.profiles.schema import Imu as ImuProfile
+from quadsim.profiles.schema import Mocap as MocapProfile
 
 
 def steps_of(latency: float, dt: float) -> int:

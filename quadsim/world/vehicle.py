@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from quadsim.scene import VEHICLE_BODY
+from quadsim.world.scene import VEHICLE_BODY
 
 
 @dataclass(frozen=True, eq=False)

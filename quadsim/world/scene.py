@@ -8,10 +8,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from quadsim import shapes as sh
 from quadsim.world import World
+from quadsim.world import shapes as sh
 
-VEHICLE_XML = Path(__file__).parent / "assets" / "crazyflie.xml"
+VEHICLE_XML = Path(__file__).parents[1] / "assets" / "crazyflie.xml"
 VEHICLE_BODY = "quad"
 WORLD_CONTYPE, WORLD_CONAFFINITY = 0, 1  # complements the quad's contype=1, conaffinity=0
 FLOOR = "floor"

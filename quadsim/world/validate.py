@@ -1,7 +1,7 @@
-"""Maze maps: the JSON schema of MEAM 620 flightsim / RotorPy worlds, loaded and validated.
+"""Map validation: a decoded map (the flightsim / RotorPy schema) checked into a World.
 
-A map is checked once, here, at the boundary; everything downstream trusts a `World`.
-Every problem becomes a `MapError` whose text names the file, the field and the fix.
+Every problem becomes a `MapError` whose text names the file, the field and the fix; a
+misspelt key gets the closest known one.
 """
 
 from __future__ import annotations
@@ -9,31 +9,19 @@ from __future__ import annotations
 import difflib
 import json
 import math
-import os
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from quadsim import shapes as sh
 from quadsim.errors import MapError
-
-DEFAULT_RESOLUTION = 0.2  # m, the report's voxel size
-DEFAULT_MARGIN = 0.175  # m, the report's safety margin
-DEFAULT_COLOR = [0.55, 0.55, 0.6]
-# A* needs about 34 bytes a voxel (occupancy, costs, parents, open set); 1e8 voxels is ~3.4 GB.
-MAX_VOXELS = 100_000_000
-
-MAX_MAP_BYTES = 64 * 2**20  # what load_world reads of a file; a 100,000-block map is ~7 MB
-MAX_INT_DIGITS = 308  # a JSON integer longer than this is past what a float holds
+from quadsim.world import shapes as sh
+from quadsim.world.model import DEFAULT_COLOR, DEFAULT_MARGIN, DEFAULT_RESOLUTION, MAX_VOXELS, World
 
 KNOWN_KEYS = {"bounds", "blocks", "shapes", "start", "goal", "resolution", "margin"}
 # Keys that peers (flightsim, RotorPy, our own maps) carry; accepted and kept, never used.
 PEER_KEYS = {"features", "expected_path_length", "timeout", "algorithms", "name", "description",
              "map", "comment", "source"}
-
-MAPS_DIR = Path(__file__).parent / "maps"
 
 # The keys of each shape in the "shapes" list: required, then optional with their defaults.
 SHAPE_KEYS = {
@@ -48,196 +36,16 @@ SHAPE_COMMON_KEYS = ("type", "name", "color")
 RESERVED_NAMES = {"floor", "start_marker", "goal_marker"}
 
 
-@dataclass(frozen=True, eq=False)
-class World:
-    """An axis-aligned box world.
-
-    bounds: (6,) [xmin, xmax, ymin, ymax, zmin, zmax] metres.
-    blocks: (N, 6) obstacle extents, same layout, metres.
-    colors: (N, 3) RGB in [0, 1], one per block.
-    shapes: the map's other obstacles (quadsim.shapes: cylinders, spheres, capsules, hoops,
-        meshes), each with a unique name.
-    start, goal: (3,) world-frame metres, or None (RotorPy worlds have none).
-    resolution: (3,) voxel size per axis, metres.
-    margin: safety distance kept from every block and from the bounds, metres.
-    """
-
-    bounds: np.ndarray
-    blocks: np.ndarray
-    colors: np.ndarray
-    start: np.ndarray | None
-    goal: np.ndarray | None
-    resolution: np.ndarray
-    margin: float
-    name: str = "world"
-    extras: dict = field(default_factory=dict)
-    shapes: tuple = ()
-
-    @property
-    def lower(self) -> np.ndarray:
-        return self.bounds[0::2]
-
-    @property
-    def upper(self) -> np.ndarray:
-        return self.bounds[1::2]
-
-    def grid_shape(self, resolution: np.ndarray | None = None) -> tuple[int, int, int]:
-        """Voxels per axis that cover the bounds at `resolution` (default: the map's)."""
-        res = self.resolution if resolution is None else np.broadcast_to(resolution, (3,))
-        return tuple(int(n) for n in np.maximum(np.ceil((self.upper - self.lower) / res - 1e-9), 1))
-
-    def with_endpoints(self, start=None, goal=None) -> "World":
-        """A copy with start and/or goal replaced and validated (command-line overrides)."""
-        s = self.start if start is None else _point(start, "start", self.name)
-        g = self.goal if goal is None else _point(goal, "goal", self.name)
-        w = World(self.bounds, self.blocks, self.colors, s, g, self.resolution, self.margin,
-                  self.name, self.extras, self.shapes)
-        for key, p in (("start", s), ("goal", g)):
-            if p is not None:
-                _check_free(w, p, key, self.name)
-        return w
-
-    def block_distances(self, points: np.ndarray) -> np.ndarray:
-        """(N, B) Euclidean distance from each of (N, 3) points to each block (0 inside)."""
-        return _box_distances(np.atleast_2d(points), self.blocks[:, 0::2], self.blocks[:, 1::2])
-
-    def distance_to_blocks(self, points: np.ndarray) -> np.ndarray:
-        """(N,) distance from each of (N, 3) points to the nearest block, metres (inf if none).
-
-        Exact, and equal bit for bit to the minimum over every block: with many blocks, the
-        points go in runs of _RUN (trajectory samples in order, so a run is local); a run
-        takes the blocks no farther from its bounding box than the worst distance its
-        _SEED nearest boxes give, which no other block can beat."""
-        points = np.atleast_2d(points)
-        if len(self.blocks) == 0:
-            return np.full(len(points), np.inf)
-        if len(self.blocks) <= _INDEXED_FROM:
-            return self.block_distances(points).min(axis=1)
-        out = np.empty(len(points))
-        lo, hi = self.blocks[:, 0::2], self.blocks[:, 1::2]
-        for i in range(0, len(points), _RUN):
-            run = points[i:i + _RUN]
-            box_gap = np.maximum(np.maximum(lo - run.max(axis=0), run.min(axis=0) - hi), 0.0)
-            reach = np.sqrt((box_gap * box_gap).sum(-1))  # (B,) no point of the run is nearer a block
-            seeds = np.argpartition(reach, _SEED)[:_SEED]
-            worst = _box_distances(run, lo[seeds], hi[seeds]).min(axis=1).max()
-            near = np.flatnonzero(reach <= worst)
-            out[i:i + _RUN] = _box_distances(run, lo[near], hi[near]).min(axis=1)
-        return out
-
-    def obstacle_distances(self, points: np.ndarray) -> np.ndarray:
-        """(N, B + S) distance from each of (N, 3) points to each block, then each shape (0 inside)."""
-        points = np.atleast_2d(points)
-        return np.column_stack([self.block_distances(points).reshape(len(points), -1),
-                                *(s.distance(points) for s in self.shapes)])
-
-    def distance_to_obstacles(self, points: np.ndarray) -> np.ndarray:
-        """(N,) distance from each of (N, 3) points to the nearest block or shape, m (inf if none)."""
-        points = np.atleast_2d(points)
-        d = self.distance_to_blocks(points)
-        for shape in self.shapes:
-            d = np.minimum(d, shape.distance(points))
-        return d
-
-    def obstacle_label(self, index: int) -> str:
-        """Column `index` of `obstacle_distances` in words, for messages: "block 3", "hoop 'h'"."""
-        n = len(self.blocks)
-        return f"block {index}" if index < n else f"{self.shapes[index - n].type} '{self.shapes[index - n].name}'"
-
-
-_INDEXED_FROM = 64  # blocks from which distance_to_blocks prunes them by runs of points
-_RUN = 256  # points a run
-_SEED = 8  # nearest boxes of a run that bound its search
-
-
-def _box_distances(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(N, B) Euclidean distance from (N, 3) points to the (B, 3) lo-hi boxes (0 inside)."""
-    d = np.maximum(np.maximum(lo[None] - points[:, None], points[:, None] - hi[None]), 0.0)
-    return np.sqrt((d * d).sum(-1))
-
-
-def require_world(world, caller: str) -> None:
-    """TypeError unless `world` is a World, saying how to get one (`fly("map1")` is a slip)."""
-    if not isinstance(world, World):
-        hint = f"load_world({world!r})" if isinstance(world, (str, Path)) else "load_world(path) or world_from_dict(data)"
-        raise TypeError(f"{caller}() takes a World; got {type(world).__name__}: pass {hint}")
-
-
-def resolve_map_path(name: str | Path) -> Path:
-    """A path as given, or the name of a shipped map (`map1`, `map1.json`)."""
-    return resolve_shipped(name, MAPS_DIR, "map", MapError)
-
-
-def resolve_shipped(name: str | Path, folder: Path, what: str, error: type[Exception]) -> Path:
-    """A path as given, or the name of a JSON file shipped in `folder`; else `error` saying
-    which `what`s are shipped."""
-    path = Path(name)
-    try:
-        if path.exists():
-            return path
-    except OSError as e:  # a folder on the way that may not be searched
-        raise error(f"{name}: cannot look at it ({e.strerror}); check the permissions of its folders") from None
-    shipped = folder / (path.name if path.suffix == ".json" else f"{path.name}.json")
-    if path.parent == Path(".") and shipped.exists():
-        return shipped
-    known = ", ".join(sorted(p.stem for p in folder.glob("*.json")))
-    raise error(f"{name}: no such file or shipped {what} (shipped {what}s: {known})")
-
-
-def shipped_maps() -> list[Path]:
-    return sorted(MAPS_DIR.glob("*.json"))
-
-
-def load_world(path: str | Path) -> World:
-    """Read and validate a map file; raises MapError naming the file, the field and the fix.
-    At most MAX_MAP_BYTES are read (a device such as /dev/zero is refused, not read forever)."""
-    if not isinstance(path, (str, os.PathLike)):
-        raise TypeError(f"load_world() takes a map file or a shipped map's name; got {type(path).__name__}"
-                        + (": for a decoded map, use world_from_dict(data)" if isinstance(path, dict) else ""))
-    path = resolve_map_path(path)
-    data = read_json_file(path, MapError, "maps", 'a map needs at least {"bounds": {"extents": [...]}}')
-    return world_from_dict(data, str(path), name=path.stem)
-
-
-def read_json_file(path: Path, error: type[Exception], what: str, empty_fix: str):
-    """The decoded JSON of `path`; any problem (unreadable, too large, not UTF-8, empty,
-    invalid, NaN or Infinity, an integer no float holds, nesting too deep) is one `error`
-    naming the file and the fix, and for an empty file `empty_fix`."""
-    text = _read_text(path, error, what)
-    if not text.strip():
-        raise error(f"{path}: the file is empty; {empty_fix}")
-    try:
-        return json.loads(text, parse_constant=lambda token: _reject_constant(token, what), parse_int=_parse_int)
-    except json.JSONDecodeError as e:
-        raise error(f"{path}: invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
-    except ValueError as e:
-        raise error(f"{path}: {e}") from None
-    except RecursionError:
-        raise error(f"{path}: the JSON nests too deeply to read ({what} nest a few levels)") from None
-
-
-def _read_text(path: Path, error: type[Exception], what: str) -> str:
-    """The file's UTF-8 text, read up to MAX_MAP_BYTES; every failure a one-line `error`."""
-    try:
-        with open(path, "rb") as f:
-            data = f.read(MAX_MAP_BYTES + 1)
-    except OSError as e:
-        raise error(f"{path}: cannot read the file ({e.strerror or e})") from None
-    if len(data) > MAX_MAP_BYTES:
-        raise error(f"{path}: more than {MAX_MAP_BYTES / 2**20:g} MiB (quadsim.world.MAX_MAP_BYTES); "
-                    f"{what} are small JSON files")
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise error(f"{path}: not UTF-8 text ({e.reason} at byte {e.start}); {what} are JSON files") from None
-
-
-def _parse_int(text: str) -> int:
-    """A JSON integer, refused when no float holds it (a 400-digit number)."""
-    if len(text.lstrip("-")) > MAX_INT_DIGITS:
-        raise ValueError(f"the integer {text[:12]}... has {len(text.lstrip('-'))} digits; a number in a "
-                         f"JSON file of quadsim's has at most {MAX_INT_DIGITS}")
-    return int(text)
+def with_endpoints(world: World, start=None, goal=None) -> World:
+    """A copy of `world` with start and/or goal replaced and validated (command-line overrides)."""
+    s = world.start if start is None else _point(start, "start", world.name)
+    g = world.goal if goal is None else _point(goal, "goal", world.name)
+    w = World(world.bounds, world.blocks, world.colors, s, g, world.resolution, world.margin,
+              world.name, world.extras, world.shapes)
+    for key, p in (("start", s), ("goal", g)):
+        if p is not None:
+            _check_free(w, p, key, world.name)
+    return w
 
 
 def world_from_dict(data, source: str = "<map>", name: str = "world") -> World:
@@ -307,10 +115,6 @@ def did_you_mean(key: str, options) -> str:
     """' (did you mean 'X'?)' for the known key closest to a misspelt one, else ''."""
     close = difflib.get_close_matches(key, sorted(options), n=1)
     return f" (did you mean '{close[0]}'?)" if close else ""
-
-
-def _reject_constant(token: str, what: str = "maps"):
-    raise ValueError(f"'{token}' is not a finite number; JSON {what} need finite numbers")
 
 
 def _kind(value) -> str:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from quadsim.atomic import replaced_atomically
 from quadsim.errors import RecordingError
-from quadsim.recording import TIMELINE
+from quadsim.record.recording import TIMELINE
 
 RRD_MAGIC_PREFIX = b"RRF"  # every .rrd starts with "RRF" and a format digit ("RRF2" since 0.23)
 SCREENSHOT_SIZE = (1600, 900)  # px, the headless viewer's window
@@ -71,7 +71,7 @@ def rerun_executable() -> str:
 class NoDisplay(RecordingError):
     """No display to open a viewer on; `fix` names the headless way in the caller's terms."""
 
-    def __init__(self, path: Path, fix: str = "quadsim.replay.screenshot(path, 'out.png')"):
+    def __init__(self, path: Path, fix: str = "quadsim.record.replay.screenshot(path, 'out.png')"):
         super().__init__(f"{path}: no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY "
                          f"are unset); render it with {fix}")
         self.path = path

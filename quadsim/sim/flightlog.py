@@ -7,6 +7,8 @@ from enum import Enum
 
 import numpy as np
 
+from quadsim.control.layout import QPOS, QVEL
+
 
 class Status(str, Enum):
     """How a flight ends. A failed flight is a result, not an exception."""
@@ -40,6 +42,26 @@ def end_message(status: Status, t: float, position=None, *, collided: str | None
 
 
 RAN_TO_END = "ran to the end of the reference"
+
+# The command part of a log row: collective thrust u1 (N), body moments (N m), then the
+# thrust sent to each rotor (N).
+COMMAND = ("thrust", "mx", "my", "mz")
+
+
+class LogRow:
+    """Column positions of one log row for a vehicle with `nu` rotors: qpos, qvel, the
+    rotors' delivered thrusts (MuJoCo's act), the command (COMMAND), the rotor commands."""
+
+    def __init__(self, nu: int):
+        self.nu = nu
+        self.qpos = slice(0, QPOS)
+        self.qvel = slice(QPOS, QPOS + QVEL)
+        self.act = slice(QPOS + QVEL, QPOS + QVEL + nu)
+        start = self.act.stop
+        self.command = slice(start, start + len(COMMAND))
+        self.rotor_commands = slice(self.command.stop, self.command.stop + nu)
+        self.columns = self.rotor_commands.stop
+        self.state = slice(0, self.act.stop)  # qpos, qvel, act: what is copied from MuJoCo
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,11 +15,11 @@ import warnings
 import numpy as np
 
 from quadsim.errors import MapError, PlanningError, QuadsimError
-from quadsim.generate import city, forest, hoops, maze, windows
 from quadsim.planning.astar import astar
 from quadsim.planning.occupancy import build_occupancy
 from quadsim.planning.pipeline import PLANNERS
 from quadsim.world import DEFAULT_MARGIN, DEFAULT_RESOLUTION, World, world_from_dict
+from quadsim.world.generate import city, forest, hoops, maze, windows
 
 MAX_ATTEMPTS = 25
 RANGE_WORDS = ("smallest and largest", "lowest and highest")  # an option's help that makes it a (low, high) pair

@@ -1,7 +1,7 @@
 """Live views: a flight streamed to a rerun viewer as it is flown (`fly --view`), and
 MuJoCo's interactive viewer on a map's scene (`quadsim view`).
 
-LiveStream sends what a recording holds (quadsim.recording's entities and blueprint): the
+LiveStream sends what a recording holds (quadsim.record.recording's entities and blueprint): the
 static scene first, then the flight in chunks of CHUNK seconds of simulated time while the
 simulator flies it, then the plan and how the flight ended. It rides on the loop's plug-in
 path: `LiveStream.controller(spec, config)` is a controller class that flies the given
@@ -22,7 +22,7 @@ from urllib.parse import urlsplit
 import numpy as np
 
 from quadsim.errors import QuadsimError
-from quadsim.flightlog import Flight, FlightLog
+from quadsim.sim.flightlog import Flight, FlightLog
 from quadsim.world import World
 
 CHUNK = 0.1  # s of simulated time a message
@@ -83,7 +83,7 @@ class LiveStream:
     """A flight streamed to `rec` as it is flown (see the module docstring)."""
 
     def __init__(self, rec, world: World, realtime: bool = False):
-        from quadsim import recording as r
+        from quadsim.record import recording as r
 
         self.rec, self.world, self.realtime, self._r = rec, world, bool(realtime), r
         self.rows: list[tuple] = []  # per step: t, qpos, qvel, reference, thrust, rotor thrusts
@@ -173,7 +173,7 @@ def view_scene(world: World, flight: Flight | None = None, timestep: float | Non
     import mujoco
     import mujoco.viewer
 
-    from quadsim.scene import compile_scene
+    from quadsim.world.scene import compile_scene
 
     model = compile_scene(world, timestep=timestep)
     data = mujoco.MjData(model)

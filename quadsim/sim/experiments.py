@@ -9,9 +9,9 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 from scipy.optimize import least_squares
 
+from quadsim.planning.trajectory import Setpoints
 from quadsim.profiles import as_profile
 from quadsim.sim import SimConfig, Simulator, open_world
-from quadsim.trajectory import Setpoints
 
 AXES = {"x": 0, "y": 1, "z": 2}
 HOVER_POINT = (0.0, 0.0, 1.0)  # m, where step experiments start

@@ -6,9 +6,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from quadsim.flightlog import Flight
-from quadsim.vehicle import Vehicle
+from quadsim.sim.flightlog import Flight
 from quadsim.world import World
+from quadsim.world.vehicle import Vehicle
 
 # Point-obstacle pairs of the distance matrix computed at once: its temporaries, (pairs, 3)
 # floats, stay under ~100 MB however many obstacles (a 100k-block map: 10 positions a chunk).

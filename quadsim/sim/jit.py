@@ -67,23 +67,17 @@ def cache_dir(functions) -> Path:
     return _cache_base() / hashlib.sha256(source.encode()).hexdigest()[:16]
 
 
-def inline_when_compiled(fn):
-    """Mark a plain-float function that takes arrays to be inlined into the kernels that call
-    it (register_inlined): called, it pays a reference-count update per array argument (~0.1
-    us a control step for the flight step's); inlined, nothing, for seconds more compile time
-    once per machine. Float-only helpers stay calls."""
-    fn.inline_when_compiled = True
-    return fn
-
-
-def register_inlined(functions) -> None:
-    """Make plain-float `functions` callable from compiled kernels (once per process): inlined
-    where marked by inline_when_compiled, else compiled as calls."""
+def register_inlined(functions, inline=()) -> None:
+    """Make plain-float `functions` callable from compiled kernels (once per process): those in
+    `inline` inlined into their callers, the rest compiled as calls. A function that takes
+    arrays pays a reference-count update per array argument when called, and nothing inlined,
+    for seconds more compile time once per machine; float-only helpers stay calls. The first
+    registration of a function in a process is the one that holds."""
     from numba.extending import register_jitable
 
     for fn in functions:
         if fn not in _registered:
-            register_jitable(inline="always" if getattr(fn, "inline_when_compiled", False) else "never")(fn)
+            register_jitable(inline="always" if fn in inline else "never")(fn)
             _registered.add(fn)
 
 
@@ -95,8 +89,7 @@ def compile_kernel(fn, inlined=()):
     previous = numba.config.CACHE_DIR
     # How the inlined functions are registered and the options below shape the machine code
     # too: they are digested.
-    numba.config.CACHE_DIR = str(cache_dir((fn, *inlined, register_inlined, inline_when_compiled,
-                                            compile_kernel)))  # read when caching is set up
+    numba.config.CACHE_DIR = str(cache_dir((fn, *inlined, register_inlined, compile_kernel)))  # read when caching is set up
     try:
         # error_model "numpy": a float division by zero gives inf or NaN (which termination
         # catches) rather than a test and a branch before every division (~50 ns a control
