@@ -19,6 +19,7 @@ import dataclasses
 
 import numpy as np
 from bench_loop import engines, machine, median, timed
+from results import figure, save
 
 from quadsim.planning.pipeline import plan
 from quadsim.sim import SimConfig, Simulator
@@ -116,6 +117,14 @@ def main(argv=None) -> None:
         rt = sim_seconds / median(wall[f"fly_batch {e}, 1 core"])
         rt_cpu = sim_seconds / median(cpu[f"fly_batch {e}, 1 core"])
         print(f"  engine {e}: {'MET' if rt >= REALTIME_TARGET else 'MISSED'} ({rt:.0f}x wall, {rt_cpu:.0f}x by CPU time)")
+    figures = [figure(f"{len(jobs)} flights by fly_batch, engine {e}, one core",
+                      sim_seconds / median(cpu[f"fly_batch {e}, 1 core"]), "x real time (CPU time)",
+                      target=f">= {REALTIME_TARGET:g}",
+                      met=sim_seconds / median(cpu[f"fly_batch {e}, 1 core"]) >= REALTIME_TARGET)
+               for e in batch_engines]
+    figures += [figure(f"fly_batch engine {e}: flights equal Simulator.run's bit for bit", float(identical[e]),
+                       "(1 = yes)", target="1", met=identical[e]) for e in batch_engines]
+    save("bench_batch", figures)
 
     if args.no_crossover:
         return

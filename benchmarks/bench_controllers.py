@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 from bench_planners import machine
+from results import figure, save
 
 import quadsim
 from quadsim.record.metrics import path_deviation
@@ -64,6 +65,10 @@ def main() -> None:
     print("| at the goal | " + " | ".join(f"{n}/{len(names)}" for n in reached) + " |")
     cpu = [sum(cells[name, column][2] for name in names) for column in COLUMNS]
     print("| CPU s (all maps) | " + " | ".join(f"{s:.1f}" for s in cpu) + " |")
+    save("bench_controllers", [
+        figure(f"controller {c}" + ("" if p == "default" else f", planner {p}") + f": maps reached at {args.speed:g} m/s",
+               n, f"of {len(names)}", target=f"{len(names)}", met=n == len(names))
+        for (c, p), n in zip(COLUMNS, reached)])
 
 
 if __name__ == "__main__":

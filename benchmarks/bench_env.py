@@ -99,6 +99,7 @@ def main() -> None:
         print(json.dumps(rotorpy_rate(args.rotorpy_worker, args.seconds)))
         return
     from bench_loop import machine
+    from results import figure, save
 
     print(machine())
     have_rotorpy = os.path.exists(args.rotorpy_python)
@@ -124,6 +125,14 @@ def main() -> None:
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for n, ow, oc, rw, rc, cc in rows:
         print(f"| {n} | {ow:,.0f} | {oc:,.0f} | {rw:,.0f} | {rc:,.0f} | {oc / rc:.1f}x | {cc:,.0f} | {cc / rc:.1f}x |")
+    figures = []
+    for n, ow, oc, rw, rc, cc in rows:
+        figures.append(figure(f"vector env, {n} copies, 500 Hz physics", oc, "env steps per CPU s"))
+        if have_rotorpy:
+            figures.append(figure(f"vector env, {n} copies, 100 Hz physics, against RotorPy's Quadrotor-v0",
+                                  cc / rc, "x (per CPU s)", target=">= 20" if n == 64 else None,
+                                  met=cc / rc >= 20 if n == 64 else None))
+    save("bench_env", figures)
 
 
 if __name__ == "__main__":

@@ -37,6 +37,8 @@ import mujoco
 import numpy as np
 
 import quadsim
+from results import figure, save
+
 from quadsim.control import CTBR, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
 from quadsim.planning.pipeline import plan
 from quadsim.planning.trajectory import Hover
@@ -191,7 +193,7 @@ def print_profile(engine: str, parts, top: int = 10) -> None:
     print(f"  {'sum':58s} {total:6.2f}")
 
 
-def print_levels(world, own: float, repeats: int) -> None:
+def print_levels(world, own: float, repeats: int) -> dict[str, float]:
     """The loop alone at each command level, `own` (the update call, us) taken off; the levels
     interleaved in each repeat, so that a burst of load on the shared machine hits them alike."""
     print("  the loop alone (mj_step a no-op, hovering; least CPU time; the update call's least taken off), "
@@ -203,6 +205,7 @@ def print_levels(world, own: float, repeats: int) -> None:
             costs[label].append(loop_cost(sim, 1) - own)
     for label, c in costs.items():
         print(f"    {label:38s} {min(c):.2f} us a control step {'MET' if min(c) <= PLUGIN_TARGET else 'MISSED'}")
+    return {label: min(c) for label, c in costs.items()}
 
 
 def main(argv=None) -> None:
@@ -280,12 +283,28 @@ def main(argv=None) -> None:
     cpu = median([p - b - o for p, b, o in zip(run_c[name], untimed_c, own)])
     least = min(run_c[name]) - min(untimed_c) - min(own)
     print(f"  {wall:.2f} us wall, {cpu:.2f} us CPU (medians), {least:.2f} us CPU (least of each)")
-    print_levels(world, min(own), args.repeats)
+    levels = print_levels(world, min(own), args.repeats)
     print(f"    {'built-in se3, engine python':38s} {loop_cost(sims['engine python'], args.repeats):.2f} us "
           "(controller and mixer included)")
 
     for e, sim in sims.items():
         print_profile(e, profile(sim, trajectory, args.repeats))
+
+    # CPU time (process_time): what the machine's other work moves least.
+    figures = []
+    for e in (e for e in sims if e.startswith("engine")):
+        rt = dt * 1e6 / median(run_c[e])
+        figures.append(figure(f"one map flight ({args.map}), {e}", rt, "x real time (CPU time)",
+                              target=f">= {REALTIME_TARGET:g}", met=rt >= REALTIME_TARGET))
+        r = median(run_c[e]) / median(untimed_c)
+        figures.append(figure(f"closed loop / bare mj_step loop (both untimed), {e}", r, "x (CPU time)",
+                              target=f"<= {RATIO_TARGET:g}", met=r <= RATIO_TARGET))
+    figures.append(figure("plug-in controller: the loop beyond its own code", cpu, "us a control step (CPU)",
+                          target=f"<= {PLUGIN_TARGET:g}", met=cpu <= PLUGIN_TARGET))
+    worst = max(levels, key=levels.get)
+    figures.append(figure(f"plug-in loop alone, slowest level: {worst.split(' (')[0]}", levels[worst],
+                          "us a control step (CPU)", target=f"<= {PLUGIN_TARGET:g}", met=levels[worst] <= PLUGIN_TARGET))
+    save("bench_loop", figures)
 
 
 if __name__ == "__main__":

@@ -136,6 +136,7 @@ def main(argv=None) -> None:
         return
 
     from bench_loop import machine
+    from results import figure, save
 
     print(f"machine: {machine()}\n")
     f = run_phase("flight60")
@@ -158,6 +159,11 @@ def main(argv=None) -> None:
     print(f"\nfly_batch of 64 flights, {args.batches} times ({b['flights']} flights)")
     print(f"  RSS MB after each batch    {after}  (start {b['rss_start_mb']:.1f}); peak RSS "
           f"{b['peak_rss_mb']:.1f} MB; one batch's 64 logs {b['logs_of_one_batch_mb']:.1f} MB")
+    save("bench_memory", [
+        figure("a 60 s flight's log (FlightLog.nbytes)", f["log_mb"], "MB", target=f"< {LOG_TARGET_MB:g}",
+               met=f["log_mb"] < LOG_TARGET_MB),
+        figure(f"memory over {s['flights']} fly() calls in a row (slope of RSS)", s["slope_mb_per_100_flights"],
+               "MB per 100 flights", target="does not grow (<= 1)", met=s["slope_mb_per_100_flights"] <= 1.0)])
 
 
 if __name__ == "__main__":

@@ -408,7 +408,8 @@ def spread(xs) -> str:
     return f"{statistics.median(xs):8.3f} ({min(xs):.3f}-{max(xs):.3f})"
 
 
-def report(rows: list[dict]) -> None:
+def report(rows: list[dict]) -> dict[tuple, float]:
+    """Prints the table; returns drone-seconds a CPU second of each (contender, variant, N)."""
     skipped = sorted({r["skipped"] for r in rows if "skipped" in r})
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
@@ -427,6 +428,30 @@ def report(rows: list[dict]) -> None:
             print(f"{contender}: {variant}, N = {n}: first call (compile included) {rs[0]['first_call_s']:.2f} s")
     for s in skipped:
         print(f"skipped: {s}")
+    return {key: rs[0]["sim_seconds"] / statistics.median([r["cpu"] for r in rs]) for key, rs in groups.items()}
+
+
+def figures_of(rates: dict[tuple, float], ns: list[int]) -> list[dict]:
+    """The issue's targets, from the rates that were measured (a peer not installed drops its own)."""
+    from results import figure
+
+    one = rates.get(("quadsim", "Simulator.run, engine numba", 1))
+    out = [figure(f"quadsim: {v}, N = {n}", r, "drone-s per CPU s") for (c, v, n), r in rates.items() if c == "quadsim"]
+    scan = rates.get(("crazyflow", "one jitted lax.scan of the flight", 1))
+    if one and scan:
+        out.append(figure("one flight (numba) against crazyflow's jitted scan", one / scan, "x", target=">= 1.5",
+                          met=one / scan >= 1.5))
+    bare = rates.get(("floors", "bare mj_step loop, stage timers off", 1))
+    if one and bare:
+        out.append(figure("one flight (numba): time against a bare mj_step loop", bare / one, "x", target="<= 1.3",
+                          met=bare / one <= 1.3))
+    for n in ns:
+        batch = rates.get(("quadsim", "fly_batch, engine numba", n))
+        floor = rates.get(("floors", "mujoco.rollout, 100 steps a call, hovering, stage timers off", n))
+        if batch and floor and n > 1:
+            out.append(figure(f"fly_batch against the rollout floor (level hover), N = {n}", batch / floor, "x",
+                              target=">= 0.85", met=batch / floor >= 0.85))
+    return out
 
 
 def main(argv=None) -> None:
@@ -462,7 +487,9 @@ def main(argv=None) -> None:
         for name in order[k % len(order):] + order[:k % len(order)]:
             rows += run_worker(pythons[name], name, args.ns, args.repeats, args.core, args.timeout)
     print(f"load average after: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    report(rows)
+    from results import save
+
+    save("bench_peers", figures_of(report(rows), args.ns))
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import time
 
 import mujoco
 import numpy as np
+from results import figure, save
 
 from quadsim.planning.trajectory import Circle
 from quadsim.sim import SimConfig, Simulator, open_world, timers
@@ -78,6 +79,8 @@ def main() -> None:
         values = [statistics.median(r[t] for r in stage_times[name]) for name in cases]
         if any(values):
             print(f"  {t[8:]:16s} " + "  ".join(f"{v:6.3f}" for v in values))
+    save("bench_physics", [figure(f"mj_step, {name}, stage timers off", statistics.median(untimed[name]) / n * 1e6,
+                                  "us a step (CPU)") for name in cases])
 
 if __name__ == "__main__":
     main()

@@ -26,6 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from results import figure, save
+
 from quadsim import sweep
 from quadsim.planning.pipeline import plan
 from quadsim.world import load_world, shipped_maps
@@ -44,7 +46,7 @@ def machine() -> str:
             f"Python {platform.python_version()}")
 
 
-def run_sweep(out: Path) -> None:
+def run_sweep(out: Path) -> list[dict]:
     tasks = sweep.make_tasks(shipped_maps(), sweep.parse_speeds(SPEEDS), PLANNERS)
     t0 = time.perf_counter()
     with sweep.RowTable(out) as table:
@@ -55,6 +57,29 @@ def run_sweep(out: Path) -> None:
     print(summary_table(rows))
     print()
     print(full_table(rows))
+    return rows
+
+
+def sweep_figures(rows) -> list[dict]:
+    """Failures of default and fast, and fast's fastest safe flight against report's."""
+    groups = _groups(rows)
+    figures = []
+    for planner in ("default", "fast"):
+        failed = sum(r["status"] != sweep.OK for r in rows if r["planner"] == planner)
+        n = sum(r["planner"] == planner for r in rows)
+        figures.append(figure(f"planner {planner}: failed flights of {n} at 1-16 m/s", failed, "flights",
+                              target="0", met=failed == 0))
+    ratios = []
+    for (map_name, planner), group in groups.items():
+        best, report = _fastest(group), _fastest(groups.get((map_name, "report"), []))
+        if planner == "fast" and best and report:
+            ratios.append(best["flight_time"] / report["flight_time"])
+    if ratios:
+        figures.append(figure("planner fast: fastest safe flight / report's, mean over maps", statistics.mean(ratios),
+                              "x", target=f"<= {RATIO_TARGET_MEAN:g}", met=statistics.mean(ratios) <= RATIO_TARGET_MEAN))
+        figures.append(figure("planner fast: fastest safe flight / report's, worst map", max(ratios), "x",
+                              target=f"<= {RATIO_TARGET_EACH:g}", met=max(ratios) <= RATIO_TARGET_EACH))
+    return figures
 
 
 def _groups(rows):
@@ -119,7 +144,7 @@ def full_table(rows) -> str:
     return "\n".join(lines)
 
 
-def planning_time(repeats: int) -> None:
+def planning_time(repeats: int) -> list[dict]:
     print(f"\nplanning time, fast planner at 16 m/s, median of {repeats} runs after a cold one, ms of wall "
           f"and of CPU time (on a loaded machine, wall time includes waiting for a core; target "
           f"{PLANNING_TARGET_MS:g} ms):")
@@ -139,6 +164,8 @@ def planning_time(repeats: int) -> None:
     for kind, value in worst.items():
         print(f"  worst median, {kind}: {value:.1f} ms: {'meets' if value <= PLANNING_TARGET_MS else 'misses'} "
               "the target")
+    return [figure("planner fast: planning a shipped map, slowest median (wall)", worst["wall"], "ms",
+                   target=f"<= {PLANNING_TARGET_MS:g}", met=worst["wall"] <= PLANNING_TARGET_MS)]
 
 
 def main() -> None:
@@ -148,11 +175,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="rows of the sweep (default: a temporary CSV)")
     args = parser.parse_args()
     print(machine() + "\n")
+    figures = []
     if args.part in ("sweep", "all"):
         with tempfile.TemporaryDirectory() as tmp:
-            run_sweep(args.out or Path(tmp) / "planners.csv")
+            figures += sweep_figures(run_sweep(args.out or Path(tmp) / "planners.csv"))
     if args.part in ("planning", "all"):
-        planning_time(args.repeats)
+        figures += planning_time(args.repeats)
+    save("bench_planners" if args.part == "all" else f"bench_planners_{args.part}", figures)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ import statistics
 import time
 
 import numpy as np
+from results import figure, save
 
 from quadsim.errors import PlanningError
 from quadsim.planning.astar import astar
@@ -65,10 +66,12 @@ def timed(fn, repeats: int):
     return first, statistics.median(times), result
 
 
-def bench_pipeline(repeats: int) -> None:
+def bench_pipeline(repeats: int) -> dict[str, tuple[str, float]]:
+    """Prints the table; returns each planner's slowest map and its median total, ms."""
     print(f"1. whole pipeline, plan(world, 1.5 m/s): median of {repeats} (target <= {PIPELINE_TARGET_MS:g} ms)")
     print(f"   {'map':12s} {'planner':8s} {'voxels':>7s} {'total':>7s}  " +
           " ".join(f"{s:>9s}" for s in STAGES) + "  repairs ok")
+    worst: dict[str, tuple[str, float]] = {}
     for path in shipped_maps():
         world = load_world(path)
         for name in PLANNERS:
@@ -77,9 +80,13 @@ def bench_pipeline(repeats: int) -> None:
             ok = "yes" if med["total"] <= PIPELINE_TARGET_MS else "NO"
             print(f"   {path.stem:12s} {name:8s} {np.prod(world.grid_shape()):7d} {med['total']:6.1f}ms "
                   + " ".join(f"{med[s]:9.1f}" for s in STAGES) + f"  {runs[0].repairs:7d} {ok}")
+            if med["total"] > worst.get(name, ("", -1.0))[1]:
+                worst[name] = (path.stem, med["total"])
+    return worst
 
 
-def bench_astar(repeats: int) -> None:
+def bench_astar(repeats: int) -> dict[str, float]:
+    """Prints the table; returns the median seconds of each planner's search."""
     world = forest(0.1)
     t0 = time.perf_counter()
     grid = _free_voxels(build_occupancy(world), np.stack([world.start, world.goal]))
@@ -87,6 +94,7 @@ def bench_astar(repeats: int) -> None:
     print(f"\n2. A* on a {' x '.join(map(str, grid.shape))} forest ({grid.occupied.size / 1e6:.1f} M voxels, "
           f"{1 - grid.free_fraction:.0%} occupied after inflation; grid built in {build:.2f} s), "
           f"median of {repeats} (target <= {ASTAR_TARGET_S} s)")
+    seconds = {}
     for heuristic, cutting, who in (("octile", False, "default planner"),
                                     ("octile", True, "plain 26-connected"),
                                     ("euclidean", True, "report planner")):
@@ -95,15 +103,18 @@ def bench_astar(repeats: int) -> None:
         print(f"   {heuristic:9s} corner cutting {'on ' if cutting else 'off'} ({who:18s}) "
               f"median {med:.3f} s (first run {first:.3f} s), {path.expansions:7d} expansions, "
               f"cost {path.cost:.2f} m  {'yes' if med <= ASTAR_TARGET_S else 'NO'}")
+        seconds[who] = med
+    return seconds
 
 
-def bench_minsnap(repeats: int) -> None:
+def bench_minsnap(repeats: int) -> float:
     rng = np.random.default_rng(0)
     waypoints = np.cumsum(rng.uniform(-1, 1, (201, 3)), axis=0)
     durations = rng.uniform(0.3, 2.0, 200)
     _, med, _ = timed(lambda: minimum_snap(waypoints, durations), 20 * repeats)
     print(f"\n3. minimum snap, 200 segments (1600 x 1600 banded system): median {med * 1e3:.2f} ms  "
           f"target <= {MINSNAP_TARGET_MS:g} ms: {'yes' if med * 1e3 <= MINSNAP_TARGET_MS else 'NO'}")
+    return med * 1e3
 
 
 def bench_scaling(repeats: int) -> None:
@@ -174,15 +185,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=7, help="timed runs per case (median)")
     parser.add_argument("--generated", action="store_true", help="only part 5, the generated maps")
+    parser.add_argument("--quick", action="store_true", help="parts 1-3 only (the ones with targets)")
     args = parser.parse_args()
     if args.generated:
         bench_generated(max(1, args.repeats // 2))
         return
-    bench_pipeline(args.repeats)
-    bench_astar(args.repeats)
-    bench_minsnap(args.repeats)
-    bench_scaling(max(1, args.repeats // 2))
-    bench_generated(max(1, args.repeats // 2))
+    worst = bench_pipeline(args.repeats)
+    astar_s = bench_astar(args.repeats)
+    minsnap_ms = bench_minsnap(args.repeats)
+    figures = [figure(f"planning, slowest shipped map, planner {name} ({where})", ms, "ms",
+                      target=f"<= {PIPELINE_TARGET_MS:g}", met=ms <= PIPELINE_TARGET_MS)
+               for name, (where, ms) in worst.items()]
+    figures += [figure(f"A* on a 200 x 200 x 60 forest, {who}", s, "s", target=f"<= {ASTAR_TARGET_S:g}",
+                       met=s <= ASTAR_TARGET_S) for who, s in astar_s.items() if who != "plain 26-connected"]
+    figures.append(figure("minimum snap, 200 segments", minsnap_ms, "ms", target=f"<= {MINSNAP_TARGET_MS:g}",
+                          met=minsnap_ms <= MINSNAP_TARGET_MS))
+    save("bench_planning", figures)
+    if not args.quick:
+        bench_scaling(max(1, args.repeats // 2))
+        bench_generated(max(1, args.repeats // 2))
 
 
 if __name__ == "__main__":

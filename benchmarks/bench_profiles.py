@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 from bench_loop import machine, median
+from results import figure, save
 
 from quadsim.control.se3 import Gains
 from quadsim.planning.pipeline import plan
@@ -120,7 +121,7 @@ def gyro_delay_table() -> list[str]:
     return lines
 
 
-def speed(profiles, repeats: int) -> list[str]:
+def speed(profiles, repeats: int) -> tuple[list[str], list[dict]]:
     world = load_world("map1")
     trajectory = plan(world, speed=SPEED).trajectory
     sims = {label: Simulator(world, SimConfig(engine="python"), profile=p) for label, p in profiles.items()}
@@ -137,7 +138,12 @@ def speed(profiles, repeats: int) -> list[str]:
         lines.append(f"{label}: map1 at {SPEED} m/s, {median(cpu[label]) * 1e3:.1f} ms CPU for "
                      f"{flown[label].end_time:.2f} s of flight, {rt:.0f}x real time (engine python, median of {repeats})")
     lines.append(f"lab / ideal CPU time: {median(cpu['lab']) / median(cpu['ideal']):.2f}")
-    return lines
+    figures = [figure(f"one map flight (map1) under profile {label}, engine python",
+                      flown[label].end_time / median(cpu[label]), "x real time (CPU time)",
+                      target=">= 100" if label == "lab" else None,
+                      met=flown[label].end_time / median(cpu[label]) >= 100 if label == "lab" else None)
+               for label in sims]
+    return lines, figures
 
 
 def main(argv=None) -> None:
@@ -154,7 +160,9 @@ def main(argv=None) -> None:
     print("\nRotor at a limit on map1 under lab, with a gyro delay put back (% of control steps)\n")
     print("\n".join(gyro_delay_table()))
     print("\nSpeed\n")
-    print("\n".join(speed(profiles, args.repeats)))
+    lines, figures = speed(profiles, args.repeats)
+    print("\n".join(lines))
+    save("bench_profiles", figures)
 
 
 if __name__ == "__main__":

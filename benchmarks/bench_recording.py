@@ -28,6 +28,7 @@ import uuid
 from pathlib import Path
 
 import numpy as np
+from results import figure, save
 
 from quadsim.planning.trajectory import Circle
 from quadsim.record.recording import record_flight
@@ -158,11 +159,15 @@ def main() -> int:
                 sizes[every] = path.stat().st_size
                 path.unlink()
         print(f"Simulator.run                 {stats(sim_ms)}")
+        figures = []
         for every in EVERY:
             ratio = np.median(rec_ms[every]) / np.median(sim_ms)
             rate = sim.config.control_rate / every
             print(f"record_flight, {rate:3.0f} Hz rows  {stats(rec_ms[every])}   file {sizes[every] / 1e6:.2f} MB, "
                   f"{ratio:.1%} of the flight (target <= 10%)")
+            figures.append(figure(f"recording a {args.seconds:g} s flight at {rate:g} Hz, added to its flight time",
+                                  100 * ratio, "%", target="<= 10", met=ratio <= 0.10))
+        save("bench_recording", figures)
 
         pickled = out / "flight.pkl"
         with open(pickled, "wb") as f:

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 from bench_loop import machine, median, timed
+from results import figure, save
 
 from quadsim.planning.export import crazyflie_csv, load_crazyflie_csv
 from quadsim.planning.pipeline import plan
@@ -141,6 +142,11 @@ def main(argv=None) -> None:
     print(f"\nquadsim is {speedup:.0f}x faster per simulated second (target >= {SPEEDUP_TARGET:g}x: "
           f"{'MET' if speedup >= SPEEDUP_TARGET else 'MISSED'}); tracking error no worse (RMS and max while "
           f"moving): {'MET' if no_worse else 'MISSED'}")
+    save("bench_rotorpy", [
+        figure(f"against RotorPy on the same trajectory ({args.map}), per simulated second", speedup, "x faster",
+               target=f">= {SPEEDUP_TARGET:g}", met=speedup >= SPEEDUP_TARGET),
+        figure("tracking error while moving, RMS: quadsim", q_err[0] * 100, "cm", target="<= RotorPy's", met=no_worse),
+        figure("tracking error while moving, RMS: RotorPy", r_err[0] * 100, "cm")])
 
 
 if __name__ == "__main__":

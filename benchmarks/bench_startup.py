@@ -32,6 +32,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from results import figure, save
+
 STARTUP = [  # (command line after `quadsim`, target wall s)
     (["--help"], 0.3),
     (["check", "map1"], 0.3),
@@ -89,7 +91,7 @@ def run_timed(argv: list[str], env=None) -> tuple[float, float, str]:
     return wall, usage.ru_utime + usage.ru_stime, out
 
 
-def part_startup(runs: int, exe: list[str]) -> None:
+def part_startup(runs: int, exe: list[str]) -> list[dict]:
     walls = {i: [] for i in range(len(STARTUP))}
     cpus = {i: [] for i in range(len(STARTUP))}
     for _ in range(runs):
@@ -100,15 +102,20 @@ def part_startup(runs: int, exe: list[str]) -> None:
     print(f"\nwhole process, median of {runs} runs (min-max wall in brackets)\n")
     print("| command | target (wall) | wall | CPU (user+sys) |")
     print("| --- | --- | --- | --- |")
+    figures = []
     for i, (args, target) in enumerate(STARTUP):
         w, c = statistics.median(walls[i]), statistics.median(cpus[i])
         verdict = "-" if target is None else f"<= {target:g} s"
         met = "" if target is None else (" met" if w <= target else " MISSED")
         print(f"| `quadsim {' '.join(args)}` | {verdict} | {w:.3f} s{met} "
               f"({min(walls[i]):.2f}-{max(walls[i]):.2f}) | {c:.3f} s |")
+        if target is not None:
+            figures.append(figure(f"`quadsim {' '.join(args)}`, whole process (wall)", w, "s",
+                                  target=f"<= {target:g}", met=w <= target))
+    return figures
 
 
-def part_engine(runs: int, exe: list[str]) -> None:
+def part_engine(runs: int, exe: list[str]) -> list[dict]:
     from quadsim.sim import jit
 
     samples = {"python": [], "numba": [], "cold": []}
@@ -143,6 +150,10 @@ def part_engine(runs: int, exe: list[str]) -> None:
         for label, cost in (("cached", load), ("empty cache", compile_)):
             n = cost / saving
             print(f"| numba pays from ({label}) | {n:,.0f} steps = {n / 500:,.0f} s of flight at 500 Hz | |")
+    return [figure("control step saved by the numba engine (map1)", saving * 1e6, "us",
+                   target=f"quadsim.sim.jit assumes {jit.NUMBA_STEP_SAVING * 1e6:.2f}"),
+            figure("numba before its first step, kernel cached", load, "s",
+                   target=f"quadsim.sim.jit assumes {jit.NUMBA_LOAD_CACHED:.2f}")]
 
 
 def main() -> None:
@@ -153,7 +164,8 @@ def main() -> None:
     args = ap.parse_args()
     print(machine())
     exe = args.exe.split() if args.exe else [quadsim_executable()]
-    {"startup": part_startup, "engine": part_engine}[args.part](args.runs, exe)
+    figures = {"startup": part_startup, "engine": part_engine}[args.part](args.runs, exe)
+    save("bench_startup" if args.part == "startup" else "bench_startup_engine", figures)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from results import figure, save
+
 from quadsim import sweep
 from quadsim.world import shipped_maps
 
@@ -39,7 +41,8 @@ BATCHES = (1, None)  # --batch 1 (each flight on its own) and the default (batch
 BATCH_NAMES = {1: "per flight", None: "batched"}
 
 
-def throughput(repeats: int) -> None:
+def throughput(repeats: int) -> list[dict]:
+    """Prints the throughput table; returns 2 workers against 1 as figures (whole run)."""
     tasks = sweep.make_tasks(shipped_maps(), sweep.parse_speeds(THROUGHPUT_SPEEDS), PLANNERS, THROUGHPUT_REPEAT)
     load_before = os.getloadavg()[0]
     runs = [(w, b) for w in (1, 2) for b in BATCHES]
@@ -56,6 +59,7 @@ def throughput(repeats: int) -> None:
           f"{len(PLANNERS)} planners x {THROUGHPUT_REPEAT}), medians of {repeats} runs, flights/s; "
           f"load average {load_before:.2f} before (other work takes cores from the 2-worker runs); "
           f"per flight: --batch 1; batched: the default (chunks of {sizes[None]})")
+    figures = []
     for name, rates in (("whole run, pool start-up included", whole), ("steady state, first row to last", steady)):
         med = {run: statistics.median(r) for run, r in rates.items()}
         print(f"  {name}:")
@@ -69,9 +73,14 @@ def throughput(repeats: int) -> None:
             best = max(rates[2, batch]) / max(rates[1, batch])  # the runs least disturbed by other work
             print(f"    {BATCH_NAMES[batch]}, 2 workers against 1: {two / one:.2f}x ({verdict} the target of "
                   f"{THROUGHPUT_TARGET}x; best runs {best:.2f}x)")
+            if rates is whole:
+                figures.append(figure(f"sweep of {len(tasks)} flights, {BATCH_NAMES[batch]}: 2 workers against 1",
+                                      two / one, "x", target=f">= {THROUGHPUT_TARGET:g}",
+                                      met=two / one >= THROUGHPUT_TARGET))
         for run, r in rates.items():
             print(f"    runs, {run[0]} worker{'s' if run[0] > 1 else ''}, {BATCH_NAMES[run[1]]}: "
                   f"{', '.join(f'{x:.2f}' for x in r)}")
+    return figures
 
 
 def full_sweep(out: Path, plot: Path | None) -> None:
@@ -101,7 +110,7 @@ def main() -> None:
     parser.add_argument("--plot", type=Path, default=None, help="plot the full sweep to this PNG")
     args = parser.parse_args()
     if args.part in ("throughput", "all"):
-        throughput(args.repeats)
+        save("bench_sweep", throughput(args.repeats))
     if args.part in ("sweep", "all"):
         with tempfile.TemporaryDirectory() as tmp:
             full_sweep(args.out or Path(tmp) / "sweep.csv", args.plot)

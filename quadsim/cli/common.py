@@ -136,7 +136,7 @@ def add_controller_args(p: argparse.ArgumentParser, several: bool = False) -> No
     g.add_argument("--controller", default=DEFAULT, metavar="SPEC" + (",SPEC" if several else ""),
                    help=f"the controller: a built-in ({', '.join(BUILTINS)}), FILE.py:Class or module:Class, "
                         "a class built as Class(vehicle) with reset() and update(t, state, reference) (see "
-                        f"README 'Your own controller'); default {DEFAULT}"
+                        f"docs/controllers.md); default {DEFAULT}"
                         + ("; several, comma-separated, fly every setting with each" if several else ""))
     g.add_argument("--gain-scale", type=positive_float, default=1.0, metavar="K",
                    help="multiply the built-in se3's gains by K (the report flew its first lab at 0.7), and those "

@@ -62,7 +62,7 @@ _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 FLYING_STATUS = "flying"
 REPORT_RATE = 500.0  # Hz the report's inner-loop gains are for
 # K_R 1/s^2, K_w 1/s: at 100 Hz a 0.2 rad attitude step holds 0.200 +- 0.006 rad and a 1 rad/s
-# rate step 0.99 +- 0.04 rad/s (benchmarks/README.md)
+# rate step 0.99 +- 0.04 rad/s (tests/test_envs.py)
 LOW_RATE_GAINS = {"k_rot": (600.0, 600.0, 600.0), "k_rate": (40.0, 40.0, 40.0)}
 TRAINING_STEPS = 10**7  # control steps an environment is stepped for: numba pays for itself (quadsim.sim.jit)
 
@@ -84,7 +84,7 @@ def physics_config(config: SimConfig, physics_rate: float | None) -> SimConfig:
     """config with the inner loops and MuJoCo both at physics_rate Hz (None: config as it is).
     Below 500 Hz the report's inner-loop gains (K_R 4000/4000/3000 1/s^2, K_w 170/170/325 1/s)
     are unstable with the 15 ms motor lag (at 100 Hz body rates ring up to 5-7 rad/s), so
-    unless config sets its own, the loops fly LOW_RATE_GAINS there (benchmarks/README.md)."""
+    unless config sets its own, the loops fly LOW_RATE_GAINS there (tests/test_envs.py)."""
     if physics_rate is None:
         return config
     if isinstance(physics_rate, bool) or not isinstance(physics_rate, (int, float)) or not (

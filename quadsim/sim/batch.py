@@ -4,7 +4,7 @@
 A sweep's flights share nothing but the code that runs them. With the compiled flight loop
 (quadsim.sim.native), one built-in flight already runs inside MuJoCo's stepping at close to
 its cost, so flights are flown one after another rather than stepped side by side (which
-cost a Python round trip a control step: benchmarks/README.md). What a batch adds:
+cost a Python round trip a control step: CHANGELOG.md, 0.2.0). What a batch adds:
 
 - each distinct Simulator or World's scene is compiled once;
 - the engine is resolved once for the whole batch: "auto" weighs numba's one-off load

@@ -16,8 +16,8 @@ from pathlib import Path
 
 ENGINES = ("auto", "python", "numba")
 
-# What the numba engine costs and saves, s (benchmarks/bench_startup.py --part engine; the
-# numbers are in benchmarks/README.md): a control step is this much faster compiled; before
+# What the numba engine costs and saves, s (benchmarks/bench_startup.py --part engine writes
+# what it measures to benchmarks/results/bench_startup_engine.json): a control step is this much faster compiled; before
 # the first one a process pays the import and the kernel, loaded from the cache or compiled.
 NUMBA_STEP_SAVING = 3.9e-6
 NUMBA_LOAD_CACHED = 0.30
@@ -34,8 +34,9 @@ def numba_available() -> bool:
 def resolve_engine(engine: str, steps: int | None = None) -> str:
     """The engine that runs a flight: 'auto' -> 'numba' when it is installed and pays for itself
     over `steps` control steps (None: not known, so only a kernel this process already loaded
-    pays), else 'python'. A one-off flight of minutes or less flies sooner in CPython. The one
-    place engines are resolved."""
+    pays), else 'python'. A one-off flight of minutes or less flies sooner in CPython. Single
+    flights, batches and environments resolve their engine here; a sweep's chunks fly numba
+    whenever it is installed (quadsim.sweep.worker.batch_engine)."""
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if engine == "auto":

@@ -3,8 +3,8 @@
 MuJoCo times each stage of a step through the C global `mjcb_time` when it is set, and the
 mujoco package sets it to a clock of its own (`set_mjcb_time(None)` puts that clock back,
 `get_mjcb_time()` then says None). Nothing in quadsim reads `mjData.timer`, yet the clock is
-read twice a stage, some twenty times a step: about a quarter of a Crazyflie step's cost on
-our VM (benchmarks/README.md, bench_physics.py). `with off():` sets the global to NULL, which
+read twice a stage, some twenty times a step: a large share of a Crazyflie step's cost
+(benchmarks/bench_physics.py measures it). `with off():` sets the global to NULL, which
 MuJoCo's timer macros test before every call, and puts the package's clock back when the last
 block that turned it off (on any thread) ends. The physics is bit for bit the same. The global
 is the process's: while any flight runs, every `mj_step` in the process (another thread's, a

@@ -243,8 +243,8 @@ def run_work(work: SweepTask | tuple[SweepTask, ...], flight_timeout: float,
 
     A worker has a core to itself (a pool has a worker a core, Ray a CPU a task): the BLAS and
     OpenMP libraries loaded so far (numpy's, scipy's, CoACD's) get one thread each. Their own
-    pools, a thread a core, spin on the other workers' cores for no gain here (benchmarks/
-    README.md, bench_sweep). Set at every call (~0.3 ms): a task may load another library."""
+    pools, a thread a core, spin on the other workers' cores for no gain here (CHANGELOG.md,
+    0.2.0). Set at every call (~0.3 ms): a task may load another library."""
     threadpool_limits(1)
     if isinstance(work, tuple):
         return run_chunk(work, flight_timeout, flight)
