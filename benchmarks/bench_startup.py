@@ -109,9 +109,10 @@ def part_startup(runs: int, exe: list[str]) -> list[dict]:
         met = "" if target is None else (" met" if w <= target else " MISSED")
         print(f"| `quadsim {' '.join(args)}` | {verdict} | {w:.3f} s{met} "
               f"({min(walls[i]):.2f}-{max(walls[i]):.2f}) | {c:.3f} s |")
-        if target is not None:
+        if target is not None:  # CPU time beside: what the machine's other work moves least
             figures.append(figure(f"`quadsim {' '.join(args)}`, whole process (wall)", w, "s",
                                   target=f"<= {target:g}", met=w <= target))
+            figures.append(figure(f"`quadsim {' '.join(args)}`, whole process (CPU)", c, "s"))
     return figures
 
 

@@ -5,7 +5,8 @@
 
 Each benchmark script writes benchmarks/results/NAME.json (benchmarks/results.py); this script
 turns every figure in them into a row (benchmark, what, measured, target, met) and lists the
-machines and library versions the files were measured with beneath. tests/test_docs.py checks
+machines, library versions and commands the files were measured with beneath (each file also
+holds the load average before and after its run). tests/test_docs.py checks
 that the committed README holds exactly this table.
 """
 
@@ -54,9 +55,7 @@ def render(results: list[dict]) -> str:
         m = r["machine"]
         libs = ", ".join(f"{k} {v}" for k, v in sorted(m["libraries"].items()))
         key = f"{m['cpu']}, {m['cores']} cores, {m['os']}, Python {m['python']}; {libs}"
-        loads = [x for x in (m.get("load_average_start"), m.get("load_average_end")) if x is not None]
-        machines.setdefault(key, []).append(f"`{r['command']}` ({r['date']}, load average "
-                                            + "-".join(f"{x:.1f}" for x in loads) + ")")
+        machines.setdefault(key, []).append(f"`{r['command']}` ({r['date']})")
     lines.append("")
     for key, runs in machines.items():
         lines.append(f"Measured on {key}, by " + "; ".join(runs) + ".")

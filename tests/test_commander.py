@@ -146,12 +146,11 @@ def test_bad_scripts_are_one_line(tmp_path, run_cli):
     assert "trajectory 7 is not defined" in result["message"] and "raising.py:2" in result["message"]
 
 
-def test_readme_lab_script_runs(tmp_path, monkeypatch, run_cli):
+def test_the_reference_lab_script_runs(tmp_path, monkeypatch, run_cli):
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = text.split("## Gymnasium, commander and live view", 1)[1]
-    script = section.split("```python\n", 2)[2].split("```", 1)[0]
+    text = (Path(__file__).resolve().parents[1] / "docs" / "commander.md").read_text()
+    script = text.split("```python\n", 1)[1].split("```", 1)[0]
     monkeypatch.chdir(tmp_path)
     assert run_cli("plan", "map1", "--export", "map1.csv")[0] == 0
     (tmp_path / "lab.py").write_text(script)

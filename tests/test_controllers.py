@@ -92,15 +92,15 @@ def test_every_command_level_flies_a_circle_to_2_cm(level):
         assert np.allclose(wrench, log.rotor_commands @ A.T, rtol=0, atol=1e-12)
 
 
-# A user's controller as a file outside the package: the README's example, so that it stays true.
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-USER_CONTROLLER = README.split("## Your own controller", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+# A user's controller as a file outside the package: the reference's example, so that it stays true.
+CONTROLLERS_PAGE = (Path(__file__).resolve().parents[1] / "docs" / "controllers.md").read_text()
+USER_CONTROLLER = CONTROLLERS_PAGE.split("## Your own controller", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
 
 
 def test_a_controller_in_a_file_flies_map1_from_the_cli(tmp_path, run_cli):
     path = tmp_path / "my_controller.py"
     path.write_text(USER_CONTROLLER)
-    assert "--controller my_controller.py:PD" in README
+    assert "--controller my_controller.py:PD" in CONTROLLERS_PAGE
     code, out, err = run_cli("fly", "map1", "--controller", f"{path}:PD", "--json")
     result = json.loads(out)
     assert code == 0 and err == "" and result["status"] == "reached_goal", result["message"]

@@ -141,13 +141,13 @@ def test_bad_arguments_are_one_clear_error():
         gym.make("quadsim/Hover-v0", attitude="euler")
 
 
-def test_readme_environment_example_runs():
+def test_the_reference_environment_example_runs():
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    code = text.split("## Gymnasium, commander and live view", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    text = (Path(__file__).resolve().parents[1] / "docs" / "gym.md").read_text()
+    code = text.split("```python\n", 1)[1].split("```", 1)[0]
     scope = {}
-    exec(compile(code, "README.md", "exec"), scope)
+    exec(compile(code, "docs/gym.md", "exec"), scope)
     assert scope["obs"].shape == scope["env"].observation_space.shape and scope["vec"].num_envs == 64
 
 
