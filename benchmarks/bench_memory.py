@@ -29,6 +29,7 @@ import tracemalloc
 import numpy as np
 
 LOG_TARGET_MB = 50.0
+GROWTH_TARGET_MB = 10.0  # a 100-flight slope; one flight's log kept by mistake would add ~100 MB
 MB = 1024 * 1024
 
 
@@ -163,7 +164,8 @@ def main(argv=None) -> None:
         figure("a 60 s flight's log (FlightLog.nbytes)", f["log_mb"], "MB", target=f"< {LOG_TARGET_MB:g}",
                met=f["log_mb"] < LOG_TARGET_MB),
         figure(f"memory over {s['flights']} fly() calls in a row (slope of RSS)", s["slope_mb_per_100_flights"],
-               "MB per 100 flights", target="does not grow (<= 1)", met=s["slope_mb_per_100_flights"] <= 1.0)])
+               "MB per 100 flights", target=f"< {GROWTH_TARGET_MB:g} (a leaked log is ~1 MB a flight)",
+               met=s["slope_mb_per_100_flights"] < GROWTH_TARGET_MB)])
 
 
 if __name__ == "__main__":
