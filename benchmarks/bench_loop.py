@@ -35,10 +35,9 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-
-import quadsim
 from results import figure, save
 
+import quadsim
 from quadsim.control import CTBR, RotorSpeeds, RotorThrusts, ThrustAttitude, ThrustMoments
 from quadsim.planning.pipeline import plan
 from quadsim.planning.trajectory import Hover

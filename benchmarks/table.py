@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -25,7 +26,7 @@ START, END = "<!-- results-table:start -->", "<!-- results-table:end -->"
 
 def number(value: float) -> str:
     """A figure as people read it: three significant digits, thousands separated."""
-    if value != value:
+    if math.isnan(value):
         return "n/a"
     if abs(value) >= 100:
         return f"{value:,.0f}"

@@ -6,7 +6,6 @@ benchmarks/table.py makes from the committed results files; docs/figures.py make
 from __future__ import annotations
 
 import importlib.util
-import json
 import re
 import shutil
 import subprocess
