@@ -183,7 +183,7 @@ def test_the_kernels_inner_loops_are_the_loops(level):
     from quadsim.control.actuation import Actuation
     from quadsim.control.protocol import CTBR, ThrustAttitude
     from quadsim.control.se3 import Gains
-    from quadsim.envs.actions import quaternion_from_euler
+    from quadsim.control.rotation import quaternion_from_euler
     from quadsim.envs.kernel import LEVEL_CODES, kernel_constants, rotor_thrusts
 
     vehicle = gym.make("quadsim/Hover-v0").unwrapped.copies.vehicle

@@ -37,9 +37,10 @@ thrustBase agrees with it (36000 PWM = 0.273 N against a 0.265 N weight).
 
 from __future__ import annotations
 
-from math import asin, atan2, degrees, sqrt
+from math import degrees, sqrt
 
 from quadsim.control.protocol import ThrustMoments
+from quadsim.control.rotation import euler_from_quaternion
 from quadsim.world.vehicle import Vehicle
 
 # src/platform/interface/platform_defaults_cf2.h
@@ -124,7 +125,5 @@ def legacy_euler_degrees(w: float, x: float, y: float, z: float) -> tuple[float,
     """(roll, pitch, yaw) in degrees as the firmware's state->attitude holds them: Z-Y-X
     Euler angles of the quaternion [w, x, y, z], with pitch negated ("legacy CF2 body
     coordinate system, where pitch is inverted", stabilizer_types.h)."""
-    roll = atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = asin(max(-1.0, min(1.0, 2.0 * (w * y - x * z))))
-    yaw = atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    roll, pitch, yaw = euler_from_quaternion(w, x, y, z)
     return degrees(roll), -degrees(pitch), degrees(yaw)

@@ -35,6 +35,7 @@ from math import cos, sin, sqrt
 
 from quadsim.control.firmware import ATTITUDE_RATE, FirmwareUnits, RateGate, clamp
 from quadsim.control.protocol import ThrustMoments
+from quadsim.control.rotation import matrix_from_quaternion
 from quadsim.world.vehicle import Vehicle
 
 
@@ -117,8 +118,8 @@ class Mellinger:
         fy = m * ay + kp[1] * ep[1] + kd[1] * ev[1] + ki[1] * ip[1]
         fz = m * (az + self.gravity) + kp[2] * ep[2] + kd[2] * ev[2] + ki[2] * ip[2]
 
-        r = _rotation(qw, qx, qy, qz)
-        thrust = fx * r[0][2] + fy * r[1][2] + fz * r[2][2]
+        r = matrix_from_quaternion(qw, qx, qy, qz)
+        thrust = fx * r[2] + fy * r[5] + fz * r[8]
         zd = _unit(fx, fy, fz)
         cy, sy = cos(yaw), sin(yaw)
         yd = _unit(*_cross(zd, (cy, sy, 0.0)))
@@ -176,16 +177,9 @@ def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def _rotation(w, x, y, z):
-    """Rows of the rotation matrix (body to world) of the unit quaternion [w, x, y, z]."""
-    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
-
-
 def _rotation_error(desired_columns, r):
-    """vee(R_d^T R - R^T R_d), R_d given by its columns and R by its rows."""
+    """vee(R_d^T R - R^T R_d), R_d given by its columns and R row-major (9 floats)."""
     def m(i, j):  # (R_d^T R)[i][j] = column i of R_d . column j of R
         c = desired_columns[i]
-        return c[0] * r[0][j] + c[1] * r[1][j] + c[2] * r[2][j]
+        return c[0] * r[j] + c[1] * r[3 + j] + c[2] * r[6 + j]
     return (m(2, 1) - m(1, 2), m(0, 2) - m(2, 0), m(1, 0) - m(0, 1))

@@ -21,6 +21,7 @@ from math import cos, sin, sqrt
 
 from quadsim.control.layout import SE3_CONSTANTS, pack
 from quadsim.control.protocol import ThrustMoments
+from quadsim.control.rotation import matrix_from_quaternion
 from quadsim.world.vehicle import Vehicle
 
 Vec3 = tuple[float, float, float]
@@ -87,19 +88,8 @@ def se3_wrench(c, integral, qpos, qvel, ref):
         fx, fy, fz = fx - kix * ix, fy - kiy * iy, fz - kiz * iz
     fx, fy, fz = m * fx, m * fy, m * fz
 
-    # Body axes in the world frame: the columns of R, each quaternion product computed once.
-    qxx, qyy, qzz = qx * qx, qy * qy, qz * qz
-    qxy, qxz, qyz = qx * qy, qx * qz, qy * qz
-    qwx, qwy, qwz = qw * qx, qw * qy, qw * qz
-    r11 = 1.0 - 2.0 * (qyy + qzz)
-    r21 = 2.0 * (qxy + qwz)
-    r31 = 2.0 * (qxz - qwy)
-    r12 = 2.0 * (qxy - qwz)
-    r22 = 1.0 - 2.0 * (qxx + qzz)
-    r32 = 2.0 * (qyz + qwx)
-    r13 = 2.0 * (qxz + qwy)
-    r23 = 2.0 * (qyz - qwx)
-    r33 = 1.0 - 2.0 * (qxx + qyy)
+    # Body axes in the world frame: the columns of R.
+    r11, r12, r13, r21, r22, r23, r31, r32, r33 = matrix_from_quaternion(qw, qx, qy, qz)
 
     norm = sqrt(fx * fx + fy * fy + fz * fz)
     if norm > f_max:  # saturated: keep the vertical demand (within the cap), cut the horizontal

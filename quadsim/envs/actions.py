@@ -4,7 +4,8 @@
                        +-max_body_rate rad/s, tracked by the built-in rate loop (the default)
     "rotor_thrusts"    [f1, f2, f3, f4]: each rotor 0..its thrust_max, N
     "thrust_attitude"  [thrust, roll, pitch, yaw]: roll and pitch +-max_tilt rad, yaw +-pi rad
-                       (Z-Y-X Euler angles, world frame), tracked by the built-in attitude loop
+                       (Z-Y-X Euler angles, world frame: quadsim.control.rotation.quaternion_from_euler),
+                       tracked by the built-in attitude loop
 
 Each maps linearly, so a = 0 is the middle of the range and `hover` is the action that holds
 the vehicle still (at yaw 0). quadsim.envs.kernel then applies the mixer's limits.
@@ -46,12 +47,3 @@ class ActionMap:
 
     def scale(self, actions: np.ndarray) -> np.ndarray:
         return (np.clip(actions, -1.0, 1.0) + self.offset) * self.gain
-
-
-def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """[w, x, y, z] of R = Rz(yaw) Ry(pitch) Rx(roll), body to world."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)

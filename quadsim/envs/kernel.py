@@ -21,7 +21,7 @@ import numpy as np
 
 from quadsim.control.inner import attitude_error
 from quadsim.control.mixer import mix, mixer_constants
-from quadsim.envs.actions import quaternion_from_euler
+from quadsim.control.rotation import matrix_from_quaternion, quaternion_from_euler, unit_quaternion
 from quadsim.physics.aero import aero_wrench
 
 CTBR_LEVEL, ROTORS_LEVEL, ATTITUDE_LEVEL = 0, 1, 2
@@ -66,20 +66,11 @@ def rotor_thrusts(level, c, cmd, s):
     return mix(c[0:20], cmd[0], mx, my, mz)
 
 
-def rotation(w, x, y, z):
-    """Row-major R (body to world) of the quaternion [w, x, y, z], normalised first."""
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / n, x / n, y / n, z / n
-    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
-            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
-            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
-
-
 def aero_force(c, drag, wind, s):
     """World-frame force (N) and moment (N m) of rotor and body drag (physics.aero.aero_wrench)
     in the wind (3,) m/s, for the drag row [k_d, k_z, c_x, c_y, c_z] at state row s: what
     MuJoCo's xfrc_applied on the body takes."""
-    r = rotation(s[QUAT], s[QUAT + 1], s[QUAT + 2], s[QUAT + 3])
+    r = matrix_from_quaternion(*unit_quaternion(s[QUAT], s[QUAT + 1], s[QUAT + 2], s[QUAT + 3]))
     kf = c[K_F]
     a1, a2, a3, a4 = s[ACT], s[ACT + 1], s[ACT + 2], s[ACT + 3]
     speeds = (math.sqrt(a1 / kf) if a1 > 0 else 0.0, math.sqrt(a2 / kf) if a2 > 0 else 0.0,
@@ -145,14 +136,14 @@ def observe(i, s, goal, last_action, matrix, noise, step, readout, out):
         qw, qx, qy, qz = (qw - qx * hx - qy * hy - qz * hz, qx + qw * hx + qy * hz - qz * hy,
                           qy + qw * hy + qz * hx - qx * hz, qz + qw * hz + qx * hy - qy * hx)
     o[0], o[1], o[2] = px - goal[i, 0], py - goal[i, 1], pz - goal[i, 2]
+    qw, qx, qy, qz = unit_quaternion(qw, qx, qy, qz)
     if matrix:
-        r = rotation(qw, qx, qy, qz)
+        r = matrix_from_quaternion(qw, qx, qy, qz)
         for k in range(9):
             o[3 + k] = r[k]
         j = 12
     else:
-        n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        o[3], o[4], o[5], o[6] = qw / n, qx / n, qy / n, qz / n
+        o[3], o[4], o[5], o[6] = qw, qx, qy, qz
         j = 7
     for k in range(6):
         o[j + k] = s[VEL + k]

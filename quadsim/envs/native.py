@@ -103,15 +103,16 @@ def observe_rows(rows, state, goal, last_action, matrix, noise, steps, occupied,
 @functools.cache
 def kernels():
     """(env_step, observe_rows) compiled."""
-    from quadsim.control import inner, mixer
-    from quadsim.envs import actions, kernel
+    from quadsim.control import inner, mixer, rotation
+    from quadsim.envs import kernel
     from quadsim.physics import aero
     from quadsim.sim import native_jit
     from quadsim.sim import termination as term
     from quadsim.sim.jit import compile_kernel, register_inlined
 
-    inlined = (kernel.inner_moments, kernel.rotor_thrusts, kernel.rotation, kernel.aero_force, kernel.finish,
-               kernel.observe, inner.attitude_error, actions.quaternion_from_euler, aero.aero_wrench,
+    inlined = (kernel.inner_moments, kernel.rotor_thrusts, kernel.aero_force, kernel.finish, kernel.observe,
+               inner.attitude_error, rotation.matrix_from_quaternion, rotation.unit_quaternion,
+               rotation.quaternion_from_euler, aero.aero_wrench,
                mixer.mix, mixer._headroom, mixer._room, term.termination)
     register_inlined(inlined, inline=(mixer.mix,))
     # native_jit's intrinsics live in another file than the kernels: digested with them, an

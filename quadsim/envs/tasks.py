@@ -37,7 +37,7 @@ class Start:
 
 def _tilted(rng: np.random.Generator, max_tilt: float) -> np.ndarray:
     """A random attitude: yaw uniform, roll and pitch uniform in +-max_tilt rad."""
-    from quadsim.envs.actions import quaternion_from_euler
+    from quadsim.control.rotation import quaternion_from_euler
 
     roll, pitch = rng.uniform(-max_tilt, max_tilt, 2)
     return np.array(quaternion_from_euler(roll, pitch, rng.uniform(-np.pi, np.pi)))

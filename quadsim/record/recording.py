@@ -55,6 +55,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from quadsim.atomic import replaced_atomically
+from quadsim.control.rotation import matrix_from_quaternion
 from quadsim.errors import QuadsimError, RecordingError, WriteError
 from quadsim.sim.flightlog import Flight, FlightLog, SensedLog, Status
 from quadsim.world import World
@@ -317,7 +318,7 @@ def _vehicle_shapes() -> tuple:
                                          quaternions=quat, colors=colors, fill_mode=solid))
         elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
             # rerun's capsule runs from its translation along its +z; MuJoCo's is centred on pos.
-            axis = np.array([_rotation_matrix(q)[:, 2] for q in quat_wxyz])
+            axis = np.array([matrix_from_quaternion(*q)[2::3] for q in quat_wxyz.tolist()])  # R e3
             shapes.append(rr.Capsules3D(lengths=2 * size[:, 1], radii=size[:, 0],
                                         translations=pos - axis * size[:, 1:2], quaternions=quat,
                                         colors=colors))
@@ -325,14 +326,6 @@ def _vehicle_shapes() -> tuple:
             shapes.append(rr.Ellipsoids3D(centers=pos, half_sizes=np.repeat(size[:, :1], 3, axis=1),
                                           colors=colors, fill_mode=solid))
     return tuple(shapes)
-
-
-def _rotation_matrix(q_wxyz: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    m = np.zeros(9)
-    mujoco.mju_quat2Mat(m, q_wxyz)
-    return m.reshape(3, 3)
 
 
 def _log_states(rec, times: list, log: FlightLog) -> None:

@@ -91,10 +91,10 @@ INLINED = (split_constants, flight_step, se3_wrench, mix)
 def inlined_functions() -> tuple:
     """flight_step and every function it calls: compiled into the kernels (INLINED inlined),
     and digested into their cache folder."""
-    from quadsim.control import mixer
+    from quadsim.control import mixer, rotation
     from quadsim.sim import termination as term
 
-    return (*INLINED, mixer._headroom, mixer._room, term.termination)
+    return (*INLINED, rotation.matrix_from_quaternion, mixer._headroom, mixer._room, term.termination)
 
 
 def compile_with_flight_step(fn):

@@ -41,6 +41,7 @@ from quadsim.control.inner import InnerLoops
 from quadsim.control.layout import REF_COLUMNS
 from quadsim.control.mixer import mix
 from quadsim.control.protocol import ThrustAttitude
+from quadsim.control.rotation import matrix_from_quaternion, quaternion_from_matrix
 from quadsim.control.se3 import controller_constants, se3_wrench
 from quadsim.physics.actuation import Motors, add_payload, set_motor_lag
 from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, add_ground_effect, aero_wrench
@@ -115,25 +116,7 @@ def se3_thrust_attitude(c, integral, qpos, qvel, ref):
     else:
         b2x, b2y, b2z = -s_, c_, 0.0
     b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
-    return u1, matrix_quaternion(b1x, b2x, b3x, b1y, b2y, b3y, b1z, b2z, b3z)
-
-
-def matrix_quaternion(r11, r12, r13, r21, r22, r23, r31, r32, r33):
-    """[w, x, y, z] of a rotation matrix given by rows (Shepperd's method, w >= 0)."""
-    trace = r11 + r22 + r33
-    if trace > 0:
-        s = 2.0 * sqrt(trace + 1.0)
-        q = (0.25 * s, (r32 - r23) / s, (r13 - r31) / s, (r21 - r12) / s)
-    elif r11 > r22 and r11 > r33:
-        s = 2.0 * sqrt(1.0 + r11 - r22 - r33)
-        q = ((r32 - r23) / s, 0.25 * s, (r12 + r21) / s, (r13 + r31) / s)
-    elif r22 > r33:
-        s = 2.0 * sqrt(1.0 + r22 - r11 - r33)
-        q = ((r13 - r31) / s, (r12 + r21) / s, 0.25 * s, (r23 + r32) / s)
-    else:
-        s = 2.0 * sqrt(1.0 + r33 - r11 - r22)
-        q = ((r21 - r12) / s, (r13 + r31) / s, (r23 + r32) / s, 0.25 * s)
-    return q if q[0] >= 0 else tuple(-v for v in q)
+    return u1, quaternion_from_matrix(b1x, b2x, b3x, b1y, b2y, b3y, b1z, b2z, b3z)
 
 
 def profiled_model(world, timestep, profile: Profile) -> mujoco.MjModel:
@@ -192,7 +175,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     gravity = vehicle.gravity
     seen = (qpos0[0:3], qpos0[3:7])  # the last mocap pose the lab has (the start, before any frame)
     held = ThrustAttitude(vehicle.weight, tuple(qpos0[3:7]))  # what the vehicle flies before the first setpoint
-    d0, d1, d2, d3, d4, d5, d6, d7, d8 = _rotation(*held.quaternion)  # R_d of the held setpoint
+    d0, d1, d2, d3, d4, d5, d6, d7, d8 = matrix_from_quaternion(*held.quaternion)  # R_d of the held setpoint
     attitude_moments = InnerLoops(vehicle, cfg.gains)._rate_moments  # the attitude loop's J(-K_R e_R - K_w w) + w x Jw
     in_flight: list = []  # (arrival step, command) on the radio
 
@@ -224,7 +207,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
         log += qvel_mv
         log += act_mv
         if need_rotation:
-            rot = _rotation(qpos[3], qpos[4], qpos[5], qpos[6])
+            rot = matrix_from_quaternion(qpos[3], qpos[4], qpos[5], qpos[6])
             r0, r1, r2, r3, r4, r5, r6, r7, r8 = rot
 
         # Sensing and estimation.
@@ -254,7 +237,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
                 in_flight.append((k + radio, ThrustAttitude(u1, quat)))
             while in_flight and in_flight[0][0] <= k:
                 held = in_flight.pop(0)[1]
-                d0, d1, d2, d3, d4, d5, d6, d7, d8 = _rotation(*held.quaternion)
+                d0, d1, d2, d3, d4, d5, d6, d7, d8 = matrix_from_quaternion(*held.quaternion)
             # onboard: its attitude estimate (the true attitude) and its gyro (wx, wy, wz); the
             # built-in attitude loop (quadsim.control.inner), R_d kept per setpoint
             ex = 0.5 * (d2 * r1 + d5 * r4 + d8 * r7 - d1 * r2 - d4 * r5 - d7 * r8)
@@ -307,7 +290,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
 
         if kf is not None:
             if use_accel:  # the accelerometer's specific force, to the world, plus gravity
-                r = _rotation(*seen[1])
+                r = matrix_from_quaternion(*seen[1])
                 ax_, ay_, az_ = sensor_mv[accel_adr:accel_adr + 3].tolist()
                 if imu_on:
                     ax_, ay_, az_ = imu.accel(k, ax_, ay_, az_)
@@ -333,13 +316,6 @@ def _guarded(k: int, plugin, call, *args):
         return call(*args)
     except Exception as e:
         raise controller_failed(plugin, k, e) from e
-
-
-def _rotation(w, x, y, z):
-    """Row-major R (body to world) of a unit quaternion [w, x, y, z], 9 floats."""
-    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
-            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
-            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
 
 
 def sensed_log(n: int, sensed: bytearray) -> SensedLog:

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from quadsim.control.rotation import quaternion_from_rotation_vector, quaternion_product
 from quadsim.profiles.schema import Estimator
 from quadsim.profiles.schema import Imu as ImuProfile
 from quadsim.profiles.schema import Mocap as MocapProfile
@@ -42,16 +43,7 @@ def frame_steps(rate: float | None, control_rate: float, n_steps: int) -> list[i
 
 def perturb_quaternion(q, rx: float, ry: float, rz: float):
     """q (w, x, y, z) times the rotation of the small rotation vector (rx, ry, rz), body side."""
-    a = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if a < 1e-15:
-        return tuple(q)
-    s = math.sin(0.5 * a) / a
-    bw, bx, by, bz = math.cos(0.5 * a), rx * s, ry * s, rz * s
-    w, x, y, z = q
-    return (w * bw - x * bx - y * by - z * bz,
-            w * bx + x * bw + y * bz - z * by,
-            w * by - x * bz + y * bw + z * bx,
-            w * bz + x * by - y * bx + z * bw)
+    return quaternion_product(*q, *quaternion_from_rotation_vector(rx, ry, rz))
 
 
 class Mocap:
