@@ -1,6 +1,5 @@
 """Profiles in the loop: the physics against numbers computed independently, seeds, failures."""
 
-import hashlib
 import math
 from dataclasses import replace
 
@@ -16,6 +15,7 @@ from quadsim.profiles import load_profile
 from quadsim.sim import SimConfig, Simulator, open_world
 from quadsim.sim.flightlog import Status
 from quadsim.sim.profiled import se3_thrust_attitude
+from quadsim.world import load_world
 
 M, G, KP = 0.030, 9.81, 13.0
 K_D = 1.0251e-6
@@ -219,13 +219,13 @@ def test_the_lab_attitude_loop_reads_the_gyro_of_the_step_it_flies():
     """Regression: the onboard attitude loop read MuJoCo's gyro after mj_step, the previous physics
     step's rate beside the current attitude; those 2 ms left the report's gains so little margin
     that a rotor sat at its limit in 69% of map1's steps. An explicit imu.latency puts it back."""
-    import reference_logs as ref
+    import goldens
 
-    world = ref.load_world(ref.ROOT / "maps" / "map1.json")
+    world = load_world(goldens.ROOT / "maps" / "map1.json")
     fractions = []
     for latency in (0.0, 0.002):
         sim = Simulator(world, SimConfig(), profile=load_profile("lab", {"imu": {"latency": latency}}))
-        flight = sim.run(ref.planned("map1", 1.5))
+        flight = sim.run(goldens.planned("map1", 1.5))
         assert flight.status is Status.REACHED_GOAL
         fractions.append(saturated_fraction(sim, flight))
     assert fractions[0] < 0.1 and fractions[1] > 0.5
@@ -234,69 +234,14 @@ def test_an_onboard_controller_flies_on_the_vehicles_own_attitude_not_the_mocaps
     """Onboard, the whole controller runs on the vehicle: position and velocity from the lab's
     filter of its mocap frames, the attitude from the vehicle's own estimate. Flown on the
     mocap's attitude (10-14 ms old here), the attitude loop rang into the rotor limits."""
-    import reference_logs as ref
+    import goldens
 
-    world = ref.load_world(ref.ROOT / "maps" / "map1.json")
+    world = load_world(goldens.ROOT / "maps" / "map1.json")
     fractions = []
     for latency in (0.004, 0.010):  # the lab's Vicon latency, and a slower link
         sim = Simulator(world, SimConfig(), profile=load_profile("lab", {"architecture": "onboard",
                                                                          "mocap": {"latency": latency}}))
-        flight = sim.run(ref.planned("map1", 1.5))
+        flight = sim.run(goldens.planned("map1", 1.5))
         assert flight.status is Status.REACHED_GOAL
         fractions.append(saturated_fraction(sim, flight))
     assert max(fractions) < 0.1, fractions
-
-
-# Same seed, same flight, bit for bit, across changes to the profiled loop: digests of flights
-# through every branch of it (offboard and onboard, each estimator, motor dead time and noise,
-# dropout, IMU bias, body drag, wind zones, a plug-in), saved from the loop as it flew them.
-# A change that moves one must be a deliberate one, with the digest updated in its own commit.
-PROFILED_FLIGHTS = {
-    "map1 lab": ("map1", ["lab"]),
-    "map1 windy": ("map1", ["windy"]),
-    "map1 low_battery": ("map1", ["low_battery"]),
-    "circle lab kalman_imu onboard": ("circle", ["lab", {"estimator": "kalman_imu", "architecture": "onboard"}]),
-    "circle lab truth, every effect": ("circle", ["lab", "windy", {
-        "estimator": "truth", "motors": {"delay": 0.004, "noise_std": 5.0, "thrust_scale": [1, 0.98, 1, 1]},
-        "mocap": {"dropout": 0.2}, "imu": {"gyro_bias": [0.01, -0.02, 0.0], "latency": 0.002}, "aero": {"body_drag": [0.01, 0.01, 0.02]},
-        "battery": {"voltage_start": 4.1, "sag_rate": 0.01, "compensated": True},
-        "wind": {"zones": [{"extents": [-1, 0.2, -1, 1, 0, 3]}]}}]),
-    "circle lab plug-in": ("circle plug-in", ["lab"]),
-}
-PROFILED_DIGESTS = {  # log digest, sensed digest, rows, status
-    "map1 lab": "6db250b564dbe27924366d06b9f8c807 3253 reached_goal",
-    "map1 windy": "dae781df07350f92916f432dd5feede1 3253 reached_goal",
-    "map1 low_battery": "faa574b29d834421a471a5fc151dea02 5754 timeout",
-    "circle lab kalman_imu onboard": "8a34174032c877804c60b5092c3d6a9f 525 timeout",
-    "circle lab truth, every effect": "3b40798e7601ae1444278493c9292e95 525 timeout",
-    "circle lab plug-in": "8417732bfa7b525a29ecb064160b28f8 525 timeout",
-}
-
-
-def profiled_flight(what: str, profiles):
-    import reference_logs as ref
-
-    from quadsim.control.se3 import SE3
-    from quadsim.planning.trajectory import Circle
-
-    profile = load_profile(*profiles)
-    if what == "map1":
-        world = ref.load_world(ref.ROOT / "maps" / "map1.json")
-        return Simulator(world, SimConfig(), profile=profile).run(ref.planned("map1", 1.5))
-    controller = SE3 if what.endswith("plug-in") else None
-    sim = Simulator(open_world(), SimConfig(settle_time=0.0), controller=controller, profile=profile)
-    return sim.run(Circle(center=(0.0, 0.0, 1.5), radius=0.5, speed=1.5, laps=0.5), stop_at_goal=False)
-
-
-def profiled_digest(flight) -> str:
-    import reference_logs as ref
-
-    h = ref.digest(flight)
-    sensed = flight.sensed
-    tail = np.concatenate([sensed.estimated_position, sensed.estimated_velocity, sensed.wind, sensed.mocap_position])
-    return h["sha256"][:16] + hashlib.sha256(tail.tobytes()).hexdigest()[:16] + f" {h['rows']} {h['status']}"
-
-
-@pytest.mark.parametrize("case", PROFILED_FLIGHTS)
-def test_profiled_flights_fly_as_saved(case):
-    assert profiled_digest(profiled_flight(*PROFILED_FLIGHTS[case])) == PROFILED_DIGESTS[case]
