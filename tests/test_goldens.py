@@ -46,11 +46,12 @@ def test_every_golden_flight_is_saved_and_checked():
 
 
 def test_a_flight_moved_beyond_a_tolerance_fails_and_one_within_it_passes():
-    """The comparison itself: a flight nudged well below each tolerance passes, one nudged above
-    it fails naming the series and the time, as does another end."""
+    """The comparison itself, against a flight saved from itself: nudged well below each
+    tolerance it passes, above it fails naming the series and the time, as does another end."""
     flight = goldens.profiled_flight("circle lab plug-in")
     rows = goldens.sampled_rows(len(flight.log))
     k = rows[1]  # a saved row
+    saved = {"it": goldens.end_of(flight)}, {"it": goldens.series_of(flight, rows)}
 
     def nudged(series: str, by: float, column: int = 0):
         log, sensed = flight.log, flight.sensed
@@ -64,10 +65,10 @@ def test_a_flight_moved_beyond_a_tolerance_fails_and_one_within_it_passes():
         moved = replace(holder, **{series: a})
         return replace(flight, sensed=moved) if holder is sensed else replace(flight, log=moved)
 
-    goldens.check("circle lab plug-in", flight, SAVED)
+    goldens.check("it", flight, saved)
     for series, tolerance in goldens.TOLERANCES.items():
-        goldens.check("circle lab plug-in", nudged(series, 0.1 * tolerance), SAVED)
-        with pytest.raises(AssertionError, match=rf"circle lab plug-in: {series} .* at t={flight.log.time[k]:.3f} s"):
-            goldens.check("circle lab plug-in", nudged(series, 10 * tolerance), SAVED)
-    with pytest.raises(AssertionError, match="ended"):
-        goldens.check("circle lab plug-in", replace(flight, end_time=flight.end_time + 0.002), SAVED)
+        goldens.check("it", nudged(series, 0.1 * tolerance), saved)
+        with pytest.raises(AssertionError, match=rf"it: {series} .* at t={flight.log.time[k]:.3f} s"):
+            goldens.check("it", nudged(series, 10 * tolerance), saved)
+    with pytest.raises(AssertionError, match="it: ended"):
+        goldens.check("it", replace(flight, end_time=flight.end_time + 0.002), saved)
