@@ -7,9 +7,9 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import goldens
 import pytest
 
+import goldens
 from quadsim.control.rotation import quaternion_from_rotation_vector, quaternion_product
 from quadsim.sim.jit import numba_available
 

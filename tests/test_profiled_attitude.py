@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from se3_reference import desired_attitude, desired_force, vee
 
 from quadsim.control.se3 import Gains
 from quadsim.planning.trajectory import Circle
 from quadsim.profiles import load_profile
 from quadsim.sim import SimConfig, Simulator, open_world, profiled
-from se3_reference import desired_attitude, desired_force, vee
 
 # 1.5 m/s on a 0.5 m circle: 4.5 m/s^2 inwards, the vehicle tilted by ~25 degrees throughout.
 CIRCLE = Circle(center=(0.0, 0.0, 1.5), radius=0.5, speed=1.5, laps=0.5)

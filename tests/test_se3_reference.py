@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from se3_reference import desired_attitude, desired_force, se3_reference, world_from_body
 
 from quadsim.control.layout import REF_JERK, REF_SNAP, REF_YAW, REF_YAW_RATE
 from quadsim.control.se3 import SE3, Gains, controller_constants
 from quadsim.sim.profiled import se3_thrust_attitude
-from se3_reference import desired_attitude, desired_force, se3_reference, world_from_body
 
 DT = 0.002
 
