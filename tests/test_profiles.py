@@ -125,7 +125,8 @@ def test_profiles_command_lists_and_shows(capsys, tmp_path):
     assert err.count("\n") == 1 and "did you mean 'payload'" in err
 
 
-@pytest.mark.parametrize("layer, inert", [({"wind": {"steady": [3.0, 0.0, 0.0]}}, "the wind"),
+@pytest.mark.parametrize("layer, inert", [({"wind": {"steady": [3.0, 0.0, 0.0]}, "aero": {"rotor_drag": False}},
+                                           "the wind"),
                                           ({"mocap": {"rate": 100.0}}, "the mocap settings")])
 def test_a_setting_that_other_settings_leave_inert_is_a_warning(layer, inert):
     with pytest.warns(UserWarning, match=f"{inert} .* or it changes nothing|{inert} reach"):

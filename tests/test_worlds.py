@@ -79,7 +79,7 @@ def test_a_flight_into_a_hoops_rim_is_a_collision_with_that_hoop():
 
 def test_a_flight_into_a_mesh_is_a_collision_with_that_mesh():
     world = world_from_dict({**ROOM, "shapes": [{"type": "mesh", "name": "gate", "file": str(MAPS_DIR / "arch.stl"),
-                                                 "position": [1.5, 0.5, 0]}]})
+                                                 "position": [1.5, 0.5, 0]}]}, allow_outside_files=True)
     pillar = _crash(world, (0.5, 1.0, 0.8), (3.5, 1.0, 0.8))  # the left pillar: y 0.5 .. 1.5
     assert pillar.status is Status.COLLISION and pillar.collided_with == "gate", pillar.message
     assert 1.3 < pillar.end_position[0] < 1.6

@@ -33,6 +33,7 @@ COMMANDS = {
     "profiles": "list the shipped profiles (payload, aero, wind, motors, battery, sensors)",
     "replay": "open a flight recording (.rrd) in the rerun viewer",
     "run": "run a Crazyflie lab script (cflib high-level commander) in simulation",
+    "schema": "print the JSON Schema of a map or profile file",
     "step": "fly a step response and report rise, overshoot, settling",
     "sweep": "benchmark: fly maps x planners x speeds in parallel, a table row a flight",
     "view": "open MuJoCo's interactive viewer on a map and fly it there",

@@ -5,16 +5,17 @@ from __future__ import annotations
 import warnings
 from collections import Counter
 
+from quadsim.cli.mapfile import add_map_args, world_from_args
 from quadsim.planning.occupancy import build_occupancy
-from quadsim.world import load_world
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("check", help="validate a map file and print a summary",
-                       description="Validate a JSON map (flightsim/RotorPy schema) and print its bounds, "
-                                   "blocks, shapes, start, goal, resolution, margin and the free-space fraction "
-                                   "after inflating the blocks by the margin. Exit 2 on any error.")
-    p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
+                       description="Validate a JSON map (flightsim/RotorPy schema; 'quadsim schema map' prints "
+                                   "it as a JSON Schema) and print its bounds, blocks, shapes, start, goal, "
+                                   "resolution, margin and the free-space fraction after inflating the blocks by "
+                                   "the margin. Exit 2 on any error.")
+    add_map_args(p)
     p.set_defaults(run=run)
 
 
@@ -28,7 +29,7 @@ def _shape_counts(world) -> str:
 
 
 def run(args) -> int:
-    world = load_world(args.map)
+    world = world_from_args(args)
     grid = build_occupancy(world)
     nx, ny, nz = grid.shape
     print(f"map         {args.map}")

@@ -12,6 +12,7 @@ import math
 from typing import TYPE_CHECKING
 
 from quadsim.atomic import check_writable
+from quadsim.cli.mapfile import add_map_args
 from quadsim.errors import QuadsimError
 from quadsim.sim.jit import ENGINES, resolve_engine
 
@@ -107,10 +108,10 @@ def writable_arg(path, flag: str, inputs=()) -> None:
 
 
 def add_plan_args(p: argparse.ArgumentParser) -> None:
-    """MAP, --speed, --planner, --start and --goal: what `plan` and `fly` both take."""
+    """MAP (and --allow-outside-files), --speed, --planner, --start and --goal: what `plan` and `fly` both take."""
     from quadsim.planning.pipeline import PLANNERS
 
-    p.add_argument("map", metavar="MAP", help="map file, or the name of a shipped map (e.g. map1)")
+    add_map_args(p)
     p.add_argument("--speed", type=positive_float, default=1.5, metavar="V",
                    help="v_avg in m/s: a segment's naive time is its length / V, before the planner's "
                         "Eqn. 7 scaling (default 1.5); for --planner fast, the mean speed. default and fast "
@@ -157,21 +158,26 @@ def add_controller_args(p: argparse.ArgumentParser, several: bool = False) -> No
 
 
 def add_profile_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("profile (the world the flight meets; see 'quadsim profiles')")
-    g.add_argument("--profile", action="append", default=[], metavar="NAME",
-                   help="shipped profile name or JSON file; repeat to compose (later ones override): "
-                        "--profile lab --profile wind.json (default: ideal)")
+    g = p.add_argument_group("profile (the world the flight meets; see 'quadsim profiles' and 'quadsim schema profile')")
+    g.add_argument("--profile", action="append", default=[], metavar="NAME|FILE|JSON",
+                   help="shipped profile name, JSON file or inline JSON ('{\"wind\": {\"steady\": [2, 0, 0]}}'); "
+                        "repeat to compose (later ones override): --profile lab --profile wind.json (default: ideal)")
+    g.add_argument("--wind", type=finite_float, nargs=3, metavar=("VX", "VY", "VZ"),
+                   help="steady wind in m/s, world frame, over the profiles: what --profile '{\"wind\": "
+                        "{\"steady\": [VX, VY, VZ]}}' sets last (wind brings rotor drag unless a profile sets "
+                        "aero.rotor_drag or aero.body_drag)")
     g.add_argument("--seed", type=seed_number, metavar="N",
                    help="seed of the flight's random generator, a whole number >= 0 (default: the profile's)")
 
 
 def profile_from_args(args):
-    """The Profile of --profile (merged in order) and --seed."""
+    """The Profile of --profile (merged in order), --wind and --seed."""
     from dataclasses import replace
 
     from quadsim.profiles import load_profile
 
-    profile = load_profile(*args.profile)
+    wind = [json.dumps({"wind": {"steady": args.wind}})] if args.wind else []
+    profile = load_profile(*args.profile, *wind)
     if args.seed is not None:
         profile = replace(profile, seed=args.seed)
     return profile

@@ -10,12 +10,12 @@ from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_WRIT
 from quadsim.cli.common import (add_controller_args, add_plan_args, add_plot_arg, add_profile_args, add_record_rate_arg,
                                 check_plot_arg, controller_from_args, planner_from_args, print_json, profile_from_args,
                                 record_every_from_args, sim_config_from_args, writable_arg)
+from quadsim.cli.mapfile import world_from_args
 from quadsim.cli.plan import warn_if_capped
 from quadsim.control.plugins import controller_label
 from quadsim.errors import QuadsimError, WriteError
 from quadsim.mission import FlightResult, fly
 from quadsim.sim import FlightError, FlightInterrupted
-from quadsim.world import load_world
 
 
 def add_parser(sub) -> None:
@@ -82,7 +82,7 @@ def run(args) -> int:
     if (args.connect is not None or args.realtime) and not args.view:
         raise QuadsimError(f"{'--connect' if args.connect is not None else '--realtime'} needs --view")
     config, controller = sim_config_from_args(args), controller_from_args(args)
-    world = load_world(args.map)
+    world = world_from_args(args)
     live = _open_view(args.connect, world, args.realtime) if args.view else None
     try:
         result = fly(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal,

@@ -8,12 +8,13 @@ import warnings
 
 from quadsim.atomic import write_atomically
 from quadsim.cli.common import add_plan_args, controller_from_args, json_safe, planner_from_args, writable_arg
+from quadsim.cli.mapfile import world_from_args
 from quadsim.control.plugins import controller_label, controller_limits
 from quadsim.errors import QuadsimError
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
 from quadsim.planning.pipeline import STAGES, plan
 from quadsim.planning.plugin import is_spec
-from quadsim.world import load_world, resolve_map_path
+from quadsim.world import resolve_map_path
 
 
 def add_parser(sub) -> None:
@@ -38,7 +39,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    world = load_world(args.map)
+    world = world_from_args(args)
     if args.export:
         writable_arg(args.export, "--export", inputs=[resolve_map_path(args.map)])
     controller = controller_from_args(args)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from quadsim.cli import EXIT_OK
 from quadsim.cli.common import add_plan_args, planner_from_args
+from quadsim.cli.mapfile import world_from_args
 
 
 def add_parser(sub) -> None:
@@ -20,11 +21,10 @@ def run(args) -> int:
     from quadsim.errors import QuadsimError
     from quadsim.mission import fly
     from quadsim.record.live import NO_DISPLAY, RECORD_INSTEAD, display_available, view_scene
-    from quadsim.world import load_world
 
     if not display_available():  # before planning and flying: one line, at once
         raise QuadsimError(f"quadsim view: {NO_DISPLAY}; {RECORD_INSTEAD}")
-    world = load_world(args.map)
+    world = world_from_args(args)
     result = fly(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal)
     view_scene(result.world, result.flight)
     return EXIT_OK

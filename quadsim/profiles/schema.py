@@ -1,113 +1,130 @@
-"""The profile schema: one frozen dataclass a section, each field with its unit, default and limits.
+"""The profile, declared once: a frozen pydantic dataclass a section, each field with its unit,
+its default and a range that a real Crazyflie's world stays within.
 
-The defaults are today's perfect world (the `ideal` profile): every effect is off. The loader
-(quadsim.profiles) checks a JSON file against these fields and nothing else, so a key exists
-once, here, with its meaning.
+The defaults are today's perfect world (the `ideal` profile): every effect is off. The same
+classes validate a profile file (quadsim.profiles), give the JSON Schema that `quadsim schema
+profile` prints, and are the objects physics and sim read; a key exists once, here, with its
+meaning. The ranges refuse what no flight can mean (a 1e9 m goal tolerance, a gust a nanosecond),
+not what is merely unusual: a payload three times the vehicle's mass is accepted and fails to fly.
 """
 
-from __future__ import annotations
+import dataclasses
+from typing import Annotated, Any, Literal
 
-from dataclasses import dataclass, field, fields
+from pydantic import AfterValidator, BeforeValidator, ConfigDict, Field, TypeAdapter
+from pydantic.dataclasses import dataclass
+from pydantic.json_schema import SkipJsonSchema
 
-Vec3 = tuple[float, float, float]
+from quadsim.world.fields import Extents, Flag, Text, did_you_mean, num, vec
 
 ARCHITECTURES = ("onboard", "offboard")
 ESTIMATORS = ("truth", "kalman", "kalman_imu")
+# Keys of a profile that are not parameters of the world it describes.
+META_KEYS = ("description", "comment", "seed", "sources")
+
+_SECTION = dict(frozen=True, config=ConfigDict(extra="forbid"))
 
 
-def num(default, unit: str, lo: float | None = None, hi: float | None = None, *, open_lo: bool = False,
-        optional: bool = False, doc: str = ""):
-    """A number field: `lo` <= value (< when open_lo) <= `hi`; `optional` allows null."""
-    return field(default=default, metadata=dict(kind="number", unit=unit, lo=lo, hi=hi, open_lo=open_lo,
-                                                optional=optional, doc=doc))
+def flag(doc: str) -> Any:
+    return Annotated[Flag, Field(description=doc)]
 
 
-def vec(default: tuple, unit: str, lo: float | None = None, doc: str = ""):
-    """A fixed-length list of numbers (the default's length), each >= `lo`."""
-    return field(default=default, metadata=dict(kind="vector", unit=unit, n=len(default), lo=lo, doc=doc))
-
-
-def flag(default: bool, doc: str = ""):
-    return field(default=default, metadata=dict(kind="bool", doc=doc))
-
-
-def choice(default: str, options: tuple[str, ...], doc: str = ""):
-    return field(default=default, metadata=dict(kind="choice", options=options, doc=doc))
-
-
-def section(cls):
-    return field(default_factory=cls, metadata=dict(kind="section", cls=cls))
-
-
-@dataclass(frozen=True)
+@dataclass(**_SECTION)
 class Payload:
-    mass: float = num(0.0, "kg", 0.0, doc="mass the controller does not know about")
-    offset: Vec3 = vec((0.0, 0.0, 0.0), "m", doc="where it sits, body frame (FLU)")
+    """Weight the controller does not know about."""
+
+    mass: num("kg", "mass the controller does not know about (the vehicle is 0.030 kg)", ge=0, le=0.1) = 0.0
+    offset: vec(3, "m", "where it sits, body frame (FLU)", ge=-0.5, le=0.5) = (0.0, 0.0, 0.0)
 
     @property
     def active(self) -> bool:
         return self.mass > 0
 
 
-@dataclass(frozen=True)
+@dataclass(**_SECTION)
 class Aero:
-    rotor_drag: bool = flag(False, "rotor drag and induced inflow, F_i = -omega_i diag(k_d, k_d, k_z) v_i")
-    k_d: float = num(1.0251e-6, "kg/rad", 0.0, doc="rotor drag coefficient (RotorPy's Crazyflie)")
-    k_z: float = num(7.553e-7, "kg/rad", 0.0, doc="induced inflow coefficient (RotorPy's Crazyflie)")
-    body_drag: Vec3 = vec((0.0, 0.0, 0.0), "N/(m/s)^2", 0.0, doc="parasitic drag [c_x, c_y, c_z], body frame")
-    ground_effect: bool = flag(False, "Cheeseman-Bennett thrust gain near the floor")
-    ground_effect_coeff: float = num(11.36859, "1", 0.0, doc="gym-pybullet-drones' GND_EFF_COEFF")
-    prop_radius: float = num(0.0231348, "m", 0.0, open_lo=True, doc="rotor radius in the ground-effect factor")
+    """Aerodynamics beyond the rigid body: what makes the wind act."""
+
+    rotor_drag: flag("rotor drag and induced inflow, F_i = -omega_i diag(k_d, k_d, k_z) v_i") = False
+    k_d: num("kg/rad", "rotor drag coefficient (RotorPy's Crazyflie)", ge=0, le=1e-4) = 1.0251e-6
+    k_z: num("kg/rad", "induced inflow coefficient (RotorPy's Crazyflie)", ge=0, le=1e-4) = 7.553e-7
+    body_drag: vec(3, "N/(m/s)^2", "parasitic drag [c_x, c_y, c_z], body frame", ge=0, le=1) = (0.0, 0.0, 0.0)
+    ground_effect: flag("Cheeseman-Bennett thrust gain near the floor") = False
+    ground_effect_coeff: num("1", "gym-pybullet-drones' GND_EFF_COEFF", ge=0, le=100) = 11.36859
+    prop_radius: num("m", "rotor radius in the ground-effect factor", gt=0, le=0.5) = 0.0231348
 
     @property
     def active(self) -> bool:
         return self.rotor_drag or self.ground_effect or any(self.body_drag)
 
 
-@dataclass(frozen=True)
+@dataclass(**_SECTION)
 class Gusts:
-    speed: float = num(0.0, "m/s", 0.0, doc="peak speed of a gust (1-cosine shape, random horizontal direction)")
-    duration: float = num(1.0, "s", 0.0, open_lo=True, doc="how long a gust lasts")
-    rate: float = num(0.0, "1/s", 0.0, doc="mean gusts a second (Poisson arrivals)")
+    """1-cosine gusts in random horizontal directions."""
+
+    speed: num("m/s", "peak speed of a gust", ge=0, le=30) = 0.0
+    duration: num("s", "how long a gust lasts", gt=0.01, le=60) = 1.0
+    rate: num("1/s", "mean gusts a second (Poisson arrivals)", ge=0, le=10) = 0.0
 
     @property
     def active(self) -> bool:
         return self.speed > 0 and self.rate > 0
 
 
-@dataclass(frozen=True)
+@dataclass(**_SECTION)
 class Dryden:
-    intensity: Vec3 = vec((0.0, 0.0, 0.0), "m/s", 0.0, doc="RMS turbulence [sigma_u, sigma_v, sigma_w]")
-    length_scale: Vec3 = vec((7.9, 7.9, 1.0), "m", 1e-6, doc="[L_u, L_v, L_w]")
-    airspeed: float | None = num(None, "m/s", 0.0, open_lo=True, optional=True,
-                                 doc="speed the frozen field passes at (null: the steady wind's, at least 1 m/s)")
+    """Dryden turbulence, a frozen field the vehicle flies through."""
+
+    intensity: vec(3, "m/s", "RMS turbulence [sigma_u, sigma_v, sigma_w]", ge=0, le=10) = (0.0, 0.0, 0.0)
+    length_scale: vec(3, "m", "[L_u, L_v, L_w]", ge=0.01, le=1000) = (7.9, 7.9, 1.0)
+    airspeed: num("m/s", "speed the frozen field passes at (null: the steady wind's, at least 1 m/s)",
+                  optional=True, gt=0, le=50) = None
 
     @property
     def active(self) -> bool:
         return any(self.intensity)
 
 
-@dataclass(frozen=True)
+@dataclass(**_SECTION)
+class Zone:
+    """A box where the wind blows."""
+
+    extents: Extents
+
+
+def _boxed(zone):
+    """A zone as its object: from a file, {"extents": [...]}; from a built profile, the box itself."""
+    return {"extents": zone} if isinstance(zone, (list, tuple)) else zone
+
+
+# Validated as {"extents": [...]}, held as the box (xmin, xmax, ymin, ymax, zmin, zmax) the wind
+# model reads every step.
+ZoneBox = Annotated[Zone, BeforeValidator(_boxed, json_schema_input_type=Zone), AfterValidator(lambda z: z.extents)]
+
+
+@dataclass(**_SECTION)
 class Wind:
-    steady: Vec3 = vec((0.0, 0.0, 0.0), "m/s", doc="mean wind, world frame")
-    gusts: Gusts = section(Gusts)
-    dryden: Dryden = section(Dryden)
-    zones: tuple = field(default=(), metadata=dict(kind="zones", doc="boxes [xmin, xmax, ymin, ymax, zmin, zmax] "
-                                                                    "where the wind blows (none: everywhere)"))
+    """The air the vehicle flies in. It acts through drag: a profile that sets any wind key gets
+    rotor drag unless it sets aero.rotor_drag or aero.body_drag (quadsim.profiles)."""
+
+    steady: vec(3, "m/s", "mean wind, world frame", ge=-30, le=30) = (0.0, 0.0, 0.0)
+    gusts: Gusts = dataclasses.field(default_factory=Gusts)
+    dryden: Dryden = dataclasses.field(default_factory=Dryden)
+    zones: Annotated[tuple[ZoneBox, ...], Field(description="boxes where the wind blows (none: everywhere)")] = ()
 
     @property
     def active(self) -> bool:
         return any(self.steady) or self.gusts.active or self.dryden.active
 
 
-@dataclass(frozen=True)
+@dataclass(**_SECTION)
 class Motors:
-    time_constant: float | None = num(None, "s", 0.0, open_lo=True, optional=True,
-                                      doc="first-order lag (null: the model's)")
-    delay: float = num(0.0, "s", 0.0, doc="dead time between command and motor")
-    thrust_scale: tuple[float, float, float, float] = vec((1.0, 1.0, 1.0, 1.0), "1", 0.0,
-                                                          doc="per-rotor thrust factor (a weak motor < 1)")
-    noise_std: float = num(0.0, "rad/s", 0.0, doc="white noise on each commanded rotor speed")
+    """What lies between a thrust command and the rotor."""
+
+    time_constant: num("s", "first-order lag (null: the model's)", optional=True, gt=0, le=1) = None
+    delay: num("s", "dead time between command and motor", ge=0, le=1) = 0.0
+    thrust_scale: vec(4, "1", "per-rotor thrust factor (a weak motor < 1)", ge=0, le=2) = (1.0, 1.0, 1.0, 1.0)
+    noise_std: num("rad/s", "white noise on each commanded rotor speed", ge=0, le=2500) = 0.0
 
     @property
     def active(self) -> bool:
@@ -115,26 +132,30 @@ class Motors:
                 or any(s != 1.0 for s in self.thrust_scale))
 
 
-@dataclass(frozen=True)
+@dataclass(**_SECTION)
 class Battery:
-    voltage_full: float = num(4.2, "V", 0.0, open_lo=True, doc="voltage at which the model's thrust holds")
-    voltage_start: float = num(4.2, "V", 0.0, doc="battery voltage at take-off")
-    sag_rate: float = num(0.0, "V/s", 0.0, doc="voltage lost a second of flight")
-    compensated: bool = flag(False, "firmware scales the duty cycle to the voltage (delivers the command until "
-                                    "the duty cycle saturates)")
+    """A 1S LiPo that sags through the flight."""
+
+    voltage_full: num("V", "voltage at which the model's thrust holds", gt=0, le=5) = 4.2
+    voltage_start: num("V", "battery voltage at take-off", ge=0, le=5) = 4.2
+    sag_rate: num("V/s", "voltage lost a second of flight", ge=0, le=1) = 0.0
+    compensated: flag("firmware scales the duty cycle to the voltage (delivers the command until the duty "
+                      "cycle saturates)") = False
 
     @property
     def active(self) -> bool:
         return self.voltage_start != self.voltage_full or self.sag_rate > 0
 
 
-@dataclass(frozen=True)
+@dataclass(**_SECTION)
 class Mocap:
-    rate: float | None = num(None, "Hz", 0.0, open_lo=True, optional=True, doc="frames a second (null: every control step)")
-    latency: float = num(0.0, "s", 0.0, doc="age of a frame when it reaches the controller")
-    position_noise: float = num(0.0, "m", 0.0, doc="standard deviation, each axis")
-    attitude_noise: float = num(0.0, "rad", 0.0, doc="standard deviation of a small rotation, each axis")
-    dropout: float = num(0.0, "1", 0.0, 0.99, doc="probability that a frame is lost (the last one is held)")
+    """The motion-capture system the lab computer reads."""
+
+    rate: num("Hz", "frames a second (null: every control step)", optional=True, gt=0, le=10_000) = None
+    latency: num("s", "age of a frame when it reaches the controller", ge=0, le=1) = 0.0
+    position_noise: num("m", "standard deviation, each axis", ge=0, le=1) = 0.0
+    attitude_noise: num("rad", "standard deviation of a small rotation, each axis", ge=0, le=1) = 0.0
+    dropout: num("1", "probability that a frame is lost (the last one is held)", ge=0, le=0.99) = 0.0
 
     @property
     def active(self) -> bool:
@@ -142,13 +163,15 @@ class Mocap:
                 or self.attitude_noise > 0 or self.dropout > 0)
 
 
-@dataclass(frozen=True)
+@dataclass(**_SECTION)
 class Imu:
-    gyro_noise: float = num(0.0, "rad/s", 0.0, doc="standard deviation a sample")
-    gyro_bias: Vec3 = vec((0.0, 0.0, 0.0), "rad/s")
-    accel_noise: float = num(0.0, "m/s^2", 0.0, doc="standard deviation a sample")
-    accel_bias: Vec3 = vec((0.0, 0.0, 0.0), "m/s^2")
-    latency: float = num(0.0, "s", 0.0, doc="age of a gyro and accelerometer sample when the loop reads it")
+    """The gyroscope and accelerometer the onboard loop reads."""
+
+    gyro_noise: num("rad/s", "standard deviation a sample", ge=0, le=10) = 0.0
+    gyro_bias: vec(3, "rad/s", "constant offset, body frame", ge=-10, le=10) = (0.0, 0.0, 0.0)
+    accel_noise: num("m/s^2", "standard deviation a sample", ge=0, le=100) = 0.0
+    accel_bias: vec(3, "m/s^2", "constant offset, body frame", ge=-100, le=100) = (0.0, 0.0, 0.0)
+    latency: num("s", "age of a gyro and accelerometer sample when the loop reads it", ge=0, le=1) = 0.0
 
     @property
     def active(self) -> bool:
@@ -156,46 +179,71 @@ class Imu:
                 or self.latency > 0)
 
 
-@dataclass(frozen=True)
+@dataclass(**_SECTION)
 class Estimator:
-    type: str = choice("truth", ESTIMATORS, "what the controller sees: the true state, a Kalman filter on "
-                                            "mocap position, or one that also integrates the accelerometer")
-    acceleration_std: float = num(5.0, "m/s^2", 0.0, open_lo=True, doc="process noise of the Kalman filters")
+    """What the controller sees of the vehicle's state."""
+
+    type: Annotated[Literal[ESTIMATORS], Field(
+        description="the true state, a Kalman filter on mocap position, or one that also integrates the "
+                    "accelerometer")] = "truth"
+    acceleration_std: num("m/s^2", "process noise of the Kalman filters", gt=0, le=1000) = 5.0
 
     @property
     def active(self) -> bool:
         return self.type != "truth"
 
 
-@dataclass(frozen=True)
+def _estimator_shorthand(value):
+    """`"estimator": "kalman"` is `{"type": "kalman"}`."""
+    return {"type": value} if isinstance(value, str) else value
+
+
+@dataclass(**_SECTION)
 class Radio:
-    latency: float = num(0.0, "s", 0.0, doc="offboard command link: lab computer to vehicle")
+    """The offboard command link."""
+
+    latency: num("s", "lab computer to vehicle", ge=0, le=1) = 0.0
 
 
-@dataclass(frozen=True)
+def _is_parameter(key: str) -> str:
+    if key not in parameter_keys():
+        raise ValueError(f"names no parameter{did_you_mean(key, parameter_keys())}")
+    return key
+
+
+@dataclass(frozen=True, config=ConfigDict(extra="forbid", title="quadsim profile"))
 class Profile:
     """A world the vehicle flies in: every effect, off by default (today's physics). `names`
     lists the profiles merged into it; `sources` maps dotted keys to where their values come from."""
 
-    names: tuple[str, ...] = ("ideal",)
-    description: str = field(default="", compare=False, metadata=dict(kind="text", doc="what the profile is for"))
-    seed: int = field(default=0, metadata=dict(kind="seed", doc="seeds the flight's one random generator"))
-    payload: Payload = section(Payload)
-    aero: Aero = section(Aero)
-    wind: Wind = section(Wind)
-    motors: Motors = section(Motors)
-    battery: Battery = section(Battery)
-    mocap: Mocap = section(Mocap)
-    imu: Imu = section(Imu)
-    estimator: Estimator = section(Estimator)
-    architecture: str = choice("onboard", ARCHITECTURES, "onboard: the whole controller at the control rate, on the "
-                                                         "estimate's position and velocity and the vehicle's own "
-                                                         "attitude; offboard: position loop at the mocap rate over a "
-                                                         "radio")
-    radio: Radio = section(Radio)
-    goal_tolerance: float | None = num(None, "m", 0.0, open_lo=True, optional=True,
-                                       doc="how near the goal a flight must settle to reach it (null: SimConfig's)")
-    sources: dict = field(default_factory=dict, compare=False)
+    names: SkipJsonSchema[tuple[str, ...]] = ("ideal",)
+    description: Annotated[Text, Field(description="what the profile is for")] = dataclasses.field(
+        default="", compare=False)
+    comment: Annotated[Text, Field(description="a note, not used")] = dataclasses.field(
+        default="", compare=False, repr=False)
+    seed: Annotated[int, Field(strict=True, ge=0, description="seeds the flight's one random generator")] = 0
+    payload: Payload = dataclasses.field(default_factory=Payload)
+    aero: Aero = dataclasses.field(default_factory=Aero)
+    wind: Wind = dataclasses.field(default_factory=Wind)
+    motors: Motors = dataclasses.field(default_factory=Motors)
+    battery: Battery = dataclasses.field(default_factory=Battery)
+    mocap: Mocap = dataclasses.field(default_factory=Mocap)
+    imu: Imu = dataclasses.field(default_factory=Imu)
+    estimator: Annotated[Estimator, BeforeValidator(_estimator_shorthand,
+                                                    json_schema_input_type=Estimator | Literal[ESTIMATORS]),
+                         Field(description="an estimator object, or its type alone")] = dataclasses.field(
+        default_factory=Estimator)
+    architecture: Annotated[Literal[ARCHITECTURES], Field(
+        description="onboard: the whole controller at the control rate, on the estimate's position and velocity "
+                    "and the vehicle's own attitude; offboard: position loop at the mocap rate over a radio")] = \
+        "onboard"
+    radio: Radio = dataclasses.field(default_factory=Radio)
+    goal_tolerance: num("m", "how near the goal a flight must settle to reach it (null: SimConfig's)",
+                        optional=True, gt=0, le=5) = None
+    sources: Annotated[dict[Annotated[Text, AfterValidator(_is_parameter)], Annotated[Text, Field(min_length=1)]],
+                       Field(description="where each parameter's value comes from, by dotted key (aero.k_d)",
+                             json_schema_extra=lambda s: s.update(propertyNames={"enum": parameter_keys()}))] = \
+        dataclasses.field(default_factory=dict, compare=False)
 
     @property
     def name(self) -> str:
@@ -209,19 +257,22 @@ class Profile:
                 and self.architecture == "onboard")
 
 
-def sections(cls=Profile):
-    """(name, field) of the sub-sections of `cls`."""
-    return [(f.name, f) for f in fields(cls) if f.metadata.get("kind") == "section"]
+PROFILE = TypeAdapter(Profile)
+
+
+def section_fields(cls) -> dict:
+    """{name: the section class or None} of a profile dataclass's fields, in order."""
+    return {name: f.annotation if dataclasses.is_dataclass(f.annotation) else None
+            for name, f in cls.__pydantic_fields__.items()}
 
 
 def parameter_keys(cls=Profile, prefix: str = "") -> list[str]:
     """Every dotted parameter key under `cls` (`payload.mass`, `wind.gusts.speed`, ...): the keys a
-    source is given for (not `description` or `seed`)."""
+    source is given for (not `description`, `seed`, `sources` or `names`)."""
     keys = []
-    for f in fields(cls):
-        kind = f.metadata.get("kind")
-        if kind == "section":
-            keys += parameter_keys(f.metadata["cls"], f"{prefix}{f.name}.")
-        elif kind not in (None, "text", "seed"):
-            keys.append(prefix + f.name)
+    for name, section in section_fields(cls).items():
+        if section is not None:
+            keys += parameter_keys(section, f"{prefix}{name}.")
+        elif cls is not Profile or name not in (*META_KEYS, "names"):
+            keys.append(prefix + name)
     return keys

@@ -1,6 +1,6 @@
 """The World: an axis-aligned map of boxes and shapes, and distance queries on it.
 
-A World is validated once, at the boundary (quadsim.world.validate); everything downstream
+A World is validated once, at the boundary (quadsim.world.schema); everything downstream
 trusts it.
 """
 

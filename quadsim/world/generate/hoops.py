@@ -45,7 +45,8 @@ def build(rng: np.random.Generator, size: np.ndarray, margin: float, hoops: int,
                        "thickness": thickness, "normal": normal.tolist(), "color": HOOP})
         if walls:
             half = radius * np.sqrt(1 - normal[1:] ** 2) + thickness / 2 + _HOLE_GAP  # the hoop's y, z reach
-            (y0, z0), (y1, z1) = (y, z) - half, (y, z) + half
+            # The hole, clipped to the bounds: a wall piece stays inside them.
+            (y0, z0), (y1, z1) = np.clip((y, z) - half, 0, (ly, lz)), np.clip((y, z) + half, 0, (ly, lz))
             x = [s * lx - PANEL_THICKNESS / 2, s * lx + PANEL_THICKNESS / 2]
             pieces = ([0, y0, 0, lz], [y1, ly, 0, lz], [y0, y1, 0, z0], [y0, y1, z1, lz])
             blocks += [{"extents": [*x, *p], "color": PANEL} for p in pieces if p[0] < p[1] and p[2] < p[3]]
