@@ -126,6 +126,7 @@ def test_shipped_maps_validate(path):
     assert "description" in world.extras
 
 
+@pytest.mark.filterwarnings("ignore:.*outside the bounds")
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(st.floats(0, 3.8), st.floats(0, 2.8), st.floats(0, 1.8),
                           st.floats(0.01, 1), st.floats(0.01, 1), st.floats(0.01, 1)), max_size=4),

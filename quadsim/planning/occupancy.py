@@ -64,20 +64,44 @@ def build_occupancy(world: World, resolution=None, margin: float | None = None) 
     # Bounds shrunk by the margin.
     inside = [(ax >= world.lower[a] + margin) & (ax <= world.upper[a] - margin) for a, ax in enumerate(axes)]
     occupied = ~(inside[0][:, None, None] & inside[1][None, :, None] & inside[2][None, None, :])
-    for block in world.blocks:
-        sl = _window(axes, block[0::2] - margin, block[1::2] + margin)
-        if sl is None:
-            continue
-        d2 = []
-        for a in range(3):
-            c = axes[a][sl[a]]
-            d = np.maximum(np.maximum(block[2 * a] - c, c - block[2 * a + 1]), 0.0)
-            d2.append(d * d)
-        dist2 = d2[0][:, None, None] + d2[1][None, :, None] + d2[2][None, None, :]
-        occupied[sl[0], sl[1], sl[2]] |= dist2 <= margin * margin
+    _mark_blocks(occupied, axes, world.blocks, margin)
     for shape in world.shapes:
         lo, hi = shape.bounding_box()
         sl = _window(axes, lo - margin, hi + margin)
         if sl is not None:
             occupied[sl] |= shape.voxels_within([axes[a][sl[a]] for a in range(3)], margin)
     return OccupancyGrid(occupied=occupied, origin=origin, resolution=res, margin=margin)
+
+
+_BLOCK_CHUNK = 1 << 21  # voxels of block windows tested at once (about 50 MB of temporaries)
+
+
+def _mark_blocks(occupied: np.ndarray, axes: list[np.ndarray], blocks: np.ndarray, margin: float) -> None:
+    """Mark in `occupied` the voxel centres (grid `axes`, m) within `margin` (m, Euclidean) of
+    the (B, 6) blocks. Each block tests the window of centres within margin of its box (what
+    grid_window gives it); blocks whose windows have the same shape are tested together, so a map
+    of many blocks costs a few numpy calls per window shape, not per block."""
+    if len(blocks) == 0:
+        return
+    lo, hi = blocks[:, 0::2], blocks[:, 1::2]
+    first = np.stack([np.searchsorted(axes[a], lo[:, a] - margin, side="left") for a in range(3)], axis=1)
+    count = np.stack([np.searchsorted(axes[a], hi[:, a] + margin, side="right") for a in range(3)], axis=1) - first
+    seen = np.all(count > 0, axis=1)
+    windows, group = np.unique(count[seen], axis=0, return_inverse=True)
+    blocks_seen, first_seen = np.flatnonzero(seen), first[seen]
+    for g, shape in enumerate(windows):
+        members = blocks_seen[group.ravel() == g]
+        starts = first_seen[group.ravel() == g]
+        step = max(1, _BLOCK_CHUNK // int(np.prod(shape)))
+        for i in range(0, len(members), step):
+            b, s = members[i:i + step], starts[i:i + step]
+            index, d2 = [], []
+            for a in range(3):
+                idx = s[:, a, None] + np.arange(shape[a])  # (n, window) voxel indices on axis a
+                c = axes[a][idx]
+                d = np.maximum(np.maximum(lo[b, a, None] - c, c - hi[b, a, None]), 0.0)
+                index.append(idx)
+                d2.append(d * d)
+            near = d2[0][:, :, None, None] + d2[1][:, None, :, None] + d2[2][:, None, None, :] <= margin * margin
+            n, i_, j_, k_ = np.nonzero(near)
+            occupied[index[0][n, i_], index[1][n, j_], index[2][n, k_]] = True
