@@ -158,7 +158,7 @@ def add_controller_args(p: argparse.ArgumentParser, several: bool = False) -> No
 
 
 def add_profile_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("profile (the world the flight meets; see 'quadsim profiles' and 'quadsim schema profile')")
+    g = p.add_argument_group("profile (the world the flight meets; see 'quadsim profiles', 'quadsim schema profile')")
     g.add_argument("--profile", action="append", default=[], metavar="NAME|FILE|JSON",
                    help="shipped profile name, JSON file or inline JSON ('{\"wind\": {\"steady\": [2, 0, 0]}}'); "
                         "repeat to compose (later ones override): --profile lab --profile wind.json (default: ideal)")

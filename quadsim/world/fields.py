@@ -193,7 +193,7 @@ def _steps(schema: dict, loc: tuple) -> list[dict]:
         node = _resolve(steps[-1]["node"], schema)
         mapping = node.get("discriminator", {}).get("mapping", {})
         if part in mapping:
-            steps[-1]["node"] = {**_resolve({"$ref": mapping[part]}, schema), "unit": node.get("unit")}
+            steps[-1]["node"] = _resolve({"$ref": mapping[part]}, schema)
             steps[-1]["variant"] = part
             continue
         node = _member(node, part, schema)
@@ -297,7 +297,8 @@ def _describe(node: dict, schema: dict) -> str:
     if t == "boolean":
         return "true or false"
     if t == "string":  # a pattern is told in its own description
-        return node["description"] if "pattern" in node else "a non-empty string" if node.get("minLength") else "a string"
+        return node["description"] if "pattern" in node else "a non-empty string" if node.get("minLength") \
+            else "a string"
     if t == "array":
         lo, hi = node.get("minItems"), node.get("maxItems")
         n = f"{lo} " if lo == hi and lo is not None else f"{lo} or {hi} " if lo is not None and hi == lo + 1 else ""

@@ -46,8 +46,8 @@ def _per_axis(value):
 
 
 _Positive = Annotated[Number, Field(gt=0)]
-PerAxis = Annotated[tuple[_Positive, ...], Len(3, 3),
-                    BeforeValidator(_per_axis, json_schema_input_type=Union[_Positive, Annotated[list[_Positive], Len(3, 3)]])]
+PerAxis = Annotated[tuple[_Positive, ...], Len(3, 3), BeforeValidator(
+    _per_axis, json_schema_input_type=Union[_Positive, Annotated[list[_Positive], Len(3, 3)]])]
 
 
 def _direction(v: tuple) -> tuple:
@@ -150,7 +150,8 @@ class MeshShape(_Shape):
                                                          "inside it (unless outside files are allowed)")]
     position: Point = (0.0, 0.0, 0.0)
     orientation: Annotated[tuple[Number, ...], Len(4, 4), AfterValidator(_quaternion),
-                           described("1", "a rotation quaternion [w, x, y, z], any non-zero length")] = (1.0, 0.0, 0.0, 0.0)
+                           described("1", "a rotation quaternion [w, x, y, z], any non-zero length")] = \
+        (1.0, 0.0, 0.0, 0.0)
     scale: Annotated[PerAxis, described("1", "a factor, or one per axis [sx, sy, sz]")] = (1.0, 1.0, 1.0)
 
 

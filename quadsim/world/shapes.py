@@ -3,7 +3,7 @@
 Every shape answers what the stages downstream ask of an obstacle, in world-frame metres:
 `distance(points)` to the solid (0 inside; the planner's voxels, the start/goal check and the
 clearance metric), `bounding_box()` (where to look) and `surface()` (triangles to draw).
-Compiling them to MuJoCo geoms is scene.py's job; validating map input is world.py's.
+Compiling them to MuJoCo geoms is scene.py's job; validating map input is schema.py's.
 trimesh (for the drawn surfaces) is imported on first use, so loading a map stays fast.
 """
 
