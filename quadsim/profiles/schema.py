@@ -260,7 +260,7 @@ class Profile:
 PROFILE = TypeAdapter(Profile)
 
 
-def section_fields(cls) -> dict:
+def _section_fields(cls) -> dict:
     """{name: the section class or None} of a profile dataclass's fields, in order."""
     return {name: f.annotation if dataclasses.is_dataclass(f.annotation) else None
             for name, f in cls.__pydantic_fields__.items()}
@@ -270,7 +270,7 @@ def parameter_keys(cls=Profile, prefix: str = "") -> list[str]:
     """Every dotted parameter key under `cls` (`payload.mass`, `wind.gusts.speed`, ...): the keys a
     source is given for (not `description`, `seed`, `sources` or `names`)."""
     keys = []
-    for name, section in section_fields(cls).items():
+    for name, section in _section_fields(cls).items():
         if section is not None:
             keys += parameter_keys(section, f"{prefix}{name}.")
         elif cls is not Profile or name not in (*META_KEYS, "names"):

@@ -85,7 +85,7 @@ def did_you_mean(key: str, options) -> str:
     return f" (did you mean '{close}'?)" if close else ""
 
 
-def kind(value) -> str:
+def _in_words(value) -> str:
     """A JSON value in words, for 'got ...'."""
     if isinstance(value, bool):
         return f"boolean {json.dumps(value)}"
@@ -140,7 +140,7 @@ def _message(err: dict, schema: dict, data, noun: str) -> str:
     where, node = _where(steps), steps[-1]["node"]
     kind_, ctx, raw = err["type"], err.get("ctx") or {}, err["input"]
     if not where:
-        return f"the top level must be a JSON object, got {kind(raw)}"
+        return f"the top level must be a JSON object, got {_in_words(raw)}"
     field = f"{noun} '{where}'"
     parent = steps[-2]
     key = steps[-1]["key"]
@@ -160,12 +160,12 @@ def _message(err: dict, schema: dict, data, noun: str) -> str:
         if parent["variant"]:
             v = parent["variant"]
             return f"{noun} '{_where(steps[:-1])}' ({v}) is missing '{key}'; a {v} needs {', '.join(required)}"
-        got = f"an object without '{key}'" if isinstance(raw, dict) else kind(raw)
+        got = f"an object without '{key}'" if isinstance(raw, dict) else _in_words(raw)
         return f"{noun} '{_where(steps[:-1])}' must be {_describe(parent['node'], schema)}, got {got}"
     if kind_ == "union_tag_invalid":
         disc, tags = node["discriminator"]["propertyName"], list(node["discriminator"]["mapping"])
         tag, what = raw.get(disc, ctx["tag"]), _singular(steps[-2]["key"])
-        return (f"{noun} '{where}.{disc}' {kind(tag)} is not a {what} type{did_you_mean(tag, tags)}; "
+        return (f"{noun} '{where}.{disc}' {_in_words(tag)} is not a {what} type{did_you_mean(tag, tags)}; "
                 f"use one of {', '.join(tags)}")
     if kind_ in ("value_error", "assertion_error"):
         text = str(ctx.get("error", err["msg"]))
@@ -181,7 +181,7 @@ def _message(err: dict, schema: dict, data, noun: str) -> str:
         return f"{field} must be {_bound(_BOUNDS[kind_], limit, node.get('unit'))}, got {raw:g}"
     options = node.get("enum", [])
     hint = did_you_mean(raw, options) if options and isinstance(raw, str) else ""
-    return f"{field} must be {_describe(node, schema)}, got {kind(raw)}{hint}"
+    return f"{field} must be {_describe(node, schema)}, got {_in_words(raw)}{hint}"
 
 
 def _steps(schema: dict, loc: tuple) -> list[dict]:
