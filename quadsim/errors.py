@@ -1,4 +1,12 @@
-"""Typed exceptions for misuse; `cli.py` alone turns them into exit codes."""
+"""Typed exceptions for misuse; `cli.py` alone turns them into exit codes. Also how an exception
+out of user code is told (`user_exit`, `describe`) from a real Ctrl-C (`on_interrupt`)."""
+
+import signal
+import sysconfig
+import traceback
+from pathlib import Path
+
+_STDLIB = sysconfig.get_paths()["stdlib"]
 
 
 class QuadsimError(Exception):
@@ -43,3 +51,65 @@ class LimitError(QuadsimError, ValueError):
 
 class ProfileError(QuadsimError, ValueError):
     """A profile file or override is invalid; the message names the file, the key and the fix (exit 2)."""
+
+
+class EnvError(QuadsimError, ValueError):
+    """A Gymnasium environment's constructor argument or action is unusable: a ValueError, as
+    gymnasium's own checks raise; the message names the argument and what to pass."""
+
+
+class UserCodeError(QuadsimError):
+    """User code (a controller plug-in, a planner, a lab script) raised or tried to end the
+    program; the message names the code, the exception and its line (exit 2 before anything
+    flew; a flight it ends is a failed flight, status error)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """A real interruption: Ctrl-C or SIGTERM, raised by `on_interrupt`, never by user code."""
+
+
+def on_interrupt(signum, frame):
+    """The handler of SIGINT and SIGTERM that the CLI installs: it raises Interrupted, so that a
+    KeyboardInterrupt user code raises itself (or a sys.exit it calls) is told from the user's
+    Ctrl-C (`user_exit`); Ctrl-C and SIGTERM then stop a command alike, keeping what is done."""
+    raise Interrupted
+
+
+def user_exit(e: BaseException) -> bool:
+    """Whether `e`, out of user code, is that code ending the program (sys.exit(), exit(),
+    raise SystemExit or KeyboardInterrupt) rather than a real interruption. Not when a real
+    interruption led to it (a script that catches Ctrl-C and calls sys.exit was interrupted).
+    A KeyboardInterrupt is the code's own only under on_interrupt (the CLI's handler): under
+    Python's default one it cannot be told from Ctrl-C, and stays an interruption.
+    os._exit() cannot be caught: it ends the process at once, as SIGKILL does."""
+    if not isinstance(e, (SystemExit, KeyboardInterrupt)):
+        return False
+    told = signal.getsignal(signal.SIGINT) is on_interrupt
+    seen: BaseException | None = e
+    while seen is not None:
+        if isinstance(seen, Interrupted) or (isinstance(seen, KeyboardInterrupt) and not told):
+            return False
+        seen = seen.__context__
+    return True
+
+
+def describe(e: BaseException, skip: int = 0) -> str:
+    """'ValueError: boom (at my_controller.py:12)': the exception and the line that raised it,
+    the innermost outside Python's standard library (for exit(), argparse's error(), ...),
+    leaving out the first `skip` frames (the caller's own: none left, no line is named);
+    sys.exit(code) as 'SystemExit: sys.exit(code)'."""
+    frames = traceback.extract_tb(e.__traceback__)[skip:]
+    mine = [f for f in frames if not _in_stdlib(f.filename)] or frames
+    where = f" (at {Path(mine[-1].filename).name}:{mine[-1].lineno})" if mine else ""
+    text = f"sys.exit({e.code!r})" if isinstance(e, SystemExit) else str(e)
+    return f"{type(e).__name__}: {text}{where}" if text else f"{type(e).__name__}{where}"
+
+
+def _in_stdlib(filename: str) -> bool:
+    return filename.startswith("<frozen ") or (filename.startswith(_STDLIB) and "site-packages" not in filename)
+
+
+def user_failure(e: BaseException) -> bool:
+    """Whether `e`, out of user code, is that code's failure: any Exception, or its own exit
+    (user_exit). False for a real interruption, which must pass on."""
+    return isinstance(e, Exception) or user_exit(e)

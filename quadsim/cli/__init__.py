@@ -20,7 +20,7 @@ import warnings
 from collections.abc import Iterable
 
 from quadsim import __version__
-from quadsim.errors import MapError, PlanningError, QuadsimError, WriteError
+from quadsim.errors import MapError, PlanningError, QuadsimError, WriteError, on_interrupt
 
 # name -> the line `quadsim --help` lists without importing the command's module, which repeats
 # it in its own add_parser (tests/test_cli_startup.py keeps the two equal).
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     args = build_parser([command_of(argv)]).parse_args(argv)
     main_thread = threading.current_thread() is threading.main_thread()  # signals go to it alone
-    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None
+    previous = _handle_interrupts() if main_thread else {}
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")
@@ -108,13 +108,19 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if isinstance(sys.stdout, _Output):
             sys.stdout = sys.stdout.stream
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
-def _interrupt(signum, frame):
-    """SIGTERM (kill, a job scheduler) stops a command as Ctrl-C does: what is done is kept."""
-    raise KeyboardInterrupt
+def _handle_interrupts() -> dict:
+    """Ctrl-C and SIGTERM (kill, a job scheduler) raise quadsim.errors.Interrupted: a command
+    stops as on Ctrl-C, keeping what is done, and a KeyboardInterrupt or sys.exit of user code
+    is told from them (quadsim.errors.user_exit). A SIGINT ignored (nohup) stays ignored.
+    Returns the handlers replaced, by signal."""
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, on_interrupt)}
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        previous[signal.SIGINT] = signal.signal(signal.SIGINT, on_interrupt)
+    return previous
 
 
 def _stdout_failed(e: OSError, output: "_Output") -> int:

@@ -16,7 +16,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from quadsim.errors import ControllerError
+from quadsim.errors import ControllerError, describe, user_failure
 
 DEFAULT = "se3"
 BUILTINS = {"se3": None, "mellinger": "quadsim.control.mellinger:Mellinger", "pid": "quadsim.control.pid:PID"}
@@ -47,9 +47,11 @@ def controller_limits(controller):
     found = controller_class(controller) if isinstance(controller, str) else controller
     try:
         limits = getattr(found, "feasibility_limits", None)
-    except Exception as e:  # a property or metaclass of the plug-in's that raises
+    except BaseException as e:  # a property or metaclass of the plug-in's that raises or exits
+        if not user_failure(e):
+            raise
         raise ControllerError(f"controller '{controller_label(controller)}': reading its feasibility_limits raised "
-                              f"{type(e).__name__}: {e}") from None
+                              f"{describe(e)}") from None
     if limits is not None and not isinstance(limits, FeasibilityLimits):
         raise ControllerError(f"controller '{controller_label(controller)}': feasibility_limits must be a "
                               f"quadsim.planning.feasibility.FeasibilityLimits (or absent), not "
@@ -100,9 +102,10 @@ def controller_class(spec: str):
 def _import(module_name: str, spec: str):
     try:
         return importlib.import_module(module_name)
-    except Exception as e:
-        raise ControllerError(f"controller '{spec}': importing {module_name} raised "
-                              f"{type(e).__name__}: {e}") from None
+    except BaseException as e:
+        if not user_failure(e):
+            raise
+        raise ControllerError(f"controller '{spec}': importing {module_name} raised {describe(e)}") from None
 
 
 def _load_file(path: Path, spec: str):
@@ -116,9 +119,11 @@ def _load_file(path: Path, spec: str):
     sys.modules[name] = module  # dataclasses and pickling look the module up by name
     try:
         module_spec.loader.exec_module(module)
-    except Exception as e:
+    except BaseException as e:
         del sys.modules[name]
-        raise ControllerError(f"controller '{spec}': running {path} raised {type(e).__name__}: {e}") from None
+        if not user_failure(e):
+            raise
+        raise ControllerError(f"controller '{spec}': running {path} raised {describe(e)}") from None
     return module
 
 
@@ -139,15 +144,29 @@ def build_controller(controller, vehicle):
                                   "update(t, state, reference) methods (quadsim.control.Controller)")
         try:
             instance = cls(vehicle)
-        except Exception as e:
+        except BaseException as e:
+            if not user_failure(e):
+                raise
             raise ControllerError(f"controller '{label}': building it as {cls.__name__}(vehicle) raised "
-                                  f"{type(e).__name__}: {e}") from None
+                                  f"{describe(e)}") from None
     else:
         instance = cls
     if not _is_controller(instance):
         raise ControllerError(f"controller '{label}' is not a controller: it needs reset() and "
                               "update(t, state, reference) methods (quadsim.control.Controller)")
     return instance
+
+
+def reset_controller(controller, label: str | None = None) -> None:
+    """controller.reset() before a flight; what it raises, or a sys.exit in it, is a
+    ControllerError naming the controller (`label`, else its class) and the line."""
+    try:
+        controller.reset()
+    except BaseException as e:
+        if not user_failure(e):
+            raise
+        raise ControllerError(f"controller '{label or type(controller).__name__}': its reset() raised "
+                              f"{describe(e)}") from None
 
 
 def check_controller(controller, vehicle, position=(0.0, 0.0, 1.0)) -> None:
@@ -167,11 +186,13 @@ def check_controller(controller, vehicle, position=(0.0, 0.0, 1.0)) -> None:
     reference = SimpleNamespace(position=np.array(position, float), velocity=zeros.copy(),
                                 acceleration=zeros.copy(), jerk=zeros.copy(), snap=zeros.copy(),
                                 yaw=0.0, yaw_rate=0.0)
+    reset_controller(instance, label)
     try:
-        instance.reset()
         command = instance.update(0.0, state, reference)
-    except Exception as e:
-        raise ControllerError(f"controller '{label}': its first update raised {type(e).__name__}: {e}") from None
+    except BaseException as e:
+        if not user_failure(e):
+            raise
+        raise ControllerError(f"controller '{label}': its first update raised {describe(e)}") from None
     try:
         Actuation(vehicle)(command, state)
     except ControllerError as e:

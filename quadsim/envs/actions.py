@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from quadsim.errors import QuadsimError
+from quadsim.errors import EnvError
 from quadsim.world.vehicle import Vehicle
 
 ACTION_LEVELS = ("ctbr", "rotor_thrusts", "thrust_attitude")
@@ -31,7 +31,7 @@ class ActionMap:
     def __init__(self, vehicle: Vehicle, level: str = "ctbr", max_body_rate: float = MAX_BODY_RATE,
                  max_tilt: float = MAX_TILT):
         if level not in ACTION_LEVELS:
-            raise QuadsimError(f"action level {level!r}: pass one of {', '.join(ACTION_LEVELS)}")
+            raise EnvError(f"action level {level!r}: pass one of {', '.join(ACTION_LEVELS)}")
         self.level = level
         thrust_max = np.asarray(vehicle.thrust_max, dtype=float)
         total = float(thrust_max.sum())

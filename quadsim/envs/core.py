@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import copy
 import math
+import numbers
 from dataclasses import dataclass, replace
 
 import mujoco
@@ -46,20 +47,25 @@ from quadsim.envs import kernel
 from quadsim.envs.actions import ActionMap
 from quadsim.envs.disturbances import Disturbances, drag_row
 from quadsim.envs.tasks import Task
-from quadsim.errors import QuadsimError
+from quadsim.errors import EnvError
 from quadsim.physics.actuation import PAYLOAD_BODY, set_motor_lag
 from quadsim.physics.wind import wind_series
 from quadsim.sim import SimConfig, Simulator, native, timers
 from quadsim.sim.flightlog import Status
 from quadsim.sim.jit import resolve_engine
 from quadsim.sim.profiled import profiled_model
-from quadsim.sim.termination import COLLISION, Contacts, failure_limits, outcome, termination
+from quadsim.sim.termination import (COLLISION, Contacts, blowup_warnings, clear_warnings, failure_limits, keep_blowups,
+                                     outcome, termination)
 from quadsim.world.scene import build_spec
 
 AGENT_RATE = 100.0
 ATTITUDES = ("matrix", "quaternion")
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 FLYING_STATUS = "flying"
+# info["status"] of an episode ended by a NaN or infinite action: it is not stepped, the
+# episode terminates with the crash penalty (a finite action out of [-1, 1] is clipped).
+BAD_ACTION_STATUS = "non_finite_action"
+ACTION_SIZE = 4
 REPORT_RATE = 500.0  # Hz the report's inner-loop gains are for
 # K_R 1/s^2, K_w 1/s: at 100 Hz a 0.2 rad attitude step holds 0.200 +- 0.006 rad and a 1 rad/s
 # rate step 0.99 +- 0.04 rad/s (benchmarks/README.md)
@@ -89,7 +95,7 @@ def physics_config(config: SimConfig, physics_rate: float | None) -> SimConfig:
         return config
     if isinstance(physics_rate, bool) or not isinstance(physics_rate, (int, float)) or not (
             math.isfinite(physics_rate) and physics_rate > 0):
-        raise QuadsimError(f"physics_rate {physics_rate!r}: pass a rate in Hz > 0 (500 the default, 100 as "
+        raise EnvError(f"physics_rate {physics_rate!r}: pass a rate in Hz > 0 (500 the default, 100 as "
                            "RotorPy's environment)")
     gains = config.gains
     if physics_rate < REPORT_RATE and (gains.k_rot, gains.k_rate) == (Gains().k_rot, Gains().k_rate):
@@ -105,11 +111,16 @@ class Copies:
                  reward: Reward = Reward(), physics_rate: float | None = None, profile=None,
                  randomize: dict | None = None):
         if attitude not in ATTITUDES:
-            raise QuadsimError(f"attitude {attitude!r}: pass one of {', '.join(ATTITUDES)}")
+            raise EnvError(f"attitude {attitude!r}: pass one of {', '.join(ATTITUDES)}")
+        if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+            raise EnvError(f"num_envs {n!r}: pass a whole number of copies >= 1")
+        _positive("agent_rate", agent_rate, "Hz")
+        if time_limit is not None:
+            _positive("time_limit", time_limit, "s of simulated time")
         config = physics_config(config, physics_rate)
         repeat = config.control_rate / agent_rate
         if round(repeat) < 1 or abs(repeat - round(repeat)) > 1e-9:
-            raise QuadsimError(f"agent_rate {agent_rate:g} Hz must divide the control rate {config.control_rate:g} Hz")
+            raise EnvError(f"agent_rate {agent_rate:g} Hz must divide the control rate {config.control_rate:g} Hz")
         self.task, self.n, self.config, self.reward = task, int(n), config, reward
         self.repeat = int(round(repeat))
         self.dt = 1.0 / agent_rate
@@ -124,7 +135,7 @@ class Copies:
         self.lim = failure_limits(config, task.world.bounds.tolist())  # the env keeps its own clock and goals
         self.native = resolve_engine(config.engine, TRAINING_STEPS) == "numba" and native.available()
         if not self.native and (not dist.profile.is_ideal or dist.ranges):
-            raise QuadsimError("profile= and randomize= need the environments' compiled step (numba: pip install "
+            raise EnvError("profile= and randomize= need the environments' compiled step (numba: pip install "
                                "'quadsim[fast]', and an engine other than 'python')")
         if self.native:  # no sensors: the compiled step reads ncon, and sensors cost a step and change nothing
             self.model = profiled_model(task.world, config.physics_timestep, dist.model_profile())
@@ -138,6 +149,7 @@ class Copies:
         # No warm start: the step that makes contact (the episode's last) then depends on the state alone,
         # not on what the data (the rollout's is shared) solved before.
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_WARMSTART.value
+        keep_blowups(self.model)  # a copy that blows up ends diverged (quadsim.sim.termination)
         self.models = [copy.deepcopy(self.model) for _ in range(self.n)] if dist.per_copy_model else [self.model] * self.n
         self._lag = self.model.actuator_dynprm[:, 0].copy()
         self.payload_id = self.model.body(PAYLOAD_BODY).id if dist.payload else -1
@@ -224,27 +236,38 @@ class Copies:
 
     # -- one agent step -----------------------------------------------------------------
     def step(self, actions: np.ndarray, cols: np.ndarray):
-        """Step the copies `cols` (int indices) with their rows of actions (n, 4). Returns
+        """Step the copies `cols` (int indices) with their rows of `actions` (n, 4), as
+        checked_actions gives them; a copy whose action is not finite is not stepped: its
+        episode terminates, status BAD_ACTION_STATUS. Returns
         reward, terminated, truncated (n,) (zero/False outside cols), and per copy (object
         arrays (n,)) the status (FLYING_STATUS or a quadsim Status value), the end message and
         the geom hit ("" if none)."""
         n, cols = self.n, np.asarray(cols, dtype=np.int64)
-        actions = np.asarray(actions, dtype=np.float64).reshape(n, -1)
+        actions = np.asarray(actions, dtype=np.float64).reshape(n, ACTION_SIZE)
+        bad = np.zeros(n, dtype=bool)
+        bad[cols] = ~np.isfinite(actions[cols]).all(axis=1)
+        if bad.any():
+            cols = cols[~bad[cols]]
         codes = np.zeros(n, dtype=np.int64)
         reward, done = np.zeros(n), np.zeros(n, dtype=bool)
         with timers.off():
             (self._step_native if self.native else self._step_python)(actions, cols, codes, reward, done)
         status, message, collided = self._flying.copy(), self._blank.copy(), self._blank.copy()
         failed = codes != 0
-        terminated = failed | done
+        terminated = failed | done | bad
+        for i in np.flatnonzero(bad).tolist():
+            reward[i] = -self.reward.crash
+            status[i] = BAD_ACTION_STATUS
+            message[i] = f"the action {actions[i].tolist()} is not finite at t={self.steps[i] * self.dt:.3f} s"
         truncated = np.zeros(n, dtype=bool)
         truncated[cols] = (self.steps[cols] >= self.max_steps) & ~terminated[cols]
         if terminated.any() or truncated.any():  # the rare step: say how the episodes that ended did
+            blowup = self._blowup() if failed.any() else ""
             for i in np.flatnonzero(failed).tolist():
                 row = self.state[i]
                 hit = self._collided_with(i) if codes[i] == COLLISION else ""
                 st, message[i] = outcome(int(codes[i]), int(self._ended_at[i]), self.config, row[1:8].tolist(),
-                                         row[8:14].tolist(), hit or None, True)
+                                         row[8:14].tolist(), hit or None, True, blowup="" if hit else blowup)
                 status[i], collided[i] = st.value, hit
             for i in np.flatnonzero(done & ~failed).tolist():
                 status[i] = Status.REACHED_GOAL.value
@@ -302,6 +325,15 @@ class Copies:
         self.state[idx] = out[:, -1]
         self.contacts[idx] = sens[:, -1, self.contact_adr]
 
+    def _blowup(self) -> str:
+        """What MuJoCo reported of a blow-up since the last report, in the mjData the copies step
+        in (quadsim.sim.termination.blowup_warnings), then forgotten: told once, for the copies
+        that ended in that step."""
+        data = self._data if self.native else self._rollout_data[0]
+        said = blowup_warnings(data)
+        clear_warnings(data)
+        return said
+
     def _collided_with(self, i: int) -> str:
         """The geom copy i's last physics step touched: contacts of the state it started from."""
         mujoco.mj_setState(self.models[i], self.scratch, self.pre[i], _FULL)
@@ -330,6 +362,24 @@ class Copies:
                 "goal": self.goal[i].copy(), "goal_index": int(self.goal_index[i]),
                 "time": float(self.steps[i] * self.dt), "randomized": dict(self.drawn[i])}
 
+
+
+def _positive(name: str, value, unit: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value) and value > 0):
+        raise EnvError(f"{name} {value!r}: pass a finite number > 0 ({unit})")
+
+
+def checked_actions(actions, shape: tuple[int, ...]) -> np.ndarray:
+    """`actions` as a float64 array of `shape` ((4,) for the single environment, (n, 4) for the
+    vector one), as gymnasium's convention asks: a wrong shape is an EnvError (a ValueError),
+    what is not an array of numbers a TypeError; nothing is padded or cut."""
+    a = None if actions is None else np.asarray(actions)
+    if a is None or a.dtype.kind not in "biuf":
+        got = "None" if a is None else f"{type(actions).__name__} of dtype {a.dtype}"
+        raise TypeError(f"action: expected an array of numbers of shape {shape}, got {got}")
+    if a.shape != shape:
+        raise EnvError(f"action: expected shape {shape}, got {a.shape}")
+    return a.astype(np.float64)
 
 
 def _counting_contacts(sim) -> tuple[mujoco.MjModel, int]:

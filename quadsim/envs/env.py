@@ -5,9 +5,9 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from quadsim.envs.core import AGENT_RATE, Copies, Reward
+from quadsim.envs.core import ACTION_SIZE, AGENT_RATE, Copies, Reward, checked_actions
 from quadsim.envs.tasks import TASKS
-from quadsim.errors import QuadsimError
+from quadsim.errors import EnvError
 from quadsim.sim import SimConfig
 
 
@@ -18,7 +18,7 @@ def make_copies(task: str, n: int, action_level: str = "ctbr", attitude: str = "
     """The Copies of a task by name ("hover", "waypoints", "maze"); task_args go to its
     constructor (e.g. map="map2" for the maze)."""
     if task not in TASKS:
-        raise QuadsimError(f"task {task!r}: pass one of {', '.join(TASKS)}")
+        raise EnvError(f"task {task!r}: pass one of {', '.join(TASKS)}")
     return Copies(TASKS[task](**task_args), n, action_level, attitude, config or SimConfig(), agent_rate,
                   time_limit, reward or Reward(), physics_rate, profile, randomize)
 
@@ -26,7 +26,7 @@ def make_copies(task: str, n: int, action_level: str = "ctbr", attitude: str = "
 def spaces(copies: Copies) -> tuple[gym.spaces.Box, gym.spaces.Box]:
     """(observation space, action space) of one copy."""
     obs = gym.spaces.Box(-np.inf, np.inf, (copies.obs_size,), dtype=np.float32)
-    return obs, gym.spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+    return obs, gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), dtype=np.float32)
 
 
 class QuadEnv(gym.Env):
@@ -52,6 +52,7 @@ class QuadEnv(gym.Env):
 
     def step(self, action):
         c = self.copies
-        reward, terminated, truncated, status, message, collided = c.step(np.asarray(action)[None], [0])
+        reward, terminated, truncated, status, message, collided = c.step(checked_actions(action, (ACTION_SIZE,))[None],
+                                                                          [0])
         return (c.obs[0].copy(), float(reward[0]), bool(terminated[0]), bool(truncated[0]),
                 c.info(0, status[0], message[0], collided[0]))

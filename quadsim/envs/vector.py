@@ -17,6 +17,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from quadsim.envs.core import ACTION_SIZE, checked_actions
 from quadsim.envs.env import make_copies, spaces
 
 
@@ -24,8 +25,8 @@ class QuadVectorEnv(VectorEnv):
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, task: str = "hover", **kwargs):
-        self.num_envs = int(num_envs)
-        self.copies = make_copies(task, self.num_envs, **kwargs)
+        self.copies = make_copies(task, num_envs, **kwargs)  # num_envs checked there
+        self.num_envs = self.copies.n
         self.single_observation_space, self.single_action_space = spaces(self.copies)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -48,6 +49,7 @@ class QuadVectorEnv(VectorEnv):
 
     def step(self, actions):
         c = self.copies
+        actions = checked_actions(actions, (self.num_envs, ACTION_SIZE))
         if self._ended.any():
             for i in np.flatnonzero(self._ended).tolist():
                 c.reset(i, self.rngs[i])

@@ -12,13 +12,12 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import sys
-import traceback
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from quadsim.errors import QuadsimError
+from quadsim.errors import QuadsimError, UserCodeError, describe, user_failure
 
 PlannerFunction = Callable[..., object]
 
@@ -46,18 +45,20 @@ def load_planner(spec: str) -> PlannerFunction:
             module = importlib.util.module_from_spec(loader_spec)
             try:
                 loader_spec.loader.exec_module(module)
-            except Exception as e:
-                raise QuadsimError(f"--planner {spec}: importing {where} raised "
-                                   f"{type(e).__name__}: {e}") from None
+            except BaseException as e:
+                if not user_failure(e):
+                    raise
+                raise UserCodeError(f"--planner {spec}: importing {where} raised {describe(e)}") from None
             sys.modules[module_name] = module
     else:
         try:
             module = importlib.import_module(where)
         except ImportError as e:
             raise QuadsimError(f"--planner {spec}: cannot import module '{where}' ({e})") from None
-        except Exception as e:
-            raise QuadsimError(f"--planner {spec}: importing module '{where}' raised "
-                               f"{type(e).__name__}: {e}") from None
+        except BaseException as e:
+            if not user_failure(e):
+                raise
+            raise UserCodeError(f"--planner {spec}: importing module '{where}' raised {describe(e)}") from None
     function = getattr(module, name, None)
     if not callable(function):
         known = sorted(k for k, v in vars(module).items() if callable(v) and not k.startswith("_")
@@ -69,19 +70,20 @@ def load_planner(spec: str) -> PlannerFunction:
 
 def user_waypoints_or_trajectory(function: PlannerFunction, label: str, world, speed: float):
     """Call the user planner; return ("waypoints", (N, 3) array) or ("trajectory", obj).
-    Raises QuadsimError when it returns anything else."""
+    Raises QuadsimError when it returns anything else, UserCodeError when it raises or exits.
+    A trajectory of the user's own class comes back as a UserTrajectory."""
     try:
         out = function(world, world.start.copy(), world.goal.copy(), speed)
-    except Exception as e:
-        frames = traceback.extract_tb(e.__traceback__)
-        where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if len(frames) > 1 else ""
-        raise QuadsimError(f"--planner {label}: the function raised {type(e).__name__}: {e}{where}") from None
+    except BaseException as e:
+        if not user_failure(e):
+            raise
+        raise UserCodeError(f"--planner {label}: the function raised {describe(e, skip=1)}") from None
     if hasattr(out, "duration") and hasattr(out, "sample") and not isinstance(out, np.ndarray):
         duration = getattr(out, "duration")
         if not (isinstance(duration, (int, float)) and np.isfinite(duration) and duration > 0):
             raise QuadsimError(f"--planner {label}: the returned trajectory's duration must be a "
                                f"positive number of seconds, got {duration!r}")
-        return "trajectory", out
+        return "trajectory", out if type(out).__module__.startswith("quadsim.") else UserTrajectory(out, label)
     try:
         points = np.asarray(out, dtype=float)
     except (TypeError, ValueError):
@@ -93,3 +95,20 @@ def user_waypoints_or_trajectory(function: PlannerFunction, label: str, world, s
                            f"finite metres with N >= 2, or a quadsim.planning.trajectory.Trajectory; it returned "
                            f"{shape}")
     return "waypoints", points
+
+
+class UserTrajectory:
+    """A user planner's own Trajectory object, its duration read once and its sample() calls
+    guarded: what it raises, or a sys.exit in it, is a UserCodeError naming the planner and
+    the line (quadsim samples it to check, fly and record the plan). `trajectory`: the object."""
+
+    def __init__(self, trajectory, label: str):
+        self.trajectory, self.label, self.duration = trajectory, label, float(trajectory.duration)
+
+    def sample(self, t):
+        try:
+            return self.trajectory.sample(t)
+        except BaseException as e:
+            if not user_failure(e):
+                raise
+            raise UserCodeError(f"--planner {self.label}: the trajectory's sample() raised {describe(e)}") from None

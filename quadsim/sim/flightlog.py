@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 
@@ -26,19 +27,39 @@ class Status(str, Enum):
 
 
 def end_message(status: Status, t: float, position=None, *, collided: str | None = None,
-                speed: float = 0.0, body_rate: float = 0.0, settle_time: float = 0.0) -> str:
-    """The one sentence that says how a flight ended at time t (s); position: (3,) m."""
-    where = "" if position is None else \
-        f", position [{position[0]:.3f}, {position[1]:.3f}, {position[2]:.3f}] m"
+                speed: float = 0.0, body_rate: float = 0.0, settle_time: float = 0.0, cause: str = "",
+                goal=None, tolerance: float = 0.0) -> str:
+    """The one sentence that says how a flight ended at time t (s); position: (3,) m; cause:
+    what MuJoCo reported of a blow-up; goal (3,) m and its tolerance (m): a timeout says how
+    far from it the flight ended."""
+    where = "" if position is None else f", position [{_metres(position[0])}, {_metres(position[1])}, " \
+                                        f"{_metres(position[2])}] m"
     if status is Status.COLLISION:
         return f"collided with {collided} at t={t:.3f} s{where}"
     if status is Status.REACHED_GOAL:
         return f"reached the goal at t={t:.3f} s"
     if status is Status.TIMEOUT:
-        return f"timed out at t={t:.3f} s, {settle_time:g} s after the reference ended"
+        return f"timed out at t={t:.3f} s, {settle_time:g} s after the reference ended" + \
+            from_goal(position, goal, tolerance)
+    if status is Status.DIVERGED and cause:
+        return f"diverged at t={t:.3f} s{where}; {cause}"
     if status is Status.DIVERGED and position is None:
         return f"diverged at t={t:.3f} s: speed {speed:.3g} m/s, body rate {body_rate:.3g} rad/s"
     return f"{status} at t={t:.3f} s{where}"
+
+
+def from_goal(position, goal, tolerance: float) -> str:
+    """', 1.234 m from the goal (tolerance 0.1 m)': how far `position` (3,) m ended from `goal`
+    (3,) m, against the tolerance that would have counted as reaching it ('' without both)."""
+    if position is None or goal is None:
+        return ""
+    d = math.dist(position[0:3], goal[0:3])
+    return f", {_metres(d)} m from the goal (tolerance {tolerance:g} m)"
+
+
+def _metres(v: float) -> str:
+    """A coordinate to the millimetre, or in 3 significant digits when blown up (1e301 m)."""
+    return f"{v:.3f}" if abs(v) < 1e6 else f"{v:.3g}"
 
 
 RAN_TO_END = "ran to the end of the reference"

@@ -33,17 +33,18 @@ from quadsim.control.actuation import Actuation
 from quadsim.control.layout import (QPOS, QVEL, REF_ACCELERATION, REF_COLUMNS, REF_JERK, REF_POSITION, REF_SNAP,
                                     REF_VELOCITY, REF_YAW, REF_YAW_RATE)
 from quadsim.control.mixer import Mixer, mix
+from quadsim.control.plugins import reset_controller
 from quadsim.control.se3 import controller_constants, se3_wrench
-from quadsim.errors import ControllerError, QuadsimError
+from quadsim.errors import ControllerError, QuadsimError, describe
 from quadsim.planning.trajectory import Trajectory
 from quadsim.sim import native, timers
 from quadsim.sim.config import SimConfig
 from quadsim.sim.flightlog import Flight, FlightLog, LogRow, Status
 from quadsim.sim.jit import resolve_engine
 from quadsim.sim.kernels import kernel_constants, single_kernel
-from quadsim.sim.plugins import ControllerRaised, ReferenceView, StateView, controller_failed, describe
+from quadsim.sim.plugins import ControllerRaised, ReferenceView, StateView, controller_failed
 from quadsim.sim.profiled import fly_profiled, profiled_model, sensed_log
-from quadsim.sim.termination import FLYING, Contacts, limits, outcome, termination
+from quadsim.sim.termination import FLYING, Contacts, blowup_warnings, keep_blowups, limits, outcome, termination
 from quadsim.world import World
 from quadsim.world.scene import compile_scene
 from quadsim.world.vehicle import Vehicle, vehicle_from_model
@@ -110,6 +111,7 @@ class Simulator:
             self.model = profiled_model(world, config.physics_timestep, self.profile)
         else:  # no loop here reads MuJoCo's sensors, which only output: skipping them changes no state
             self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+        keep_blowups(self.model)  # a blown-up state stays, to end the flight as diverged
         if profile is not None and profile.goal_tolerance is not None:
             self.config = config = dataclasses.replace(config, goal_tolerance=profile.goal_tolerance)
         if list(self.vehicle.actuator_ids) != list(range(self.model.nu)):
@@ -204,8 +206,10 @@ class Simulator:
         sensed = sensed_log(len(log), progress[3]) if len(progress) > 3 else None
         end = data.qpos[0:3].copy()  # the state that ended the flight (not logged: no command came from it)
         if failure is None:
-            collided = self.contacts.collided_with(data) if data.ncon else None
-            status, message = outcome(code, k, cfg, data.qpos.tolist(), data.qvel.tolist(), collided, stop_at_goal)
+            blowup = blowup_warnings(data)
+            collided = self.contacts.collided_with(data) if data.ncon and not blowup else None
+            status, message = outcome(code, k, cfg, data.qpos.tolist(), data.qvel.tolist(), collided, stop_at_goal,
+                                      blowup=blowup, goal=table[-1, REF_POSITION])
             return Flight(status, message, k * dt, end, collided, log, sensed)
         if isinstance(failure, KeyboardInterrupt):
             flight = Flight(Status.INTERRUPTED, f"interrupted by the user at t={k * dt:.3f} s", k * dt, end, None, log,
@@ -213,9 +217,9 @@ class Simulator:
             raise FlightInterrupted(flight, self.world) from failure
         if isinstance(failure, ControllerRaised):  # a failed flight, as a crash is
             cause = failure.__cause__
-            return Flight(Status.ERROR, f"{describe(cause, 'the controller raised ')} at t={k * dt:.3f} s",
+            return Flight(Status.ERROR, f"the controller raised {describe(cause)} at t={k * dt:.3f} s",
                           k * dt, end, None, log, sensed)
-        flight = Flight(Status.ERROR, f"{describe(failure, '')} at t={k * dt:.3f} s", k * dt, end, None, log, sensed)
+        flight = Flight(Status.ERROR, f"{describe(failure)} at t={k * dt:.3f} s", k * dt, end, None, log, sensed)
         raise FlightError(flight, self.world) from failure
 
     def _fly_python(self, data, table, lim, progress) -> int:
@@ -304,7 +308,7 @@ class Simulator:
         controller, ctrl = self.controller, memoryview(data.ctrl)
         update, handlers, reject = controller.update, self.actuation.handlers, self.actuation.reject
         check = termination
-        controller.reset()
+        reset_controller(controller)
         log = progress[1] = bytearray()
         k = 0
         try:  # zero-cost until it exits: the step reached, for the caller, however the loop ends
@@ -325,7 +329,7 @@ class Simulator:
                     except KeyError:
                         reject(command)
                     u1, mx, my, mz, f1, f2, f3, f4 = handler(command, qpos, qvel)  # finite, or it raises
-                except Exception as e:
+                except BaseException as e:  # its sys.exit too; Ctrl-C comes back as it is
                     raise controller_failed(controller, k, e) from e
                 write_ctrl(ctrl, 0, f1, f2, f3, f4)
                 log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)

@@ -9,15 +9,12 @@ commander.
 
 from __future__ import annotations
 
-import traceback
-from pathlib import Path
-
 import mujoco
 import numpy as np
 
 from quadsim.control.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERATION, REF_COLUMNS, REF_JERK,
                                     REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY)
-from quadsim.errors import ControllerError
+from quadsim.errors import ControllerError, describe, user_failure
 
 
 class StateView:
@@ -58,16 +55,13 @@ class ControllerRaised(ControllerError):
     """A plug-in controller's update (or its command) raised in flight; the cause is chained."""
 
 
-def controller_failed(controller, k: int, e: Exception) -> ControllerError:
+def controller_failed(controller, k: int, e: BaseException) -> BaseException:
     """What a plug-in's exception at step k becomes: at the first step a plug-in error (nothing
-    flew yet), later the end of its flight (status error)."""
+    flew yet), later the end of its flight (status error). Its own exit (sys.exit, a
+    KeyboardInterrupt it raises: quadsim.errors.user_exit) is such an error too; a real
+    interruption is returned as it is, to pass on."""
+    if not user_failure(e):
+        return e
     if k == 0:
-        return ControllerError(f"controller {type(controller).__name__}: {describe(e, '')} on its first update")
+        return ControllerError(f"controller {type(controller).__name__}: {describe(e)} on its first update")
     return ControllerRaised()
-
-
-def describe(e: BaseException, prefix: str) -> str:
-    """'ValueError: boom (at my_controller.py:12)': the exception and the line that raised it."""
-    frames = traceback.extract_tb(e.__traceback__)
-    where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
-    return f"{prefix}{type(e).__name__}: {e}{where}"

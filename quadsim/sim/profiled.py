@@ -40,6 +40,7 @@ import numpy as np
 from quadsim.control.inner import InnerLoops
 from quadsim.control.layout import REF_COLUMNS
 from quadsim.control.mixer import mix
+from quadsim.control.plugins import reset_controller
 from quadsim.control.protocol import ThrustAttitude
 from quadsim.control.se3 import controller_constants, se3_wrench
 from quadsim.physics.actuation import Motors, add_payload, set_motor_lag
@@ -207,7 +208,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     ref_view = None
     if plugin is not None:
         ref_view = ReferenceView()
-        plugin.reset()
+        reset_controller(plugin)
     log = progress[1] = bytearray()
     sensed = bytearray()  # per step: estimate (p, v), wind, last mocap position (SENSED_COLUMNS)
     progress.append(sensed)
@@ -331,7 +332,7 @@ def _guarded(k: int, plugin, call, *args):
     unusable first command is a ControllerError, a raise later in flight ends it with status ERROR."""
     try:
         return call(*args)
-    except Exception as e:
+    except BaseException as e:  # its sys.exit too; Ctrl-C comes back as it is
         raise controller_failed(plugin, k, e) from e
 
 

@@ -4,6 +4,14 @@
 kernels (quadsim.sim.kernels), so every engine applies the same checks in the same order;
 `outcome` turns its code into the Flight's status and message, and `collision_geom` names
 what the vehicle hit.
+
+A blown-up simulation ends as diverged on every path at no cost a step: `keep_blowups` turns
+MuJoCo's auto-reset off, so a NaN, infinite or huge (> 1e10) acceleration, which MuJoCo
+would answer by silently putting the vehicle back at the model's origin, stays in the state,
+where `termination`'s finiteness and speed checks see it the next control step;
+`blowup_warnings` then reads MuJoCo's own warnings (mjData.warning) for the message, and
+`outcome` calls such a flight diverged whatever check ended it (a position of 1e301 m is
+outside the bounds too).
 """
 
 from __future__ import annotations
@@ -21,6 +29,33 @@ LIMITS = ("xlo", "xhi", "ylo", "yhi", "zlo", "zhi", "v2max", "w2max", "gx", "gy"
           "k_goal", "k_end")
 
 FLYING, COLLISION, OUT_OF_BOUNDS, NOT_FINITE, TOO_FAST, AT_GOAL, TIMED_OUT = range(7)
+
+_WARNING = mujoco.mjtWarning
+# MuJoCo's warnings that the state blew up (a non-finite or huge qpos, qvel, qacc or ctrl),
+# and the singular inertia that can lead to one (said with them, never alone: it changes no state).
+BLOWUPS = (_WARNING.mjWARN_BADQPOS, _WARNING.mjWARN_BADQVEL, _WARNING.mjWARN_BADQACC, _WARNING.mjWARN_BADCTRL)
+_SAID_WITH = (_WARNING.mjWARN_INERTIA, *BLOWUPS)
+
+
+def keep_blowups(model: mujoco.MjModel) -> None:
+    """MuJoCo's auto-reset off for `model`: a blown-up state stays (see the module docstring)."""
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+
+
+def blowup_warnings(data: mujoco.MjData) -> str:
+    """What MuJoCo warned since data's last reset, when it says the state blew up ('' if not):
+    'MuJoCo: Nan, Inf or huge value in QACC at DOF 0. The simulation is unstable.' and the
+    like, one sentence a warning."""
+    number, info = data.warning.number, data.warning.lastinfo
+    if not any(number[w] for w in BLOWUPS):
+        return ""
+    return "MuJoCo: " + " ".join(mujoco.mju_warningText(w, int(info[w])) for w in _SAID_WITH if number[w])
+
+
+def clear_warnings(data: mujoco.MjData) -> None:
+    """Forget data's warnings (a data shared by several vehicles, once one's were told)."""
+    data.warning.number[:] = 0
+    data.warning.lastinfo[:] = 0
 
 
 def limits(config, bounds, goal, k_goal: int, k_end: int) -> tuple[float, ...]:
@@ -67,9 +102,14 @@ def termination(lim, k, ncon, qpos, qvel):
     return OUT_OF_BOUNDS
 
 
-def outcome(code: int, k: int, config, qpos, qvel, collided: str | None, stop_at_goal: bool) -> tuple[Status, str]:
-    """(status, message) of a flight that `termination` ended with `code` before step k."""
+def outcome(code: int, k: int, config, qpos, qvel, collided: str | None, stop_at_goal: bool, *,
+            blowup: str = "", goal=None) -> tuple[Status, str]:
+    """(status, message) of a flight that `termination` ended with `code` before step k.
+    blowup: blowup_warnings' text, which makes it diverged whatever the code; goal: (3,) m,
+    for a timeout's distance from it."""
     t = k * config.control_dt
+    if blowup:
+        return Status.DIVERGED, end_message(Status.DIVERGED, t, qpos, cause=blowup)
     if code == COLLISION:
         return Status.COLLISION, end_message(Status.COLLISION, t, qpos, collided=collided)
     if code == OUT_OF_BOUNDS:
@@ -81,7 +121,8 @@ def outcome(code: int, k: int, config, qpos, qvel, collided: str | None, stop_at
         return Status.DIVERGED, end_message(Status.DIVERGED, t, speed=v, body_rate=w)
     if code == AT_GOAL:
         return Status.REACHED_GOAL, end_message(Status.REACHED_GOAL, t) if stop_at_goal else RAN_TO_END
-    return Status.TIMEOUT, end_message(Status.TIMEOUT, t, settle_time=config.settle_time)
+    return Status.TIMEOUT, end_message(Status.TIMEOUT, t, qpos, settle_time=config.settle_time, goal=goal,
+                                       tolerance=config.goal_tolerance)
 
 
 class Contacts:
