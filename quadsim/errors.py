@@ -93,13 +93,17 @@ def user_exit(e: BaseException) -> bool:
     return True
 
 
-def describe(e: BaseException, skip: int = 0) -> str:
+def describe(e: BaseException, skip: int = 0, path=None) -> str:
     """'ValueError: boom (at my_controller.py:12)': the exception and the line that raised it,
-    the innermost outside Python's standard library (for exit(), argparse's error(), ...),
-    leaving out the first `skip` frames (the caller's own: none left, no line is named);
-    sys.exit(code) as 'SystemExit: sys.exit(code)'."""
+    the innermost outside Python's standard library (for exit(), argparse's error(), ...) or,
+    given `path`, the innermost in that file (a script's line that led to it), leaving out the
+    first `skip` frames (the caller's own: none left, no line is named); sys.exit(code) as
+    'SystemExit: sys.exit(code)'."""
     frames = traceback.extract_tb(e.__traceback__)[skip:]
-    mine = [f for f in frames if not _in_stdlib(f.filename)] or frames
+    if path is not None:
+        mine = [f for f in frames if Path(f.filename).resolve() == Path(path).resolve()]
+    else:
+        mine = [f for f in frames if not _in_stdlib(f.filename)] or frames
     where = f" (at {Path(mine[-1].filename).name}:{mine[-1].lineno})" if mine else ""
     text = f"sys.exit({e.code!r})" if isinstance(e, SystemExit) else str(e)
     return f"{type(e).__name__}: {text}{where}" if text else f"{type(e).__name__}{where}"

@@ -18,6 +18,11 @@ from quadsim.errors import LimitError
 # s of simulated flight: a Crazyflie's battery lasts about 7 minutes. At the default 500 Hz
 # that is 300,000 control steps, about 100 MB of log and reference.
 MAX_FLIGHT_TIME = 600.0
+# s of simulated time a lab script may sleep in all unless its run asks for more, up to
+# MAX_FLIGHT_TIME (quadsim run --max-time): the profiled loop the commander flies draws its
+# sensors' noise for the whole of it up front (~0.1 s of set-up for 120 s at 500 Hz, 0.6 s for
+# 600 s), and lab scripts fly for tens of seconds.
+SCRIPT_TIME = 120.0
 # m/s requested: three times the speed of sound, far past any quadrotor; beyond ~1e100 the
 # report's timing gives segments of 1e-50 s, whose 7th powers underflow.
 MAX_SPEED = 1000.0

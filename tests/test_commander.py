@@ -136,8 +136,8 @@ def test_bad_scripts_are_one_line(tmp_path, run_cli):
     nomain = tmp_path / "nomain.py"
     nomain.write_text("x = 1\n")
     code, out, err = run_cli("run", nomain, "--map", "map1")
-    assert code == 2 and err.strip() == f"error: {nomain}: defines no main(cf); the simulator calls main(cf) " \
-                                         "with the Crazyflie"
+    assert code == 2 and err.strip() == f"error: {nomain}: defines no main(cf) and opens no SyncCrazyflie link; " \
+                                         "the simulator calls main(cf) with the Crazyflie"
     raising = tmp_path / "raising.py"
     raising.write_text("def main(cf):\n    cf.high_level_commander.start_trajectory(7)\n")
     code, out, err = run_cli("run", raising, "--map", "map1", "--json")

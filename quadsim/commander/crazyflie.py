@@ -1,43 +1,59 @@
-"""A simulated Crazyflie for lab scripts written against cflib: `cf.high_level_commander`
-has cflib's HighLevelCommander methods and arguments, `cf.upload_trajectory` loads the
-polynomial CSV `quadsim plan --export` writes, and `cf.sleep(s)` advances simulated time (a
-script's `time.sleep` under quadsim.commander.run_script).
+"""A simulated Crazyflie for lab scripts written against cflib: `cf.high_level_commander` has
+cflib's HighLevelCommander methods and arguments, `cf.param` and `cf.log` the firmware's
+parameters and log variables (quadsim.commander.telemetry), `cf.mem` the trajectory memory
+(quadsim.commander.memory), `cf.upload_trajectory` loads the polynomial CSV `quadsim plan
+--export` writes, and `cf.sleep(s)` advances simulated time (a script's `time.sleep` under
+quadsim.commander.run_script).
 
-The vehicle starts on the floor under the map's start, motors off. Each control step the
-firmware's planner (quadsim.commander.planner) gives the setpoint, the built-in SE(3) law
-tracks it (the plug-in form, quadsim.control.se3.SE3, through quadsim.control.actuation),
-and quadsim.sim.termination ends the flight on a crash. Touching the floor slower than
-TOUCHDOWN_SPEED is resting or landing, not a crash. While the planner is idle the motors are
-off and the logged reference is the vehicle's own position.
+The vehicle starts on the floor under the map's start, motors off. It flies the profiled loop
+(quadsim.sim.profiled.profiled_steps, any profile, the ideal one by default) a block of control
+steps at a time: each block is what the firmware's planner (quadsim.commander.planner) gives
+until the script's next command, with the controller given (the built-in se3, or a plug-in;
+`stabilizer.controller` picks pid, mellinger or se3 before the first sleep). While the planner
+is idle the motors are off and the logged reference is the vehicle's own position. A crash ends
+the flight (quadsim.sim.termination); a touchdown on the floor is a landing, not a crash, when it
+is slower than TOUCHDOWN_SPEED and tilted less than TOUCHDOWN_TILT.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 import struct
 import time
 
 import mujoco
 import numpy as np
 
+from quadsim.commander.memory import PIECE_BYTES, Memory
 from quadsim.commander.planner import IDLE, Planner, Setpoint
+from quadsim.commander.telemetry import CONTROLLERS, Log, LogConfig, Param, Snapshot
 from quadsim.control.layout import REF_COLUMNS
-from quadsim.control.se3 import SE3
-from quadsim.errors import QuadsimError
+from quadsim.control.plugins import DEFAULT, build_controller, is_builtin_se3
+from quadsim.errors import LimitError, QuadsimError
+from quadsim.limits import MAX_FLIGHT_TIME, SCRIPT_TIME, check_flight_time
 from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, load_crazyflie_csv
 from quadsim.planning.polynomial import PiecewisePolynomial
+from quadsim.profiles.schema import Profile
 from quadsim.sim import SimConfig, Simulator, flight_log, timers
-from quadsim.sim.flightlog import Flight, Status, end_message
-from quadsim.sim.plugins import ReferenceView, StateView
-from quadsim.sim.termination import FLYING, failure_limits, outcome, termination
+from quadsim.sim.flightlog import Flight, Status, end_message, from_goal
+from quadsim.sim.profiled import profiled_steps, sensed_log
+from quadsim.sim.termination import blowup_warnings, limits, outcome
 from quadsim.world import World
 from quadsim.world.scene import FLOOR
 
-TOUCHDOWN_SPEED = 0.5  # m/s: slower floor contact is resting or landing
-PIECE_BYTES = 132  # the firmware's poly4d: 4 x 8 float32 coefficients and a float32 duration
+# A touchdown is a landing, not a crash, below both (and a crash above either):
+# - speed: what a drop of 0.10 m with the motors off reaches, sqrt(2 g h) = 1.40 m/s. Lab scripts
+#   land to a few centimetres and stop() the motors (land(0.05, 2.0): a 4.2 cm drop onto the
+#   motor mounts it stands on, 0.91 m/s); the airframe is made for it;
+# - tilt: 45 degrees. Beyond 48 degrees the propeller tips (45 mm props 13.3 mm above the motor
+#   mounts, assets/crazyflie.xml) reach the floor before the motor mounts do: a crash.
+TOUCHDOWN_SPEED = math.sqrt(2 * 9.81 * 0.10)  # m/s
+TOUCHDOWN_TILT = math.radians(45.0)
 LANDED_HEIGHT = 0.02  # m above the floor: the vehicle sits on it
 _REALTIME_CHUNK = 0.02  # s of simulated time between checks of the wall clock
 _BLOCK = 512  # control steps of setpoints computed at once
+_NOT_SIMULATED = ("commander", "loc", "extpos", "console", "appchannel", "link_statistics", "localization")
 
 
 class HighLevelCommander:
@@ -47,6 +63,7 @@ class HighLevelCommander:
     ALL_GROUPS = 0
     TRAJECTORY_TYPE_POLY4D = 0
     TRAJECTORY_TYPE_POLY4D_COMPRESSED = 1
+    TRAJECTORY_LOCATION_MEM = 1
 
     def __init__(self, crazyflie: "SimCrazyflie"):
         self._cf = crazyflie
@@ -83,15 +100,18 @@ class HighLevelCommander:
             cf.planner.go_to(cf.setpoint_now(), (float(x), float(y), float(z)), float(yaw), _duration(duration_s),
                              cf.time, bool(relative), bool(linear))
 
-    def start_trajectory(self, trajectory_id, time_scale=1.0, relative=False, reversed=False, group_mask=ALL_GROUPS):
-        """Fly a defined trajectory from now; time_scale > 1 slower; relative: shifted to
-        start at the current setpoint; reversed: from its end to its start."""
+    def start_trajectory(self, trajectory_id, time_scale=1.0, relative_position=False, relative_yaw=False,
+                         reversed=False, group_mask=ALL_GROUPS, *, relative=None):
+        """Fly a defined trajectory from now; time_scale > 1 slower; relative_position: shifted
+        to start at the current setpoint (`relative`, older cflib's name for it); relative_yaw:
+        turned to the current yaw; reversed: from its end to its start."""
         if not (isinstance(time_scale, (int, float)) and math.isfinite(time_scale) and time_scale > 0):
             raise QuadsimError(f"start_trajectory: time_scale must be a number > 0, got {time_scale!r}")
         if self._mine(group_mask):
             cf = self._cf
             cf.planner.start_trajectory(cf.defined(trajectory_id), cf.setpoint_now(), cf.time, float(time_scale),
-                                        bool(relative), bool(reversed))
+                                        bool(relative_position if relative is None else relative), bool(reversed),
+                                        bool(relative_yaw))
 
     def define_trajectory(self, trajectory_id, offset, n_pieces, type=TRAJECTORY_TYPE_POLY4D):
         """Name n_pieces pieces of the trajectory memory from byte `offset` (a multiple of 132)."""
@@ -104,39 +124,94 @@ def _duration(value) -> float:
     return float(value)
 
 
-class SimCrazyflie:
-    """The simulated Crazyflie a script's main(cf) gets. realtime: sleep() also waits for the
-    wall clock to catch up with simulated time. `flight()` gives the Flight so far."""
+class Supervisor:
+    """cflib's supervisor (and platform) arming request: the simulated vehicle flies armed."""
 
-    def __init__(self, world: World, config: SimConfig = SimConfig(), realtime: bool = False, start=None):
-        self.world, self.config, self.realtime = world, config, bool(realtime)
-        sim = Simulator(world, config)
+    def __init__(self):
+        self.armed = True
+
+    def send_arming_request(self, do_arm: bool) -> None:
+        self.armed = bool(do_arm)
+
+
+class SimCrazyflie:
+    """The simulated Crazyflie a script's main(cf) gets (and a cflib script's SyncCrazyflie
+    connects to). controller: None or "se3" (the built-in), a name or a plug-in spec as
+    Simulator takes; profile: a Profile (None: ideal). realtime: sleep() also waits for the
+    wall clock to catch up with simulated time. max_time: s of simulated time the script may
+    sleep in all (SCRIPT_TIME; at most MAX_FLIGHT_TIME). `flight()` gives the Flight so far."""
+
+    def __init__(self, world: World, config: SimConfig = SimConfig(), realtime: bool = False, start=None,
+                 controller=None, profile: Profile | None = None, max_time: float = SCRIPT_TIME):
+        check_flight_time(max_time, f"max_time {max_time:g} s")
+        self.world, self.realtime, self.max_time = world, bool(realtime), float(max_time)
+        self.profile = profile if profile is not None else Profile()
+        self.sim = sim = Simulator(world, config, controller, self.profile)
+        self.config = sim.config  # with the profile's goal tolerance
         self.model, self.vehicle, self.actuation, self.contacts = sim.model, sim.vehicle, sim.actuation, sim.contacts
-        self.row, self.substeps, self.dt = sim.row, sim.substeps, config.control_dt
+        self.row, self.dt = sim.row, self.config.control_dt
         self.data = mujoco.MjData(self.model)
-        self.controller = SE3(self.vehicle, config.gains, config.control_dt)
+        self._controller = controller
         self.planner = Planner()
         self.high_level_commander = HighLevelCommander(self)
         self.memory: list[tuple[float, np.ndarray]] = []  # (duration, (8, 4) coefficients) a piece
         self.trajectories: dict[int, PiecewisePolynomial] = {}
+        self.mem = Memory(self.memory)
+        self.supervisor = self.platform = Supervisor()
         self._floor = self.model.geom(FLOOR).id
         self._floor_z = float(world.lower[2])
-        self._lim = failure_limits(config, world.bounds.tolist())
-        self._state, self._reference = StateView(self.data), ReferenceView()
-        self._off = (0.0, 0.0, 0.0, 0.0, *map(float, self.vehicle.thrust_min))
-        self._log, self._refs = bytearray(), bytearray()
-        self._pack_ref = struct.Struct(f"{REF_COLUMNS}d").pack
-        self._pack_command = struct.Struct("8d").pack
-        self._zeros = (0.0,) * (REF_COLUMNS - 3)
+        self._max_steps = int(round(self.max_time / self.dt))
+        # the goal and end checks never fire: the commander keeps its own clock and goal
+        self._lim = limits(self.config, world.bounds.tolist(), (0.0, 0.0, 0.0), self._max_steps + 1,
+                           self._max_steps + 1)
+        self._cos_tilt = math.cos(TOUCHDOWN_TILT)
+        self._progress: list = [0, None, 0]  # quadsim.sim.profiled's: steps, log bytes, rows, then sensing
+        self._steps = None  # the profiled loop, started by the first sleep
+        self._kf = None  # its estimator, once started
+        self._refs = bytearray()
         self.k = 0
         self._ended: tuple[Status, str, str | None] | None = None
         self._wall0 = None
+        self._logs: dict[int, tuple[LogConfig, int, int]] = {}  # id(config) -> (config, period steps, next step)
+        self._in_callback = False
+        self.links_opened = 0  # cflib links to it (quadsim.commander.cflib)
         self._place_on_floor(world.start if start is None else start)
+        self.param = Param(self)
+        self.log = Log(self)
+
+    def __getattr__(self, name):
+        if name in _NOT_SIMULATED:
+            raise AttributeError(f"cf.{name}: quadsim simulates cflib's high_level_commander, param, log, mem and "
+                                 f"supervisor of a Crazyflie, not its {name}")
+        raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
 
     @property
     def time(self) -> float:
         """Simulated seconds since the script started."""
         return self.k * self.dt
+
+    # -- firmware settings (quadsim.commander.telemetry's parameters) ------------------------
+    def initial_params(self) -> dict:
+        """The parameters' values at power-on, from what quadsim flies (a plug-in of the user's
+        is controller 0, Any)."""
+        spec = DEFAULT if is_builtin_se3(self._controller) else self._controller
+        numbers_of = {name: number for number, name in CONTROLLERS.items()}
+        controller = numbers_of.get(spec, 0) if isinstance(spec, str) else 0
+        return {"commander.enHighLevel": 1, "stabilizer.controller": controller,
+                "stabilizer.estimator": self.estimator_number(), "stabilizer.stop": 0, "kalman.resetEstimation": 0}
+
+    def estimator_number(self) -> int:
+        """The firmware's number of the profile's estimator: 1 (complementary: the vehicle's own
+        state, truth here) or 2 (Kalman)."""
+        return 1 if self.profile.estimator.type == "truth" else 2
+
+    def select_controller(self, name: str | None) -> None:
+        """Fly quadsim's built-in `name` (None: the controller this Crazyflie was built with);
+        only before the first step, as the firmware switches between flights."""
+        if self._steps is not None:
+            raise QuadsimError("stabilizer.controller: quadsim switches the controller before the script's first "
+                               "sleep only (the flight has begun)")
+        self.sim.controller = build_controller(self._controller if name is None else name, self.vehicle)
 
     # -- trajectory memory --------------------------------------------------------------
     def upload_trajectory(self, trajectory_id: int, csv_path) -> float:
@@ -172,9 +247,25 @@ class SimCrazyflie:
         return self.trajectories[trajectory_id]
 
     # -- time ----------------------------------------------------------------------------
-    def sleep(self, seconds: float) -> None:
-        """Advance simulated time by `seconds` (whole control steps, rounded)."""
-        steps = int(round(max(float(seconds), 0.0) / self.dt))
+    def sleep(self, seconds) -> None:
+        """Advance simulated time by `seconds` (whole control steps, rounded), refused as
+        Python's time.sleep refuses (TypeError, ValueError for a negative or NaN time) and with
+        a LimitError past max_time in all, before anything is flown."""
+        if isinstance(seconds, bool) or not isinstance(seconds, numbers.Real):
+            raise TypeError(f"'{type(seconds).__name__}' object cannot be interpreted as an integer")
+        s = float(seconds)
+        if math.isnan(s):
+            raise ValueError("Invalid value NaN (not a number)")
+        if s < 0:
+            raise ValueError("sleep length must be non-negative")
+        if not self.time + s <= self.max_time:
+            raise LimitError(f"time.sleep({seconds!r}) would take the flight to {self.time + s:.6g} s of simulated "
+                             f"time, past the {self.max_time:g} s it may last (--max-time, at most "
+                             f"{MAX_FLIGHT_TIME:g} s: quadsim.limits.MAX_FLIGHT_TIME)")
+        if self._in_callback:
+            raise QuadsimError("time.sleep in a log callback: cflib calls callbacks on its radio thread, which "
+                               "must not sleep; sleep in the script")
+        steps = int(round(s / self.dt))
         if not self.realtime:
             self._advance(steps)
             return
@@ -200,56 +291,99 @@ class SimCrazyflie:
         return Setpoint(d.qpos[0:3].copy(), d.qvel[0:3].copy(), np.zeros(3), np.zeros(3), yaw, 0.0)
 
     def _advance(self, steps: int) -> None:
-        """`steps` control steps (fewer if the flight ends): termination, setpoint, SE(3), motors.
+        """`steps` control steps (fewer if the flight ends), stopping where a log block is due.
         The planner's rows come a block at a time: no command can come in during a sleep."""
         with timers.off():
             while steps > 0 and self._ended is None:
-                n = min(steps, _BLOCK)
-                self._fly(*self.planner.table((self.k + np.arange(n)) * self.dt))
+                n = min(steps, _BLOCK, *(due - self.k for _, _, due in self._logs.values()))
+                rows, flying = self.planner.table((self.k + np.arange(n)) * self.dt)
+                cut = int(np.argmax(flying != flying[0])) or n  # where the motors stop (a landing's end)
+                for part, on in ((rows[:cut], bool(flying[0])), (rows[cut:], not flying[0])):
+                    if len(part) and self._ended is None:
+                        self._fly(np.ascontiguousarray(part), on)
                 steps -= n
+                self._send_logs()
 
-    def _fly(self, table: np.ndarray, flying: np.ndarray) -> None:
-        d, model, nstep = self.data, self.model, self.substeps
-        lim, check, dt = self._lim, termination, self.dt
-        state, ref = self._state, self._reference
-        ref_mv, width = ref._mv, REF_COLUMNS
-        rows, flags = memoryview(table.reshape(-1)), flying.tolist()
-        ctrl, log, refs = d.ctrl, self._log, self._refs
-        update, actuate = self.controller.update, self.actuation
-        qpos_mv, qvel_mv, act_mv = memoryview(d.qpos), memoryview(d.qvel), memoryview(d.act)
-        for j, on in enumerate(flags):
-            qpos, qvel = qpos_mv.tolist(), qvel_mv.tolist()
-            code = check(lim, 0, self._crash_contacts(qvel) if d.ncon else 0, qpos, qvel)
-            if code != FLYING:
-                hit = self.contacts.collided_with(d) if d.ncon else None
-                status, message = outcome(code, self.k, self.config, qpos, qvel, hit, True)
-                self._ended = (status, message, hit)
-                return
-            if on:
-                ref_mv[:] = rows[j * width:(j + 1) * width]
-                out = actuate(update(self.k * dt, state, ref), state)
-                refs += ref_mv
-            else:  # motors off; the reference is where the vehicle is
-                out = self._off
-                refs += self._pack_ref(*qpos[0:3], *self._zeros)
-            log += qpos_mv
-            log += qvel_mv
-            log += act_mv
-            log += self._pack_command(*out)
-            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = out[4], out[5], out[6], out[7]
-            mujoco.mj_step(model, d, nstep)
-            self.k += 1
+    def _fly(self, table: np.ndarray, on: bool) -> None:
+        """Fly the rows of `table` (motors off unless `on`) through the profiled loop."""
+        if self._steps is None:
+            self._steps = profiled_steps(self.sim, self.profile, self.data, self._lim, self._progress,
+                                         self._max_steps + 1, self._crash_contacts)
+            next(self._steps)
+        k0 = self.k
+        try:
+            self._kf = self._steps.send((table, on))
+        except StopIteration as end:
+            self.k = self._progress[0]
+            self._end(end.value)
+        else:
+            self.k = self._progress[0]
+        self._refs += table[: self.k - k0].tobytes()
 
-    def _crash_contacts(self, qvel) -> int:
-        """Contacts that end the flight: all but the floor's below TOUCHDOWN_SPEED."""
+    def _end(self, code: int) -> None:
         d = self.data
-        slow = qvel[0] ** 2 + qvel[1] ** 2 + qvel[2] ** 2 < TOUCHDOWN_SPEED ** 2
-        n = 0
-        for c in d.contact[:d.ncon]:
-            if slow and self._floor in (c.geom1, c.geom2):
-                continue
-            n += 1
-        return n
+        blowup = blowup_warnings(d)
+        hit = self.contacts.collided_with(d) if d.ncon and not blowup else None
+        self._ended = (*outcome(code, self.k, self.config, d.qpos.tolist(), d.qvel.tolist(), hit, True,
+                                blowup=blowup), hit)
+
+    def _crash_contacts(self, qpos, qvel) -> int:
+        """Contacts that end the flight: all but the floor's in a gentle touchdown (slower than
+        TOUCHDOWN_SPEED, tilted less than TOUCHDOWN_TILT)."""
+        d = self.data
+        x, y = qpos[4], qpos[5]
+        gentle = (qvel[0] ** 2 + qvel[1] ** 2 + qvel[2] ** 2 < TOUCHDOWN_SPEED ** 2
+                  and 1.0 - 2.0 * (x * x + y * y) >= self._cos_tilt)
+        return sum(1 for c in d.contact[:d.ncon] if not (gentle and self._floor in (c.geom1, c.geom2)))
+
+    # -- log blocks (quadsim.commander.telemetry) ----------------------------------------
+    def schedule_log(self, logconf: LogConfig) -> None:
+        """Send `logconf` every period from one period from now (the firmware's 10 ms units)."""
+        every = max(1, int(round(logconf.period * 0.010 / self.dt)))
+        self._logs[id(logconf)] = (logconf, every, self.k + every)
+
+    def unschedule_log(self, logconf: LogConfig) -> None:
+        self._logs.pop(id(logconf), None)
+
+    def wait_for_log(self) -> bool:
+        """Sleep to the next log block due; False (nothing flown) when none is started or the
+        flight is over."""
+        if self._ended is not None or not self._logs:
+            return False
+        self.sleep((min(due for _, _, due in self._logs.values()) - self.k) * self.dt)
+        return True
+
+    def _send_logs(self) -> None:
+        due = [(conf, every) for conf, every, k in self._logs.values() if k == self.k]
+        if not due:
+            return
+        snapshot, stamp = self.snapshot(), int(round(self.time * 1000)) & 0xFFFFFF  # the firmware's 24-bit ms tick
+        for conf, every in due:
+            self._logs[id(conf)] = (conf, every, self.k + every)
+            self._in_callback = True
+            try:
+                conf.data_received_cb.call(stamp, conf.unpack(snapshot), conf)
+            finally:
+                self._in_callback = False
+
+    def snapshot(self) -> Snapshot:
+        """The vehicle now, as its log variables read it (the last step's estimate and command)."""
+        d, cols = self.data, self.row.columns
+        log, sensed = self._progress[1], self._progress[3] if len(self._progress) > 3 else b""
+        if sensed:
+            estimate = struct.unpack_from("6d", sensed, len(sensed) - 12 * 8)
+        else:
+            estimate = (*d.qpos[0:3], *d.qvel[0:3])
+        command = struct.unpack_from(f"{cols}d", log, len(log) - 8 * cols) if log else (0.0,) * cols
+        thrust = command[self.row.command.start]
+        rotors = command[self.row.rotor_commands]
+        if math.isnan(thrust):  # a rotor-level command: the thrust its rotors make
+            thrust = float(sum(rotors))
+        battery = self.profile.battery
+        return Snapshot(self.time, estimate[0:3], estimate[3:6], tuple(d.qpos[3:7]), tuple(d.qvel[3:6]), thrust,
+                        tuple(rotors), float(max(self.vehicle.thrust_max)),
+                        max(battery.voltage_start - battery.sag_rate * self.time, 0.0),
+                        self._kf.cov[0] if self._kf is not None else 0.0)
 
     def _place_on_floor(self, start) -> None:
         """At rest on the floor below `start` (x, y; the floor plan's middle if None), motors off."""
@@ -270,25 +404,27 @@ class SimCrazyflie:
     def flight(self) -> Flight:
         """The flight so far. Not ended by a crash: REACHED_GOAL when the vehicle is at the
         map's goal (within SimConfig.goal_tolerance), or landed right below it; else TIMEOUT."""
-        n = len(self._log) // (8 * self.row.columns)
-        rows = np.frombuffer(bytes(self._log), count=n * self.row.columns).reshape(n, self.row.columns).copy()
+        cols, log = self.row.columns, self._progress[1] or bytearray()
+        n = len(log) // (8 * cols)
+        rows = np.frombuffer(bytes(log), count=n * cols).reshape(n, cols).copy()
         table = np.frombuffer(bytes(self._refs), count=n * REF_COLUMNS).reshape(n, REF_COLUMNS)
-        log = flight_log(np.arange(n) * self.dt, table, rows, self.row, self.vehicle, self.actuation)
+        flown = flight_log(np.arange(n) * self.dt, table, rows, self.row, self.vehicle, self.actuation)
+        sensed = sensed_log(n, self._progress[3]) if len(self._progress) > 3 and not self.profile.is_ideal else None
         end = self.data.qpos[0:3].copy()
         if self._ended is not None:
             status, message, hit = self._ended
-            return Flight(status, message, self.time, end, hit, log)
+            return Flight(status, message, self.time, end, hit, flown, sensed)
         goal, tol = self.world.goal, self.config.goal_tolerance
         if goal is None:
             return Flight(Status.TIMEOUT, f"the script ended at t={self.time:.3f} s (the map has no goal)",
-                          self.time, end, None, log)
+                          self.time, end, None, flown, sensed)
         landed = self.planner.state == IDLE and end[2] - self._floor_z < LANDED_HEIGHT
         off = np.hypot(*(end[:2] - goal[:2]))
         if off < tol and (landed or abs(end[2] - goal[2]) < tol):
             return Flight(Status.REACHED_GOAL, end_message(Status.REACHED_GOAL, self.time) +
-                          (" (landed)" if landed else ""), self.time, end, None, log)
-        return Flight(Status.TIMEOUT, f"the script ended at t={self.time:.3f} s, {np.linalg.norm(end - goal):.3f} m "
-                      "from the goal", self.time, end, None, log)
+                          (" (landed)" if landed else ""), self.time, end, None, flown, sensed)
+        return Flight(Status.TIMEOUT, f"the script ended at t={self.time:.3f} s" + (" landed" if landed else "") +
+                      from_goal(end, goal, tol), self.time, end, None, flown, sensed)
 
 
 _real_sleep = time.sleep  # the wall clock's, kept before a script's time.sleep is replaced

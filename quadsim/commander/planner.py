@@ -7,7 +7,9 @@ States: IDLE (motors off), FLYING, LANDING (IDLE again once the landing piece is
     go_to     one 7th-order piece from the current setpoint (position, velocity, acceleration,
               yaw rate) to the target at rest, absolute or relative; or a straight line (linear)
     start_trajectory  an uploaded piecewise polynomial from now, time stretched by time_scale
-              (> 1 slower), optionally reversed, optionally shifted to start at the last setpoint
+              (> 1 slower), optionally reversed, optionally turned about its first point by
+              the last setpoint's yaw less its own first yaw (relative yaw), optionally shifted
+              to start at the last setpoint (relative position)
     stop      IDLE at once
 
 Every piece starts and ends with zero jerk (the firmware's "7th order, no jerk"): position,
@@ -94,13 +96,16 @@ def constant(position, yaw: float) -> PiecewisePolynomial:
 
 @dataclass(frozen=True)
 class _Run:
-    """A trajectory being flown: started at t_begin (s), stretched by timescale, shifted (3,) m."""
+    """A trajectory being flown: started at t_begin (s), stretched by timescale, turned by
+    `turn` rad about the vertical through `pivot` (3,) m (its first point), shifted (3,) m."""
 
     trajectory: PiecewisePolynomial
     t_begin: float
     timescale: float = 1.0
     shift: np.ndarray = field(default_factory=lambda: np.zeros(3))
     reversed: bool = False
+    turn: float = 0.0
+    pivot: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def end_time(self) -> float:
         return self.t_begin + self.trajectory.duration * self.timescale
@@ -123,6 +128,14 @@ class _Run:
             d = traj.evaluate(np.array([0.0 if self.reversed else traj.duration]))[0]
             rows[over] = 0.0
             rows[over, REF_POSITION], rows[over, REF_YAW] = d[:3], d[3]
+        if self.turn:
+            c, s = math.cos(self.turn), math.sin(self.turn)
+            rows[:, REF_POSITION] -= self.pivot
+            for cols in (REF_POSITION, REF_VELOCITY, REF_ACCELERATION, REF_JERK):
+                x, y = rows[:, cols.start].copy(), rows[:, cols.start + 1].copy()
+                rows[:, cols.start], rows[:, cols.start + 1] = c * x - s * y, s * x + c * y
+            rows[:, REF_POSITION] += self.pivot
+            rows[:, REF_YAW] += self.turn
         rows[:, REF_POSITION] += self.shift
         return rows
 
@@ -192,12 +205,12 @@ class Planner:
         return 0
 
     def start_trajectory(self, trajectory: PiecewisePolynomial, current: Setpoint, t: float, time_scale: float = 1.0,
-                         relative: bool = False, reversed: bool = False) -> int:
-        shift = np.zeros(3)
-        if relative:
-            first = _Run(trajectory, t, time_scale, np.zeros(3), reversed).at(t)
-            shift = current.position - first.position
-        self.run, self.state = _Run(trajectory, t, float(time_scale), shift, bool(reversed)), FLYING
+                         relative: bool = False, reversed: bool = False, relative_yaw: bool = False) -> int:
+        first = _Run(trajectory, t, time_scale, np.zeros(3), reversed).at(t)
+        turn = normalize_angle(current.yaw - first.yaw) if relative_yaw else 0.0
+        shift = current.position - first.position if relative else np.zeros(3)
+        self.run = _Run(trajectory, t, float(time_scale), shift, bool(reversed), turn, first.position.copy())
+        self.state = FLYING
         return 0
 
     def stop(self) -> int:

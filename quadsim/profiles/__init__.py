@@ -84,6 +84,9 @@ def _warn_inert(profile: Profile) -> None:
         warnings.warn(f"profile {where}: the mocap settings reach the controller only through an estimator "
                       "or the offboard architecture; set estimator.type or architecture, or they change nothing",
                       stacklevel=3)
+    if profile.plugin == "offboard" and profile.architecture != "offboard":
+        warnings.warn(f"profile {where}: plugin 'offboard' places a plug-in controller on the lab computer of the "
+                      "offboard architecture; set architecture 'offboard', or it changes nothing", stacklevel=3)
 
 
 def as_profile(spec) -> Profile | None:

@@ -192,6 +192,13 @@ class Profile:
                                                          "estimate's position and velocity and the vehicle's own "
                                                          "attitude; offboard: position loop at the mocap rate over a "
                                                          "radio")
+    plugin: str = choice("onboard", ARCHITECTURES, "where a plug-in controller runs under architecture offboard: "
+                                                   "onboard, every control step on the lab's position and velocity "
+                                                   "and the vehicle's own attitude and gyro, as the firmware's "
+                                                   "controllers do; offboard, on the lab computer at the mocap rate "
+                                                   "on the estimate and the last mocap attitude, its CTBR or "
+                                                   "ThrustAttitude command over the radio to the onboard rate or "
+                                                   "attitude loop")
     radio: Radio = section(Radio)
     goal_tolerance: float | None = num(None, "m", 0.0, open_lo=True, optional=True,
                                        doc="how near the goal a flight must settle to reach it (null: SimConfig's)")

@@ -195,8 +195,8 @@ class Simulator:
             with timers.off():
                 code = fly(data, table, lim, progress)
         except ControllerError as e:
-            if progress[0] == 0 and not isinstance(e, ControllerRaised):
-                raise  # the first command is unusable: a plug-in error, before anything flew
+            if not isinstance(e, ControllerRaised):
+                raise  # its reset or first command is unusable: a plug-in error (quadsim.sim.plugins)
             failure = e
         except BaseException as e:  # Ctrl-C or a bug: keep what was flown, let the caller save it
             failure = e

@@ -62,6 +62,7 @@ def controller_failed(controller, k: int, e: BaseException) -> BaseException:
     interruption is returned as it is, to pass on."""
     if not user_failure(e):
         return e
-    if k == 0:
-        return ControllerError(f"controller {type(controller).__name__}: {describe(e)} on its first update")
+    if k == 0:  # quadsim's own words on the command as they are, the plug-in's exception with its line
+        said = str(e) if isinstance(e, ControllerError) else describe(e)
+        return ControllerError(f"controller {type(controller).__name__}: {said} on its first update")
     return ControllerRaised()

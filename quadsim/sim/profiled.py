@@ -41,8 +41,9 @@ from quadsim.control.inner import InnerLoops
 from quadsim.control.layout import REF_COLUMNS
 from quadsim.control.mixer import mix
 from quadsim.control.plugins import reset_controller
-from quadsim.control.protocol import ThrustAttitude
+from quadsim.control.protocol import CTBR, ThrustAttitude
 from quadsim.control.se3 import controller_constants, se3_wrench
+from quadsim.errors import ControllerError
 from quadsim.physics.actuation import Motors, add_payload, set_motor_lag
 from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, add_ground_effect, aero_wrench
 from quadsim.physics.wind import in_zones, wind_series
@@ -50,10 +51,11 @@ from quadsim.profiles.schema import Profile
 from quadsim.sim.flightlog import SensedLog
 from quadsim.sim.plugins import ReferenceView, controller_failed
 from quadsim.sim.sensors import Imu, KalmanFilter, Mocap, steps_of
-from quadsim.sim.termination import termination
+from quadsim.sim.termination import FLYING, termination
 from quadsim.world.scene import build_spec
 
 ZERO = (0.0, 0.0, 0.0)
+RADIO_LEVELS = (CTBR, ThrustAttitude)  # what a lab computer sends a Crazyflie's onboard loops
 SENSED_COLUMNS = 12  # estimated position (3), estimated velocity (3), wind (3), last mocap position (3)
 
 
@@ -154,9 +156,27 @@ def profiled_model(world, timestep, profile: Profile) -> mujoco.MjModel:
 def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     """Fly `table` with `profile`'s effects; the contract of Simulator._fly_python (returns the
     termination code, progress[0] the steps begun, progress[1] the log bytearray)."""
+    steps = profiled_steps(sim, profile, data, lim, progress, len(table) + 1)
+    next(steps)
+    try:
+        steps.send((table, True))
+    except StopIteration as end:  # termination ends every flight by the end of its reference
+        return end.value
+    raise AssertionError("termination ends every flight at the end of its reference")
+
+
+def profiled_steps(sim, profile: Profile, data, lim, progress, n: int, crash_contacts=None):
+    """The profiled loop as a generator, for callers that learn the reference a block at a time
+    (the commander): it starts when sent the first block, a pair (table, on): table (m,
+    REF_COLUMNS) the rows of the next m control steps, on False for motors off (no controller;
+    each row's position is set to the vehicle's, the reference an idle vehicle logs). Past a
+    block it yields its estimator (the KalmanFilter, None for truth: what the firmware's
+    estimator would log) for the next; it returns the termination code (StopIteration's value)
+    when a check ends the flight, or FLYING after n steps. crash_contacts(qpos, qvel): the
+    contacts that count when there are any (None: data.ncon, every contact). The same random
+    draws as fly_profiled for the same n."""
     model, vehicle, cfg = sim.model, sim.vehicle, sim.config
     step, nstep, dt = mujoco.mj_step, sim.substeps, cfg.control_dt
-    n = len(table) + 1
     rng = np.random.default_rng(profile.seed)
     wind = wind_series(profile.wind, n, dt, rng).tolist() if profile.wind.active else None
     zones = profile.wind.zones
@@ -184,6 +204,11 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     c = controller_constants(vehicle, cfg.gains, outer_dt if offboard else dt)
     mc, integral = sim.mixer.constants, [0.0, 0.0, 0.0]
     plugin, actuate = sim.controller, sim.actuation
+    # A plug-in offboard (profile.plugin): on the lab computer at the mocap rate, its command over
+    # the radio to the onboard loop of its level, flown every step (Actuation's handler) on the
+    # vehicle's own attitude and gyro.
+    plugin_offboard = plugin is not None and offboard and profile.plugin == "offboard"
+    handlers, plugin_calls = actuate.handlers, 0
     need_rotation = (offboard and plugin is None) or drag_on or ground  # R: the attitude loop's, the wrench's
     est = EstimatedState(data)
     qpos0, qvel0 = data.qpos.tolist(), data.qvel.tolist()
@@ -203,8 +228,8 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     pack_command = struct.Struct("8d").pack
     ref_row = struct.Struct(f"{REF_COLUMNS}d")
     read_ref, ref_bytes = ref_row.unpack_from, ref_row.size  # a row when the built-in law runs
-    rows = memoryview(table.reshape(-1))
     width = REF_COLUMNS
+    motors_off = (0.0, 0.0, 0.0, 0.0, *map(float, vehicle.thrust_min))
     ref_view = None
     if plugin is not None:
         ref_view = ReferenceView()
@@ -214,13 +239,22 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
     progress.append(sensed)
     pack_sensed = struct.Struct(f"{SENSED_COLUMNS}d").pack
     held_frame = (math.nan,) * 3
+    table, on = yield
+    rows, k0, k_next = memoryview(table.reshape(-1)), 0, len(table)
     for k in range(n):
         progress[0] = k
         qpos = read_qpos()
         qvel = read_qvel()
-        code = termination(lim, k, data.ncon, qpos, qvel)
+        ncon = data.ncon
+        if ncon and crash_contacts is not None:
+            ncon = crash_contacts(qpos, qvel)
+        code = termination(lim, k, ncon, qpos, qvel)
         if code:
             return code
+        if k == k_next:  # the block is flown: the next one
+            table, on = yield kf
+            rows, k0, k_next = memoryview(table.reshape(-1)), k, k + len(table)
+        j = k - k0  # the step's row in the block
         log += qpos_mv
         log += qvel_mv
         log += act_mv
@@ -249,9 +283,12 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
                 est_qvel = [*kf.v, wx, wy, wz]
 
         # Control.
-        if offboard and plugin is None:  # the lab's split of the built-in se3
+        if not on:  # motors off; the reference is where the vehicle is
+            rows[j * width], rows[j * width + 1], rows[j * width + 2] = qpos[0], qpos[1], qpos[2]
+            u1, mx, my, mz, f1, f2, f3, f4 = motors_off
+        elif offboard and plugin is None:  # the lab's split of the built-in se3
             if run_outer:
-                u1, quat = se3_thrust_attitude(c, integral, est_qpos, est_qvel, read_ref(table, k * ref_bytes))
+                u1, quat = se3_thrust_attitude(c, integral, est_qpos, est_qvel, read_ref(table, j * ref_bytes))
                 in_flight.append((k + radio, ThrustAttitude(u1, quat)))
             while in_flight and in_flight[0][0] <= k:
                 held = in_flight.pop(0)[1]
@@ -265,8 +302,20 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
             u1 = held.thrust
             f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
         elif plugin is None:
-            u1, mx, my, mz = se3_wrench(c, integral, est_qpos, est_qvel, read_ref(table, k * ref_bytes))
+            u1, mx, my, mz = se3_wrench(c, integral, est_qpos, est_qvel, read_ref(table, j * ref_bytes))
             f1, f2, f3, f4 = mix(mc, u1, mx, my, mz)
+        elif plugin_offboard:
+            if run_outer:  # on the lab computer: the estimate and the last mocap attitude (est_qpos)
+                command = _plugin_update(plugin, est, est_qpos, est_qvel, ref_view, rows, j, width, k * dt,
+                                         plugin_calls)
+                _guarded(plugin_calls, plugin, _radio_command, command)
+                plugin_calls += 1
+                in_flight.append((k + radio, command))
+            while in_flight and in_flight[0][0] <= k:
+                held = in_flight.pop(0)[1]
+            # onboard: the loop of the command's level on the true attitude and the gyro
+            u1, mx, my, mz, f1, f2, f3, f4 = _guarded(plugin_calls, plugin, handlers[type(held)], held, qpos,
+                                                      (0.0, 0.0, 0.0, wx, wy, wz))
         else:
             if offboard:  # a plug-in flies onboard, as the firmware's controllers do: every control
                 # step, on the lab's position and velocity (from its mocap frames) and the vehicle's
@@ -274,7 +323,7 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
                 plugin_qpos, plugin_qvel = [*est_qpos[0:3], *qpos[3:7]], [*est_qvel[0:3], wx, wy, wz]
             else:
                 plugin_qpos, plugin_qvel = est_qpos, est_qvel
-            command = _plugin_update(plugin, est, plugin_qpos, plugin_qvel, ref_view, rows, k, width, dt)
+            command = _plugin_update(plugin, est, plugin_qpos, plugin_qvel, ref_view, rows, j, width, k * dt, k)
             u1, mx, my, mz, f1, f2, f3, f4 = _guarded(k, plugin, actuate, command, est)
         log += pack_command(u1, mx, my, mz, f1, f2, f3, f4)
         w_now = wind[k] if wind is not None and in_zones(zones, qpos[0], qpos[1], qpos[2]) else ZERO
@@ -318,13 +367,22 @@ def fly_profiled(sim, profile: Profile, data, table, lim, progress) -> int:
             else:
                 kf.predict(ZERO)
         step(model, data, nstep)
-    raise AssertionError("termination ends every flight at the end of its reference")
+    return FLYING  # n steps flown: the caller's limit
 
 
-def _plugin_update(plugin, est, qpos, qvel, ref_view, rows, k, width, dt):
+def _plugin_update(plugin, est, qpos, qvel, ref_view, rows, j, width, t, calls):
+    """The plug-in's update at time t (s) on qpos, qvel and the block's row j; `calls`: its
+    updates so far (the first one's failure is a plug-in error, as _guarded says)."""
     est.set(qpos, qvel)
-    ref_view._mv[:] = rows[k * width:(k + 1) * width]
-    return _guarded(k, plugin, plugin.update, k * dt, est, ref_view)
+    ref_view._mv[:] = rows[j * width:(j + 1) * width]
+    return _guarded(calls, plugin, plugin.update, t, est, ref_view)
+
+
+def _radio_command(command) -> None:
+    """ControllerError unless `command` is a level the radio carries to an onboard loop."""
+    if type(command) not in RADIO_LEVELS:
+        raise ControllerError(f"update() returned {type(command).__name__}; a plug-in offboard (profile plugin "
+                        f"'offboard') sends its command over the radio: return {' or '.join(t.__name__ for t in RADIO_LEVELS)}")
 
 
 def _guarded(k: int, plugin, call, *args):

@@ -1,0 +1,1 @@
+"""cflib.utils: the helpers lab scripts import."""
