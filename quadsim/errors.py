@@ -117,3 +117,23 @@ def user_failure(e: BaseException) -> bool:
     """Whether `e`, out of user code, is that code's failure: any Exception, or its own exit
     (user_exit). False for a real interruption, which must pass on."""
     return isinstance(e, Exception) or user_exit(e)
+
+
+def interruption(e: BaseException) -> BaseException:
+    """What to raise for `e`, out of user code, when it is no user_failure: the real
+    interruption it stems from (a script that answers Ctrl-C with sys.exit was interrupted),
+    else `e` itself."""
+    seen: BaseException | None = e
+    while seen is not None:
+        if isinstance(seen, KeyboardInterrupt):
+            return seen
+        seen = seen.__context__
+    return e
+
+
+def pass_interruption(e: BaseException) -> None:
+    """Raise `e`'s interruption unless `e`, out of user code, is that code's failure (then
+    return, for the caller to say so): the first line of `except BaseException as e:` around
+    user code."""
+    if not user_failure(e):
+        raise interruption(e)

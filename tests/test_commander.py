@@ -2,12 +2,15 @@
 trajectory in simulated time; the firmware planner's semantics against independent numbers."""
 
 import json
+import math
 import time
 
 import numpy as np
 import pytest
 
 from quadsim.commander import SimCrazyflie, run_script
+from quadsim.commander.crazyflie import TOUCHDOWN_SPEED
+from quadsim.profiles import load_profile
 from quadsim.commander.planner import FLYING, IDLE, Planner, at_rest, no_jerk_piece
 from quadsim.planning.export import load_crazyflie_csv
 from quadsim.planning.polynomial import PiecewisePolynomial
@@ -157,3 +160,98 @@ def test_readme_lab_script_runs(tmp_path, monkeypatch, run_cli):
     (tmp_path / "lab.py").write_text(script)
     code, out, err = run_cli("run", "lab.py", "--map", "map1", "--json")
     assert code == 0 and json.loads(out)["status"] == "reached_goal", err
+
+
+def _script(tmp_path, body: str, name: str = "lab.py"):
+    path = tmp_path / name
+    path.write_text("import time\n\n\ndef main(cf):\n    hl = cf.high_level_commander\n" +
+                    "".join(f"    {line}\n" for line in body.strip().splitlines()))
+    return path
+
+
+def test_a_sleep_past_the_time_limit_is_refused_before_it_is_flown(tmp_path, run_cli):
+    script = _script(tmp_path, "hl.takeoff(1.0, 2.0)\ntime.sleep(1.0)\ntime.sleep(1e9)")
+    start = time.perf_counter()
+    code, out, err = run_cli("run", script, "--map", "map1")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert f"error: {script}:8: time.sleep(1000000000.0) would take the flight to 1e+09 s" in err
+    assert "--max-time" in err and time.perf_counter() - start < 30  # refused, not flown (it grew to 1.6 GB)
+    forever = _script(tmp_path, "while True:\n    time.sleep(0.5)")  # a loop's sleeps count in all
+    code, _, err = run_cli("run", forever, "--map", "map1", "--max-time", "3")
+    assert code == 2 and "past the 3 s it may last" in err
+    code, _, err = run_cli("run", forever, "--map", "map1", "--max-time", "601")
+    assert code == 2 and "more than the 600 s one flight may" in err
+
+
+def test_sleep_refuses_what_python_refuses(tmp_path):
+    world = load_world("map1")
+    for arg, error in (("-1", ValueError), ("float('nan')", ValueError), ("'1'", TypeError)):
+        with pytest.raises(error) as python:
+            time.sleep(eval(arg))
+        cf, flight, _ = run_script(_script(tmp_path, f"time.sleep({arg})"), world)
+        assert flight.status == "error" and f"{error.__name__}: {python.value} (at lab.py:6)" in flight.message
+
+
+def test_a_missing_script_is_no_such_file(run_cli, tmp_path):
+    code, _, err = run_cli("run", tmp_path / "nosuch.py", "--map", "map1")
+    assert code == 2 and err.strip() == f"error: {tmp_path / 'nosuch.py'}: no such file; pass the lab script SCRIPT.py"
+    (tmp_path / "notes.txt").write_text("x")
+    code, _, err = run_cli("run", tmp_path / "notes.txt", "--map", "map1")
+    assert code == 2 and "not a Python file" in err
+
+
+def test_run_takes_a_profile_and_a_controller(tmp_path, map1_csv, run_cli):
+    script = tmp_path / "lab.py"
+    script.write_text(LAB_SCRIPT.format(csv=str(map1_csv)))
+    ideal = json.loads(run_cli("run", script, "--map", "map1", "--json")[1])
+    code, out, err = run_cli("run", script, "--map", "map1", "--json", "--profile", "lab", "--controller", "mellinger")
+    lab = json.loads(out)
+    assert code == 0 and lab["status"] == "reached_goal" and lab["controller"] == "mellinger", err
+    # the lab's unmodelled 4.6 g payload sags the hover (its Table I z errors), the ideal world's does not
+    assert lab["mean_abs_position_error"][2] > 5 * ideal["mean_abs_position_error"][2]
+    cf, flight, _ = run_script(script, load_world("map1"), profile=load_profile("lab"))
+    assert flight.sensed is not None and np.isfinite(flight.sensed.mocap_position[-1]).all()  # the lab's mocap flew
+
+
+@pytest.mark.parametrize("height, landed", [(0.0, True), (0.05, True), (0.08, False), (0.3, False)])
+def test_a_low_slow_touchdown_is_a_landing_a_drop_a_collision(tmp_path, height, landed):
+    script = _script(tmp_path, f"hl.takeoff(0.5, 1.0)\ntime.sleep(1.5)\nhl.land({height}, 1.0)\ntime.sleep(1.5)\n"
+                               "hl.stop()\ntime.sleep(1.0)")
+    cf, flight, _ = run_script(script, load_world("map1"))
+    drop = max(height - flight.log.position[-1, 2], 0.0)
+    if landed:  # at most a 5 cm drop with the motors off: TOUCHDOWN_SPEED
+        assert math.sqrt(2 * 9.81 * drop) < TOUCHDOWN_SPEED
+        assert flight.status == "timeout" and "landed" in flight.message and cf.data.qpos[2] < 0.02
+    else:
+        assert flight.status == "collision" and flight.collided_with == "floor"
+
+
+def test_a_tilted_touchdown_is_a_collision():
+    cf = SimCrazyflie(load_world("map1"))
+    cf.sleep(0.2)  # resting on the floor, motors off
+    qpos, qvel = cf.data.qpos.tolist(), [0.0, 0.0, -0.2, 0.0, 0.0, 0.0]  # touching it, slow
+    assert cf.data.ncon and cf._crash_contacts(qpos, qvel) == 0
+    for degrees, crash in ((30, False), (50, True)):
+        half = math.radians(degrees) / 2
+        tilted = qpos[:3] + [math.cos(half), math.sin(half), 0.0, 0.0]
+        assert (cf._crash_contacts(tilted, qvel) > 0) == crash
+
+
+def test_a_script_that_ends_away_from_the_goal_says_how_far(tmp_path):
+    world = load_world("map1")
+    cf, flight, _ = run_script(_script(tmp_path, "hl.takeoff(1.0, 1.0)\ntime.sleep(2.0)"), world)
+    distance = np.linalg.norm(cf.data.qpos[0:3] - world.goal)
+    assert flight.status == "timeout"
+    assert flight.message == f"the script ended at t=2.000 s, {distance:.3f} m from the goal " \
+                             f"(tolerance {cf.config.goal_tolerance:g} m)"
+
+
+def test_relative_yaw_turns_a_trajectory_to_the_current_yaw():
+    line = PiecewisePolynomial(np.array([2.0]), np.zeros((1, 8, 4)))
+    line.coefficients[0, 1, 0] = 0.5  # x = 0.5 t: 1 m along +x, yaw 0
+    p = Planner()
+    facing_y = at_rest([1.0, 1.0, 1.0], math.pi / 2)
+    p.start_trajectory(line, facing_y, 0.0, relative=True, relative_yaw=True)
+    end = p.setpoint(2.0)
+    np.testing.assert_allclose(end.position, [1.0, 2.0, 1.0], atol=1e-12)  # along +y, from where it was
+    assert end.yaw == pytest.approx(math.pi / 2)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -17,7 +18,7 @@ from quadsim.control.se3 import SE3, THRUST_HEADROOM, Gains
 from quadsim.errors import QuadsimError
 from quadsim.planning.trajectory import Circle, Hover, flat_outputs
 from quadsim.sim import SimConfig, Simulator, open_world
-from quadsim.sim.experiments import step_response
+from quadsim.sim.experiments import step_metrics, step_response
 from quadsim.sim.flightlog import Status
 from quadsim.world import world_from_dict
 from quadsim.world.scene import compile_scene
@@ -294,3 +295,40 @@ def test_the_attitude_error_is_half_the_vee_of_the_rotation_matrices_skew_part()
         m = rd.T @ r - r.T @ rd
         expected = 0.5 * np.array([m[2, 1], m[0, 2], m[1, 0]])
         np.testing.assert_allclose(attitude_error(tuple(desired), tuple(actual)), expected, atol=1e-12)
+
+
+def test_a_step_that_settles_with_an_offset_is_measured_against_its_settled_value():
+    """A second-order response (zeta 0.6, wn 4 rad/s) that moves 70% of the commanded step, from a
+    start offset below the commanded one: scipy's response of the same model, scaled, gives the
+    rise, overshoot and settling a control engineer reads off it."""
+    zeta, wn, gain, offset = 0.6, 4.0, 0.7, -0.1  # gain: the settled change / the step; offset: m at the step
+    t = np.linspace(0.0, 6.0, 3001)
+    _, y = signal.step(signal.lti([wn * wn], [1.0, 2 * zeta * wn, wn * wn]), T=t)
+    rise = t[np.argmax(y >= 0.9)] - t[np.argmax(y >= 0.1)]
+    settle = t[np.nonzero(np.abs(y - 1) > 0.02)[0][-1] + 1]
+    start, target = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.5])
+    positions = np.tile(start, (len(t), 1))
+    positions[:, 2] += offset + gain * 0.5 * y
+    m = step_metrics(t, positions, start, target)
+    assert m.rise_time == pytest.approx(rise, abs=0.01) and m.settling_time == pytest.approx(settle, abs=0.01)
+    assert m.overshoot == pytest.approx(y.max() - 1.0, abs=1e-3)
+    assert m.settled == pytest.approx(gain, abs=1e-3)
+    assert m.steady_state_error == pytest.approx(0.5 - offset - gain * 0.5, abs=1e-3)  # m from the command
+    assert m.damping_ratio == pytest.approx(zeta, abs=0.02) and m.natural_frequency == pytest.approx(wn, rel=0.02)
+
+
+def test_the_lab_step_has_a_rise_and_a_settling_time(run_cli):
+    code, out, err = run_cli("step", "--axis", "z", "--size", "0.5", "--profile", "lab", "--gain-scale", "0.7",
+                             "--json")
+    m = json.loads(out)
+    assert code == 0, err
+    assert 0.3 < m["rise_time"] < 1.5 and 0.5 < m["settling_time"] < 3.5  # they were NaN
+    assert 0.1 < m["steady_state_error"] < 0.25  # the lab's payload: the report's Fig. 1 has 0.25 m
+    assert 0.3 < m["damping_ratio"] < 1.5  # it was the fit's bound, 20
+    assert m["settled"] == pytest.approx(1.0, abs=0.05)  # it moves the step, offset throughout
+
+
+def test_a_step_that_does_not_move_has_no_times():
+    t = np.linspace(0.0, 2.0, 101)
+    m = step_metrics(t, np.tile([0.0, 0.0, 1.0], (101, 1)), [0, 0, 1], [0, 0, 1.5])
+    assert math.isnan(m.rise_time) and math.isnan(m.settling_time) and m.steady_state_error == pytest.approx(0.5)

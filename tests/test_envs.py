@@ -235,3 +235,54 @@ def test_physics_rate_is_checked():
         gym.make("quadsim/Hover-v0", physics_rate=-5)
     with pytest.raises(QuadsimError, match="agent_rate 100 Hz must divide the control rate 250 Hz"):
         gym.make("quadsim/Hover-v0", physics_rate=250)
+
+
+def test_a_wrong_action_is_refused_as_gymnasium_asks_not_padded_or_cut():
+    env = gym.make("quadsim/Hover-v0").unwrapped
+    env.reset(seed=0)
+    for shape in [(3,), (5,), (2, 4), (1, 4)]:
+        with pytest.raises(ValueError, match=rf"action: expected shape \(4,\), got \({shape[0]},"):
+            env.step(np.zeros(shape, np.float32))
+    for bad in [None, "abcd", np.array(["a", "b", "c", "d"])]:
+        with pytest.raises(TypeError, match=r"action: expected an array of numbers of shape \(4,\)"):
+            env.step(bad)
+    env.step([0.0, 0.0, 0.0, 0.0])  # a list of four numbers is an action
+    vec = gym.make_vec("quadsim/Hover-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match=r"expected shape \(4, 4\), got \(3, 4\)"):
+        vec.step(np.zeros((3, 4), np.float32))
+
+
+def test_a_non_finite_action_ends_its_episode_unstepped():
+    env = gym.make("quadsim/Hover-v0").unwrapped
+    obs, _ = env.reset(seed=0)
+    after, reward, terminated, truncated, info = env.step(np.array([np.nan, 0, 0, 0], np.float32))
+    assert terminated and not truncated and info["status"] == "non_finite_action" and "nan" in info["message"]
+    assert reward == -env.copies.reward.crash and np.array_equal(after, obs)  # not stepped
+    vec = gym.make_vec("quadsim/Hover-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    actions = np.tile(vec.unwrapped.copies.actions.hover, (3, 1)).astype(np.float32)
+    actions[1, 2] = np.inf
+    _, reward, terminated, _, info = vec.step(actions)
+    assert terminated.tolist() == [False, True, False] and list(info["status"]) == ["flying", "non_finite_action",
+                                                                                      "flying"]
+    assert reward[1] == -vec.unwrapped.copies.reward.crash and reward[0] > 0
+    _, reward, terminated, _, info = vec.step(np.tile(vec.unwrapped.copies.actions.hover, (3, 1)))
+    assert not terminated.any() and reward[1] == 0  # the next step reset it (Gymnasium's NEXT_STEP)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"num_envs": -3}, "num_envs -3: pass a whole number of copies >= 1"),
+    ({"num_envs": 0}, "num_envs 0"),
+    ({"num_envs": 2.5}, "num_envs 2.5"),
+    ({"num_envs": 2, "time_limit": -1}, "time_limit -1: pass a finite number > 0"),
+    ({"num_envs": 2, "time_limit": float("nan")}, "time_limit nan"),
+    ({"num_envs": 2, "agent_rate": 0}, "agent_rate 0"),
+])
+def test_bad_constructor_arguments_are_a_clear_value_error(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        gym.make_vec("quadsim/Hover-v0", vectorization_mode="vector_entry_point", **kwargs)
+    single = {k: v for k, v in kwargs.items() if k != "num_envs"}
+    if single:
+        with pytest.raises(ValueError, match=message):
+            gym.make("quadsim/Hover-v0", **single)

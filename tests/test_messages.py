@@ -43,3 +43,17 @@ def test_no_display_names_screenshot_in_python_and_the_flag_on_the_cli(tmp_path,
         replay.view(path)
     code, _, err = run_cli("replay", path)
     assert code == 2 and "render it with --screenshot out.png" in err and "replay.screenshot" not in err
+
+
+def test_a_timeout_says_how_far_from_the_goal_against_the_tolerance(tiny_map):
+    """The lab's unmodelled payload sags the hover ~0.1 m: under a 5 cm tolerance it never settles."""
+    import numpy as np
+
+    import quadsim
+
+    world = quadsim.load_world(tiny_map)
+    result = quadsim.fly(world, profile=["lab", {"goal_tolerance": 0.05}])
+    flight = result.flight
+    distance = np.linalg.norm(flight.end_position - world.goal)
+    assert flight.status == "timeout" and distance > 0.05
+    assert flight.message.endswith(f", {distance:.3f} m from the goal (tolerance 0.05 m)")

@@ -115,3 +115,55 @@ def test_a_batched_sweep_keeps_an_ideal_profiles_goal_tolerance():
     alone = worker.fly_task(tasks[0])
     [batched] = worker._fly_chunk(tasks)
     assert batched["flight_time"] == alone["flight_time"]
+
+
+class LabSplit:
+    """The built-in se3's position half, as the report's lab split it, as a plug-in: thrust +
+    attitude at the outer loop's rate (quadsim.sim.profiled.se3_thrust_attitude)."""
+
+    def __init__(self, vehicle):
+        from quadsim.control.se3 import Gains, controller_constants
+
+        self.c = controller_constants(vehicle, Gains(), 0.01)  # the lab's 100 Hz mocap rate
+
+    def reset(self):
+        self.integral = [0.0, 0.0, 0.0]
+
+    def update(self, t, s, r):
+        from quadsim.sim.profiled import se3_thrust_attitude
+
+        ref = (*r.position, *r.velocity, *r.acceleration, *r.jerk, 0.0, 0.0, 0.0, r.yaw, r.yaw_rate)
+        u1, q = se3_thrust_attitude(self.c, self.integral, [*s.position, *s.quaternion],
+                                    [*s.velocity, *s.angular_velocity], ref)
+        return ThrustAttitude(u1, q)
+
+
+def test_a_plug_in_offboard_flies_at_the_mocap_rate_over_the_radio_as_the_built_in_split():
+    lab = load_profile("lab")
+    built_in = Simulator(WORLD, CONFIG, profile=lab).run(CIRCLE, stop_at_goal=False)
+    offboard = Simulator(WORLD, CONFIG, LabSplit, load_profile("lab", {"plugin": "offboard"})).run(
+        CIRCLE, stop_at_goal=False)
+    onboard = Simulator(WORLD, CONFIG, LabSplit, lab).run(CIRCLE, stop_at_goal=False)
+    assert len(offboard.log) == len(built_in.log) == len(onboard.log)
+    # the same law, the same lab: the same flight to rounding (the onboard loop in quaternions)
+    np.testing.assert_allclose(offboard.log.position, built_in.log.position, atol=1e-9)
+    # onboard (every control step, no radio) it is another flight
+    assert np.abs(onboard.log.position - built_in.log.position).max() > 1e-3
+
+
+def test_a_plug_in_offboard_must_send_what_the_radio_carries():
+    class Moments:
+        def __init__(self, vehicle):
+            self.weight = vehicle.mass * vehicle.gravity
+
+        def reset(self):
+            pass
+
+        def update(self, t, s, r):
+            return ThrustMoments(self.weight, (0.0, 0.0, 0.0))
+
+    sim = Simulator(WORLD, CONFIG, Moments, load_profile("lab", {"plugin": "offboard"}))
+    with pytest.raises(ControllerError, match="sends its command over the radio: return CTBR or ThrustAttitude"):
+        sim.run(Hover((0.0, 0.0, 1.5), 1.0))
+    with pytest.warns(UserWarning, match="set architecture 'offboard', or it changes nothing"):
+        load_profile({"plugin": "offboard"})

@@ -136,7 +136,11 @@ def add_controller_args(p: argparse.ArgumentParser, several: bool = False) -> No
     g.add_argument("--controller", default=DEFAULT, metavar="SPEC" + (",SPEC" if several else ""),
                    help=f"the controller: a built-in ({', '.join(BUILTINS)}), FILE.py:Class or module:Class, "
                         "a class built as Class(vehicle) with reset() and update(t, state, reference) (see "
-                        f"README 'Your own controller'); default {DEFAULT}"
+                        f"README 'Your own controller'); default {DEFAULT}. Under a profile with architecture "
+                        "offboard (lab) the built-in se3 flies the lab's split (position loop at the mocap rate, "
+                        "attitude onboard), while a plug-in flies onboard, as the firmware's controllers do: every "
+                        "control step, on the lab's position and velocity and the vehicle's own attitude and gyro; "
+                        "--plugin-offboard runs it on the lab computer instead"
                         + ("; several, comma-separated, fly every setting with each" if several else ""))
     g.add_argument("--gain-scale", type=positive_float, default=1.0, metavar="K",
                    help="multiply the built-in se3's gains by K (the report flew its first lab at 0.7), and those "
@@ -163,15 +167,20 @@ def add_profile_args(p: argparse.ArgumentParser) -> None:
                         "--profile lab --profile wind.json (default: ideal)")
     g.add_argument("--seed", type=seed_number, metavar="N",
                    help="seed of the flight's random generator, a whole number >= 0 (default: the profile's)")
+    g.add_argument("--plugin-offboard", action="store_true",
+                   help="with a plug-in controller and a profile with architecture offboard (lab): run the plug-in "
+                        "on the lab computer, at the mocap rate, on the estimate and the last mocap attitude; it "
+                        "returns CTBR or ThrustAttitude, sent over the radio (its latency) to the onboard rate or "
+                        "attitude loop (the profile's plugin 'offboard')")
 
 
 def profile_from_args(args):
-    """The Profile of --profile (merged in order) and --seed."""
+    """The Profile of --profile (merged in order), --plugin-offboard and --seed."""
     from dataclasses import replace
 
     from quadsim.profiles import load_profile
 
-    profile = load_profile(*args.profile)
+    profile = load_profile(*args.profile, *([{"plugin": "offboard"}] if args.plugin_offboard else []))
     if args.seed is not None:
         profile = replace(profile, seed=args.seed)
     return profile

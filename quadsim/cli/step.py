@@ -17,9 +17,13 @@ MAX_STEP = 20.0  # m: beyond this a step measures the rotors' limits, not the co
 def add_parser(sub) -> None:
     p = sub.add_parser("step", help="fly a step response and report rise, overshoot, settling",
                        description=f"Hover at {list(HOVER_POINT)} m, step the setpoint by SIZE metres along "
-                                   "AXIS and report rise time (10-90%), overshoot (fraction of the step), "
-                                   "settling time (2%), steady-state error (m) and the damping ratio and "
-                                   "natural frequency of a fitted second-order model (the report's Fig. 1).")
+                                   "AXIS and report, measured from where the response starts to where it "
+                                   "settles (as a control engineer reads a step with an offset): rise time "
+                                   "(10-90% of the settled change), overshoot (beyond the settled value, a fraction "
+                                   "of the change), settling time (within 2% of the change around the settled "
+                                   "value), steady-state error (the settled offset from the command, m) and the "
+                                   "damping ratio and natural frequency of a fitted second-order model (the "
+                                   "report's Fig. 1).")
     p.add_argument("--axis", choices=sorted(AXES), default="z", help="axis of the step (default z)")
     p.add_argument("--size", type=finite_float, default=0.5, metavar="METRES", help="step size in m (default 0.5)")
     p.add_argument("--duration", type=finite_float, default=5.0, metavar="S",
@@ -35,7 +39,7 @@ def print_metrics(m, indent: str = "") -> None:
     print(f"{indent}rise time           {m.rise_time:.3f} s")
     print(f"{indent}overshoot           {m.overshoot:.1%}")
     print(f"{indent}settling time (2%)  {m.settling_time:.3f} s")
-    print(f"{indent}steady-state error  {m.steady_state_error * 1000:.2f} mm")
+    print(f"{indent}steady-state error  {m.steady_state_error * 1000:.2f} mm (settled at {m.settled:.1%} of the step)")
     print(f"{indent}damping ratio       {m.damping_ratio:.3f} (fitted; natural frequency {m.natural_frequency:.3f} rad/s)")
 
 

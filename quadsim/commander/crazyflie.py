@@ -28,7 +28,7 @@ import numpy as np
 from quadsim.commander.memory import PIECE_BYTES, Memory
 from quadsim.commander.planner import IDLE, Planner, Setpoint
 from quadsim.commander.telemetry import CONTROLLERS, Log, LogConfig, Param, Snapshot
-from quadsim.control.layout import REF_COLUMNS
+from quadsim.control.layout import QPOS, REF_COLUMNS
 from quadsim.control.plugins import DEFAULT, build_controller, is_builtin_se3
 from quadsim.errors import LimitError, QuadsimError
 from quadsim.limits import MAX_FLIGHT_TIME, SCRIPT_TIME, check_flight_time
@@ -43,12 +43,15 @@ from quadsim.world import World
 from quadsim.world.scene import FLOOR
 
 # A touchdown is a landing, not a crash, below both (and a crash above either):
-# - speed: what a drop of 0.10 m with the motors off reaches, sqrt(2 g h) = 1.40 m/s. Lab scripts
-#   land to a few centimetres and stop() the motors (land(0.05, 2.0): a 4.2 cm drop onto the
-#   motor mounts it stands on, 0.91 m/s); the airframe is made for it;
+# - speed: 1.0 m/s, what a 5 cm drop with the motors off reaches (sqrt(2 g h) = 0.99 m/s). Lab
+#   scripts land to a few centimetres and stop the motors (land(0.05, 2.0) then stop(): a 4.2 cm
+#   drop onto the motor mounts the vehicle stands on, 0.91 m/s); faster, MuJoCo's (default, soft)
+#   floor contact lets the 8 mm mounts sink until the vehicle's centre passes below the floor
+#   (at 1.3 m/s): the mark of a hard impact. The speed is the larger of the step's and the step's
+#   before, as the first contact has already slowed the vehicle;
 # - tilt: 45 degrees. Beyond 48 degrees the propeller tips (45 mm props 13.3 mm above the motor
-#   mounts, assets/crazyflie.xml) reach the floor before the motor mounts do: a crash.
-TOUCHDOWN_SPEED = math.sqrt(2 * 9.81 * 0.10)  # m/s
+#   mounts, assets/crazyflie.xml) reach the floor before the motor mounts do.
+TOUCHDOWN_SPEED = math.sqrt(2 * 9.81 * 0.05)  # m/s
 TOUCHDOWN_TILT = math.radians(45.0)
 LANDED_HEIGHT = 0.02  # m above the floor: the vehicle sits on it
 _REALTIME_CHUNK = 0.02  # s of simulated time between checks of the wall clock
@@ -329,11 +332,12 @@ class SimCrazyflie:
 
     def _crash_contacts(self, qpos, qvel) -> int:
         """Contacts that end the flight: all but the floor's in a gentle touchdown (slower than
-        TOUCHDOWN_SPEED, tilted less than TOUCHDOWN_TILT)."""
-        d = self.data
+        TOUCHDOWN_SPEED now and a step before, tilted less than TOUCHDOWN_TILT)."""
+        d, log = self.data, self._progress[1]
         x, y = qpos[4], qpos[5]
-        gentle = (qvel[0] ** 2 + qvel[1] ** 2 + qvel[2] ** 2 < TOUCHDOWN_SPEED ** 2
-                  and 1.0 - 2.0 * (x * x + y * y) >= self._cos_tilt)
+        before = struct.unpack_from("3d", log, len(log) - 8 * (self.row.columns - QPOS)) if log else qvel
+        gentle = (max(qvel[0] ** 2 + qvel[1] ** 2 + qvel[2] ** 2, before[0] ** 2 + before[1] ** 2 + before[2] ** 2)
+                  < TOUCHDOWN_SPEED ** 2 and 1.0 - 2.0 * (x * x + y * y) >= self._cos_tilt)
         return sum(1 for c in d.contact[:d.ncon] if not (gentle and self._floor in (c.geom1, c.geom2)))
 
     # -- log blocks (quadsim.commander.telemetry) ----------------------------------------

@@ -27,7 +27,7 @@ from unittest import mock
 from quadsim.commander import cflib as cflib_shim
 from quadsim.commander.cflib import crtp
 from quadsim.commander.crazyflie import SimCrazyflie
-from quadsim.errors import LimitError, QuadsimError, UserCodeError, describe, user_failure
+from quadsim.errors import LimitError, QuadsimError, UserCodeError, describe, pass_interruption
 from quadsim.limits import SCRIPT_TIME
 from quadsim.sim import SimConfig
 from quadsim.sim.flightlog import Flight, Status
@@ -89,7 +89,8 @@ def _run(path: Path, cf: SimCrazyflie) -> BaseException | None:
         try:
             namespace = runpy.run_path(str(path), run_name="__main__")
         except BaseException as e:
-            if cf.links_opened or isinstance(e, LimitError) or not user_failure(e):
+            pass_interruption(e)
+            if cf.links_opened or isinstance(e, LimitError):
                 raise
             raise UserCodeError(f"{path}: running it raised {_said(e, path)}") from None
         if cf.links_opened:
@@ -106,8 +107,7 @@ def _run(path: Path, cf: SimCrazyflie) -> BaseException | None:
     except UserCodeError:
         raise
     except BaseException as e:
-        if not user_failure(e):
-            raise
+        pass_interruption(e)
         return e
     return None
 

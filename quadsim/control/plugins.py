@@ -16,7 +16,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from quadsim.errors import ControllerError, describe, user_failure
+from quadsim.errors import ControllerError, describe, pass_interruption
 
 DEFAULT = "se3"
 BUILTINS = {"se3": None, "mellinger": "quadsim.control.mellinger:Mellinger", "pid": "quadsim.control.pid:PID"}
@@ -48,8 +48,7 @@ def controller_limits(controller):
     try:
         limits = getattr(found, "feasibility_limits", None)
     except BaseException as e:  # a property or metaclass of the plug-in's that raises or exits
-        if not user_failure(e):
-            raise
+        pass_interruption(e)
         raise ControllerError(f"controller '{controller_label(controller)}': reading its feasibility_limits raised "
                               f"{describe(e)}") from None
     if limits is not None and not isinstance(limits, FeasibilityLimits):
@@ -103,8 +102,7 @@ def _import(module_name: str, spec: str):
     try:
         return importlib.import_module(module_name)
     except BaseException as e:
-        if not user_failure(e):
-            raise
+        pass_interruption(e)
         raise ControllerError(f"controller '{spec}': importing {module_name} raised {describe(e)}") from None
 
 
@@ -121,8 +119,7 @@ def _load_file(path: Path, spec: str):
         module_spec.loader.exec_module(module)
     except BaseException as e:
         del sys.modules[name]
-        if not user_failure(e):
-            raise
+        pass_interruption(e)
         raise ControllerError(f"controller '{spec}': running {path} raised {describe(e)}") from None
     return module
 
@@ -145,8 +142,7 @@ def build_controller(controller, vehicle):
         try:
             instance = cls(vehicle)
         except BaseException as e:
-            if not user_failure(e):
-                raise
+            pass_interruption(e)
             raise ControllerError(f"controller '{label}': building it as {cls.__name__}(vehicle) raised "
                                   f"{describe(e)}") from None
     else:
@@ -163,8 +159,7 @@ def reset_controller(controller, label: str | None = None) -> None:
     try:
         controller.reset()
     except BaseException as e:
-        if not user_failure(e):
-            raise
+        pass_interruption(e)
         raise ControllerError(f"controller '{label or type(controller).__name__}': its reset() raised "
                               f"{describe(e)}") from None
 
@@ -190,8 +185,7 @@ def check_controller(controller, vehicle, position=(0.0, 0.0, 1.0)) -> None:
     try:
         command = instance.update(0.0, state, reference)
     except BaseException as e:
-        if not user_failure(e):
-            raise
+        pass_interruption(e)
         raise ControllerError(f"controller '{label}': its first update raised {describe(e)}") from None
     try:
         Actuation(vehicle)(command, state)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.errors import QuadsimError, UserCodeError, describe, user_failure
+from quadsim.errors import QuadsimError, UserCodeError, describe, pass_interruption
 
 PlannerFunction = Callable[..., object]
 
@@ -46,8 +46,7 @@ def load_planner(spec: str) -> PlannerFunction:
             try:
                 loader_spec.loader.exec_module(module)
             except BaseException as e:
-                if not user_failure(e):
-                    raise
+                pass_interruption(e)
                 raise UserCodeError(f"--planner {spec}: importing {where} raised {describe(e)}") from None
             sys.modules[module_name] = module
     else:
@@ -56,8 +55,7 @@ def load_planner(spec: str) -> PlannerFunction:
         except ImportError as e:
             raise QuadsimError(f"--planner {spec}: cannot import module '{where}' ({e})") from None
         except BaseException as e:
-            if not user_failure(e):
-                raise
+            pass_interruption(e)
             raise UserCodeError(f"--planner {spec}: importing module '{where}' raised {describe(e)}") from None
     function = getattr(module, name, None)
     if not callable(function):
@@ -75,8 +73,7 @@ def user_waypoints_or_trajectory(function: PlannerFunction, label: str, world, s
     try:
         out = function(world, world.start.copy(), world.goal.copy(), speed)
     except BaseException as e:
-        if not user_failure(e):
-            raise
+        pass_interruption(e)
         raise UserCodeError(f"--planner {label}: the function raised {describe(e, skip=1)}") from None
     if hasattr(out, "duration") and hasattr(out, "sample") and not isinstance(out, np.ndarray):
         duration = getattr(out, "duration")
@@ -109,6 +106,5 @@ class UserTrajectory:
         try:
             return self.trajectory.sample(t)
         except BaseException as e:
-            if not user_failure(e):
-                raise
+            pass_interruption(e)
             raise UserCodeError(f"--planner {self.label}: the trajectory's sample() raised {describe(e)}") from None

@@ -69,8 +69,9 @@ def _axis_panels(fig, log, t):
 def plot_step_response(flight: Flight, metrics: StepMetrics, start, target, step_time: float,
                        path: str | Path) -> Path:
     """Fig. 1: each axis's position against its reference, time from the step (s), and on the
-    stepped axis the 10-90% rise, the overshoot peak and the settling time with its 2% band.
-    start, target: (3,) m; the step happens at `step_time` s of the flight."""
+    stepped axis, measured from where the response starts to where it settles (StepMetrics),
+    the 10-90% rise, the overshoot peak, the settled value with its 2% band and the settling
+    time. start, target: (3,) m commanded; the step happens at `step_time` s of the flight."""
     start, target = np.asarray(start, float), np.asarray(target, float)
     log = flight.log
     t = log.time - step_time
@@ -78,25 +79,29 @@ def plot_step_response(flight: Flight, metrics: StepMetrics, start, target, step
     axes = _axis_panels(fig, log, t)
     i = int(np.argmax(np.abs(target - start)))
     after = t >= 0
-    progress = step_progress(log.position[after], start, target)
-    level = lambda fraction: start[i] + fraction * (target[i] - start[i])  # noqa: E731
     ax = axes[i]
-    t10, t90 = first_reaching(t[after], progress, 0.1), first_reaching(t[after], progress, 0.9)
-    if np.isfinite(t10) and np.isfinite(t90):
+    if np.isfinite(metrics.rise_time):
+        progress = step_progress(log.position[after], start, target)
+        p0 = progress[0]
+        level = lambda fraction: start[i] + (p0 + fraction * metrics.settled) * (target[i] - start[i])  # noqa: E731
+        response = (progress - p0) / metrics.settled
+        t10, t90 = first_reaching(t[after], response, 0.1), first_reaching(t[after], response, 0.9)
         ax.axvspan(t10, t90, color=MARK, alpha=0.12, label=f"rise 10-90%: {metrics.rise_time:.3f} s")
         for fraction in (0.1, 0.9):
             ax.axhline(level(fraction), color=MARK, ls=":", lw=0.8)
-    if metrics.overshoot > 0:
-        peak = int(np.argmax(progress))
-        ax.plot(t[after][peak], log.position[after][peak, i], "v", color=MARK,
-                label=f"peak: overshoot {metrics.overshoot:.1%}")
+        if metrics.overshoot > 0:
+            peak = int(np.argmax(response))
+            ax.plot(t[after][peak], log.position[after][peak, i], "v", color=MARK,
+                    label=f"peak: overshoot {metrics.overshoot:.1%}")
+        else:
+            ax.plot([], [], " ", label="no overshoot")
+        ax.axhspan(level(1 - SETTLING_BAND), level(1 + SETTLING_BAND), color="tab:green", alpha=0.15,
+                   label=f"settled value, {SETTLING_BAND:.0%} band")
+        if np.isfinite(metrics.settling_time):
+            ax.axvline(metrics.settling_time, color="tab:green", lw=1.2,
+                       label=f"settled: {metrics.settling_time:.3f} s")
     else:
-        ax.plot([], [], " ", label="no overshoot")
-    ax.axhspan(level(1 - SETTLING_BAND), level(1 + SETTLING_BAND), color="tab:green", alpha=0.15,
-               label=f"{SETTLING_BAND:.0%} band")
-    if np.isfinite(metrics.settling_time):
-        ax.axvline(metrics.settling_time, color="tab:green", lw=1.2,
-                   label=f"settled: {metrics.settling_time:.3f} s")
+        ax.plot([], [], " ", label="no response to measure")
     ax.legend(loc="best", fontsize=8)
     axes[-1].set_xlim(-LEAD, t[-1])
     axes[-1].set_xlabel("time from the step (s)")

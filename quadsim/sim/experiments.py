@@ -15,15 +15,23 @@ from quadsim.sim import SimConfig, Simulator, open_world
 
 AXES = {"x": 0, "y": 1, "z": 2}
 HOVER_POINT = (0.0, 0.0, 1.0)  # m, where step experiments start
-SETTLING_BAND = 0.02  # fraction of the step
+SETTLING_BAND = 0.02  # fraction of the settled change
+SETTLED_TAIL = 0.1  # the last fraction of a response's samples whose mean is its settled value
+MIN_SETTLED = 0.05  # fraction of the step: a response that settles nearer its start did not respond
 
 
 @dataclass(frozen=True)
 class StepMetrics:
-    """rise_time: s from 10% to 90% of the step. overshoot: peak beyond the target as a
-    fraction of the step. settling_time: s until it stays within 2% of the step.
-    steady_state_error: m, distance from the target at the end. damping_ratio and
-    natural_frequency (rad/s): of the second-order model fitted to the response."""
+    """A step response measured from where it starts to where it settles, as a control engineer
+    reads one (a response offset from its command, before and after, still has a rise and a
+    settling time): rise_time: s from 10% to 90% of the settled change. overshoot: the peak beyond the
+    settled value, as a fraction of the settled change. settling_time: s until it stays within
+    2% of the settled change around the settled value (NaN if it never does).
+    steady_state_error: m, the offset of the settled position from the command. settled: the
+    settled change as a fraction of the commanded step (1: it moved as far as asked). damping_ratio and
+    natural_frequency (rad/s): of the second-order model (with its own gain) fitted to the
+    response. A response that does not move (settled below MIN_SETTLED of the step) has NaN
+    times, overshoot and fit."""
 
     rise_time: float
     overshoot: float
@@ -31,6 +39,7 @@ class StepMetrics:
     steady_state_error: float
     damping_ratio: float
     natural_frequency: float
+    settled: float = 1.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -60,27 +69,35 @@ def first_reaching(t: np.ndarray, progress: np.ndarray, level: float) -> float:
 
 
 def step_metrics(t: np.ndarray, positions: np.ndarray, start, target) -> StepMetrics:
-    """Metrics of the response `positions` (N, 3) at times `t` (N,) s from the step, moving
-    from `start` to `target` (m): progress is the projection on the step direction, 0 to 1."""
+    """Metrics of the response `positions` (N, 3) at times `t` (N,) s from the step, commanded
+    from `start` to `target` (m), measured from its first sample to its settled value (the mean
+    of its last SETTLED_TAIL of samples), along the step direction."""
     target = np.asarray(target, float)
     progress = step_progress(positions, start, target)
-    t10, t90 = first_reaching(t, progress, 0.1), first_reaching(t, progress, 0.9)
-    outside = np.nonzero(np.abs(progress - 1.0) > SETTLING_BAND)[0]
+    tail = max(1, int(round(SETTLED_TAIL * len(t))))
+    settled = float(progress[-tail:].mean() - progress[0])
+    error = float(np.linalg.norm(positions[-tail:].mean(axis=0) - target))
+    if not abs(settled) >= MIN_SETTLED:  # it did not move (or NaN): nothing to time
+        return StepMetrics(math.nan, math.nan, math.nan, error, math.nan, math.nan, settled)
+    response = (progress - progress[0]) / settled  # 0 where it starts, 1 where it settles
+    t10, t90 = first_reaching(t, response, 0.1), first_reaching(t, response, 0.9)
+    outside = np.nonzero(np.abs(response - 1.0) > SETTLING_BAND)[0]
     if len(outside) == 0:
         settling = 0.0
     elif outside[-1] + 1 < len(t):
         settling = float(t[outside[-1] + 1])
     else:
         settling = math.nan
-    fit = least_squares(lambda p: second_order_step(t, p[0], p[1]) - progress, x0=[2.0, 0.8],
-                        bounds=([1e-3, 0.05], [1e3, 20.0]))
+    fit = least_squares(lambda p: p[2] * second_order_step(t, p[0], p[1]) - response, x0=[2.0, 0.8, 1.0],
+                        bounds=([1e-3, 0.05, 0.5], [1e3, 20.0, 2.0]))
     return StepMetrics(
         rise_time=float(t90 - t10),
-        overshoot=float(max(progress.max() - 1.0, 0.0)),
+        overshoot=float(max(response.max() - 1.0, 0.0)),
         settling_time=settling,
-        steady_state_error=float(np.linalg.norm(positions[-1] - target)),
+        steady_state_error=error,
         damping_ratio=float(fit.x[1]),
         natural_frequency=float(fit.x[0]),
+        settled=settled,
     )
 
 

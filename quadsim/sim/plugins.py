@@ -14,7 +14,7 @@ import numpy as np
 
 from quadsim.control.layout import (ANGULAR_VELOCITY, POSITION, QUATERNION, REF_ACCELERATION, REF_COLUMNS, REF_JERK,
                                     REF_POSITION, REF_SNAP, REF_VELOCITY, REF_YAW, REF_YAW_RATE, VELOCITY)
-from quadsim.errors import ControllerError, describe, user_failure
+from quadsim.errors import ControllerError, describe, interruption, user_failure
 
 
 class StateView:
@@ -61,7 +61,7 @@ def controller_failed(controller, k: int, e: BaseException) -> BaseException:
     KeyboardInterrupt it raises: quadsim.errors.user_exit) is such an error too; a real
     interruption is returned as it is, to pass on."""
     if not user_failure(e):
-        return e
+        return interruption(e)
     if k == 0:  # quadsim's own words on the command as they are, the plug-in's exception with its line
         said = str(e) if isinstance(e, ControllerError) else describe(e)
         return ControllerError(f"controller {type(controller).__name__}: {said} on its first update")

@@ -1,0 +1,89 @@
+"""A blown-up simulation ends as diverged, with what MuJoCo reported, on every path: the python
+and numba loops, a plug-in, the batch, the profiled loop, the environments and the commander.
+MuJoCo used to answer a NaN or huge acceleration by resetting the vehicle to the model's
+origin, and the flight then ran to a timeout (wind [1e308, 0, 0] with drag, payload 1e300 kg)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import quadsim
+from quadsim.control.se3 import SE3
+from quadsim.planning.trajectory import Hover
+from quadsim.sim import SimConfig, Simulator, native, open_world
+from quadsim.sim.batch import fly_batch
+
+BLOWN = {"wind": {"steady": [1e308, 0.0, 0.0]}, "aero": {"rotor_drag": True}}
+HEAVY = {"payload": {"mass": 1e300}}
+ENGINES = ["python"] + (["numba"] if native.available() else [])
+
+
+def _huge_gravity(sim: Simulator) -> Simulator:
+    """The physics (not the controller's Vehicle) under a gravity of 1e300 m/s^2: MuJoCo's qacc is huge."""
+    sim.model.opt.gravity[2] = -1e300
+    return sim
+
+
+def _is_blowup(flight) -> None:
+    assert flight.status == "diverged", flight.message
+    assert "MuJoCo: " in flight.message and "Nan, Inf or huge value in QACC" in flight.message
+    assert flight.end_time < 0.01  # at the first control step after the blow-up, not a timeout seconds later
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_the_built_in_loops_end_a_blow_up_as_diverged(engine):
+    sim = _huge_gravity(Simulator(open_world(), SimConfig(engine=engine)))
+    _is_blowup(sim.run(Hover((0.0, 0.0, 1.5), 2.0)))
+
+
+def test_a_plug_in_and_the_batch_end_a_blow_up_as_diverged():
+    _is_blowup(_huge_gravity(Simulator(open_world(), SimConfig(), controller=SE3)).run(Hover((0.0, 0.0, 1.5), 2.0)))
+    sims = [_huge_gravity(Simulator(open_world(), SimConfig(engine=e))) for e in ENGINES]
+    for flight in fly_batch(sims, [Hover((0.0, 0.0, 1.5), 2.0)] * len(sims)):
+        _is_blowup(flight)
+
+
+@pytest.mark.filterwarnings("ignore:Inertia matrix is too close to singular")  # MuJoCo's, on the 1e300 kg model
+@pytest.mark.parametrize("profile", [BLOWN, HEAVY], ids=["wind 1e308", "payload 1e300"])
+@pytest.mark.parametrize("controller", [None, SE3], ids=["se3", "plug-in"])
+def test_the_profiled_loop_ends_the_reported_blow_ups_as_diverged(tiny_map, profile, controller):
+    _is_blowup(quadsim.fly(quadsim.load_world(tiny_map), profile=profile, controller=controller).flight)
+
+
+def test_fly_says_diverged_with_the_position_in_three_digits(run_cli, tiny_map, tmp_path):
+    profile = tmp_path / "blown.json"
+    profile.write_text(json.dumps(BLOWN))
+    code, out, err = run_cli("fly", tiny_map, "--profile", profile, "--json")
+    result = json.loads(out)
+    assert code == 1 and result["status"] == "diverged"
+    assert "e+30" in result["message"] and "QACC at DOF 0" in result["message"]  # 1e301 m, not 300 digits
+
+
+def test_an_environment_ends_a_blown_up_episode_as_diverged():
+    gym = pytest.importorskip("gymnasium")
+    import quadsim.envs  # noqa: F401  (registers the environments)
+
+    if not native.available():
+        pytest.skip("profiles in the environments need the compiled step")
+    env = gym.make("quadsim/Hover-v0", profile=BLOWN).unwrapped
+    env.reset(seed=0)
+    _, reward, terminated, truncated, info = env.step(env.copies.actions.hover.astype(np.float32))
+    assert terminated and not truncated and info["status"] == "diverged", info
+    assert "MuJoCo: Nan, Inf or huge value in QACC" in info["message"] and reward < 0
+    env.reset(seed=1)  # the next episode starts afresh: the warning was told once, for the copy that blew up
+    _, _, terminated, _, info = env.step(env.copies.actions.hover.astype(np.float32))
+    assert terminated and "QACC" in info["message"]
+
+
+def test_the_commander_ends_a_blow_up_as_diverged(tiny_map):
+    from quadsim.commander import SimCrazyflie
+    from quadsim.profiles import as_profile
+
+    cf = SimCrazyflie(quadsim.load_world(tiny_map), profile=as_profile(BLOWN))
+    cf.high_level_commander.takeoff(1.0, 2.0)
+    cf.sleep(1.0)
+    flight = cf.flight()
+    assert flight.status == "diverged" and "QACC" in flight.message and flight.end_time < 0.01
