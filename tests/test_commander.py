@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from quadsim.commander import SimCrazyflie, run_script
-from quadsim.commander.crazyflie import TOUCHDOWN_SPEED
+from quadsim.commander.crazyflie import TOUCHDOWN_DROP
 from quadsim.profiles import load_profile
 from quadsim.commander.planner import FLYING, IDLE, Planner, at_rest, no_jerk_piece
 from quadsim.planning.export import load_crazyflie_csv
@@ -219,8 +219,8 @@ def test_a_low_slow_touchdown_is_a_landing_a_drop_a_collision(tmp_path, height, 
                                "hl.stop()\ntime.sleep(1.0)")
     cf, flight, _ = run_script(script, load_world("map1"))
     drop = max(height - flight.log.position[-1, 2], 0.0)
-    if landed:  # at most a 5 cm drop with the motors off: TOUCHDOWN_SPEED
-        assert math.sqrt(2 * 9.81 * drop) < TOUCHDOWN_SPEED
+    if landed:  # at most a 5 cm drop with the motors off
+        assert drop < TOUCHDOWN_DROP
         assert flight.status == "timeout" and "landed" in flight.message and cf.data.qpos[2] < 0.02
     else:
         assert flight.status == "collision" and flight.collided_with == "floor"

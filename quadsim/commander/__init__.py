@@ -1,6 +1,7 @@
-"""Lab scripts against the simulator: a Crazyflie with cflib's high-level commander
-(quadsim.commander.crazyflie), the firmware's planner (planner), and running a script's
-main(cf) in simulated time (script).
+"""Lab scripts against the simulator: a Crazyflie with cflib's high-level commander, parameters,
+log blocks and trajectory memory (quadsim.commander.crazyflie, telemetry, memory), the
+firmware's planner (planner), cflib's modules on it (quadsim.commander.cflib), and running a
+script in simulated time (script).
 It imports the layers up to quadsim.sim."""
 
 from quadsim.commander.crazyflie import HighLevelCommander, SimCrazyflie

@@ -12,7 +12,7 @@ until the script's next command, with the controller given (the built-in se3, or
 `stabilizer.controller` picks pid, mellinger or se3 before the first sleep). While the planner
 is idle the motors are off and the logged reference is the vehicle's own position. A crash ends
 the flight (quadsim.sim.termination); a touchdown on the floor is a landing, not a crash, when it
-is slower than TOUCHDOWN_SPEED and tilted less than TOUCHDOWN_TILT.
+is slower than a TOUCHDOWN_DROP fall and tilted less than TOUCHDOWN_TILT.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from quadsim.world import World
 from quadsim.world.scene import FLOOR
 
 # A touchdown is a landing, not a crash, below both (and a crash above either):
-# - speed: 1.0 m/s, what a 5 cm drop with the motors off reaches (sqrt(2 g h) = 0.99 m/s). Lab
+# - speed: what a 5 cm drop with the motors off reaches, sqrt(2 g h) = 0.99 m/s. Lab
 #   scripts land to a few centimetres and stop the motors (land(0.05, 2.0) then stop(): a 4.2 cm
 #   drop onto the motor mounts the vehicle stands on, 0.91 m/s); faster, MuJoCo's (default, soft)
 #   floor contact lets the 8 mm mounts sink until the vehicle's centre passes below the floor
@@ -51,7 +51,7 @@ from quadsim.world.scene import FLOOR
 #   before, as the first contact has already slowed the vehicle;
 # - tilt: 45 degrees. Beyond 48 degrees the propeller tips (45 mm props 13.3 mm above the motor
 #   mounts, assets/crazyflie.xml) reach the floor before the motor mounts do.
-TOUCHDOWN_SPEED = math.sqrt(2 * 9.81 * 0.05)  # m/s
+TOUCHDOWN_DROP = 0.05  # m
 TOUCHDOWN_TILT = math.radians(45.0)
 LANDED_HEIGHT = 0.02  # m above the floor: the vehicle sits on it
 _REALTIME_CHUNK = 0.02  # s of simulated time between checks of the wall clock
@@ -168,6 +168,7 @@ class SimCrazyflie:
         self._lim = limits(self.config, world.bounds.tolist(), (0.0, 0.0, 0.0), self._max_steps + 1,
                            self._max_steps + 1)
         self._cos_tilt = math.cos(TOUCHDOWN_TILT)
+        self._touchdown2 = 2.0 * self.vehicle.gravity * TOUCHDOWN_DROP  # (m/s)^2, the drop's speed squared
         self._progress: list = [0, None, 0]  # quadsim.sim.profiled's: steps, log bytes, rows, then sensing
         self._steps = None  # the profiled loop, started by the first sleep
         self._kf = None  # its estimator, once started
@@ -332,12 +333,12 @@ class SimCrazyflie:
 
     def _crash_contacts(self, qpos, qvel) -> int:
         """Contacts that end the flight: all but the floor's in a gentle touchdown (slower than
-        TOUCHDOWN_SPEED now and a step before, tilted less than TOUCHDOWN_TILT)."""
+        a TOUCHDOWN_DROP fall now and a step before, tilted less than TOUCHDOWN_TILT)."""
         d, log = self.data, self._progress[1]
         x, y = qpos[4], qpos[5]
         before = struct.unpack_from("3d", log, len(log) - 8 * (self.row.columns - QPOS)) if log else qvel
         gentle = (max(qvel[0] ** 2 + qvel[1] ** 2 + qvel[2] ** 2, before[0] ** 2 + before[1] ** 2 + before[2] ** 2)
-                  < TOUCHDOWN_SPEED ** 2 and 1.0 - 2.0 * (x * x + y * y) >= self._cos_tilt)
+                  < self._touchdown2 and 1.0 - 2.0 * (x * x + y * y) >= self._cos_tilt)
         return sum(1 for c in d.contact[:d.ncon] if not (gentle and self._floor in (c.geom1, c.geom2)))
 
     # -- log blocks (quadsim.commander.telemetry) ----------------------------------------

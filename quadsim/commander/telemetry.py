@@ -66,8 +66,10 @@ def as_type(value: float, ctype: str):
     and wrapped as C casts it."""
     fmt, size = TYPES[ctype]
     if ctype in ("float", "FP16"):
-        return struct.unpack(fmt, struct.pack(fmt, value if abs(value) < 6.5e4 or ctype == "float" else
-                                              math.copysign(math.inf, value)))[0]
+        try:
+            return struct.unpack(fmt, struct.pack(fmt, value))[0]
+        except OverflowError:  # past the type's largest number: its infinity, as a C cast gives
+            return math.copysign(math.inf, value)
     bits = 8 * size
     wrapped = int(value) & ((1 << bits) - 1) if math.isfinite(value) else 0
     return wrapped - (1 << bits) if fmt[1].islower() and wrapped >= 1 << (bits - 1) else wrapped

@@ -2,9 +2,10 @@
 
 StateView and ReferenceView are views of MuJoCo's arrays and of the loop's reference buffer
 (quadsim.control.protocol's State and Reference); a plug-in that raises on its first update is
-a ControllerError (nothing flew), later it ends its flight with status error (ControllerRaised).
-Shared by the plain loop (quadsim.sim.loop), the profiled loop (quadsim.sim.profiled) and the
-commander.
+a ControllerError (nothing flew), later it ends its flight with status error (ControllerRaised);
+its own exit (sys.exit, a KeyboardInterrupt it raises) too, a real Ctrl-C passes on.
+Shared by the plain loop (quadsim.sim.loop) and the profiled loop (quadsim.sim.profiled),
+which the commander flies.
 """
 
 from __future__ import annotations
