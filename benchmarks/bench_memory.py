@@ -29,6 +29,7 @@ import tracemalloc
 import numpy as np
 
 LOG_TARGET_MB = 50.0
+GROWTH_TARGET_MB = 10.0  # a 100-flight slope; one flight's log kept by mistake would add ~100 MB
 MB = 1024 * 1024
 
 
@@ -136,6 +137,7 @@ def main(argv=None) -> None:
         return
 
     from bench_loop import machine
+    from results import figure, save
 
     print(f"machine: {machine()}\n")
     f = run_phase("flight60")
@@ -158,6 +160,12 @@ def main(argv=None) -> None:
     print(f"\nfly_batch of 64 flights, {args.batches} times ({b['flights']} flights)")
     print(f"  RSS MB after each batch    {after}  (start {b['rss_start_mb']:.1f}); peak RSS "
           f"{b['peak_rss_mb']:.1f} MB; one batch's 64 logs {b['logs_of_one_batch_mb']:.1f} MB")
+    save("bench_memory", [
+        figure("a 60 s flight's log (FlightLog.nbytes)", f["log_mb"], "MB", target=f"< {LOG_TARGET_MB:g}",
+               met=f["log_mb"] < LOG_TARGET_MB),
+        figure(f"memory over {s['flights']} fly() calls in a row (slope of RSS)", s["slope_mb_per_100_flights"],
+               "MB per 100 flights", target=f"< {GROWTH_TARGET_MB:g} (a leaked log is ~1 MB a flight)",
+               met=s["slope_mb_per_100_flights"] < GROWTH_TARGET_MB)])
 
 
 if __name__ == "__main__":

@@ -136,7 +136,7 @@ def add_controller_args(p: argparse.ArgumentParser, several: bool = False) -> No
     g.add_argument("--controller", default=DEFAULT, metavar="SPEC" + (",SPEC" if several else ""),
                    help=f"the controller: a built-in ({', '.join(BUILTINS)}), FILE.py:Class or module:Class, "
                         "a class built as Class(vehicle) with reset() and update(t, state, reference) (see "
-                        f"README 'Your own controller'); default {DEFAULT}. Under a profile with architecture "
+                        f"docs/controllers.md); default {DEFAULT}. Under a profile with architecture "
                         "offboard (lab) the built-in se3 flies the lab's split (position loop at the mocap rate, "
                         "attitude onboard), while a plug-in flies onboard, as the firmware's controllers do: every "
                         "control step, on the lab's position and velocity and the vehicle's own attitude and gyro; "
