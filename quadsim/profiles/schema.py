@@ -237,6 +237,12 @@ class Profile:
         description="onboard: the whole controller at the control rate, on the estimate's position and velocity "
                     "and the vehicle's own attitude; offboard: position loop at the mocap rate over a radio")] = \
         "onboard"
+    plugin: Annotated[Literal[ARCHITECTURES], Field(
+        description="where a plug-in controller runs under architecture offboard: onboard, every control step on "
+                    "the lab's position and velocity and the vehicle's own attitude and gyro, as the firmware's "
+                    "controllers do; offboard, on the lab computer at the mocap rate on the estimate and the last "
+                    "mocap attitude, its CTBR or ThrustAttitude command over the radio to the onboard rate or "
+                    "attitude loop")] = "onboard"
     radio: Radio = dataclasses.field(default_factory=Radio)
     goal_tolerance: num("m", "how near the goal a flight must settle to reach it (null: SimConfig's)",
                         optional=True, gt=0, le=5) = None
