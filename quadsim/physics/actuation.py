@@ -58,6 +58,12 @@ def battery_factor(battery: Battery, t: float) -> float:
     return (v / battery.voltage_full) ** 2 if v > 0 else 0.0
 
 
+def battery_voltage(battery: Battery, time: np.ndarray) -> np.ndarray:
+    """(N,) the battery's voltage (V) at the (N,) times `time` (s): the line battery_factor
+    follows, never below 0."""
+    return np.maximum(battery.voltage_start - battery.sag_rate * np.asarray(time, dtype=float), 0.0)
+
+
 class Motors:
     """command(k, cmd) -> the four actuator commands (N) for control step k, given the four rotor
     commands `cmd` (N), written out rotor by rotor (it runs every step). `n_steps` bounds k; the rotor-speed noise is drawn up front from `rng`."""

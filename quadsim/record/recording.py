@@ -28,11 +28,13 @@ a duration in seconds from the flight start, one row per control step, or per n-
     timeseries/position_error, timeseries/velocity_error
                             columns Scalars x, y, z of actual - desired (m, m/s)
     timeseries/rotor_speeds columns Scalars rotor 1..4 (rad/s)
+    timeseries/rotor_commands columns Scalars rotor 1..4, the thrust sent to each motor (N)
     timeseries/thrust       columns Scalars collective thrust command u1 (N)
   with a profile (quadsim.profiles) also:
     timeseries/position/estimated, timeseries/velocity/estimated
                             columns Scalars x, y, z the estimator gave the controller (m, m/s)
     timeseries/wind         columns Scalars x, y, z of the air at the vehicle (m/s)
+    timeseries/battery      columns Scalars the battery's voltage (V)
     flight/mocap            columns Points3D, the mocap frame the lab last received
 
 Everything time-varying goes through `send_columns`, one call per entity: per-axis series share
@@ -74,7 +76,7 @@ ENTITIES_STATIC = ("world/bounds", "world/obstacles", "world/start", "world/goal
 ENTITIES_TIME_SERIES = ("vehicle", "flight/desired_position", "flight/trail",
                         "timeseries/position", "timeseries/velocity",
                         "timeseries/position_error", "timeseries/velocity_error",
-                        "timeseries/rotor_speeds", "timeseries/thrust")
+                        "timeseries/rotor_speeds", "timeseries/rotor_commands", "timeseries/thrust")
 ENTITIES_EVENTS = ("events",)
 
 _AXIS_COLORS = ((228, 26, 28), (77, 175, 74), (55, 126, 184))  # x red, y green, z blue
@@ -347,7 +349,7 @@ def _log_states(rec, times: list, log: FlightLog) -> None:
     velocity[:, :3], velocity[:, 3:] = vd, v
     series = {"position": position, "velocity": velocity,
               "position_error": np.subtract(p, pd), "velocity_error": np.subtract(v, vd),
-              "rotor_speeds": log.rotor_speeds, "thrust": log.thrust}
+              "rotor_speeds": log.rotor_speeds, "rotor_commands": log.rotor_commands, "thrust": log.thrust}
     for name, values in series.items():
         rec.send_columns(f"timeseries/{name}", indexes=times, columns=[_scalars_column(values)])
     T = rr.Transform3D
@@ -369,7 +371,8 @@ def _log_sensing(rec, time: np.ndarray, sensed: SensedLog) -> None:
 
     times = [_time_column(time)]
     for name, values in (("position/estimated", sensed.estimated_position),
-                         ("velocity/estimated", sensed.estimated_velocity), ("wind", sensed.wind)):
+                         ("velocity/estimated", sensed.estimated_velocity), ("wind", sensed.wind),
+                         ("battery", sensed.battery_voltage)):
         rec.send_columns(f"timeseries/{name}", indexes=times, columns=[_scalars_column(values)])
     seen = np.isfinite(sensed.mocap_position).all(axis=1)
     if seen.any():
@@ -391,13 +394,15 @@ def _styles(rotors: int) -> tuple:
             widths = [4.0] * 3 + widths
         return rr.SeriesLines(names=names, colors=colors, widths=widths)
 
+    per_rotor = rr.SeriesLines(names=[f"rotor {i + 1}" for i in range(rotors)],
+                               colors=[_ROTOR_COLORS[i % 4] for i in range(rotors)])
     return (
         ("timeseries/position", axes(ref=True)),
         ("timeseries/velocity", axes(ref=True)),
         ("timeseries/position_error", axes(ref=False)),
         ("timeseries/velocity_error", axes(ref=False)),
-        ("timeseries/rotor_speeds", rr.SeriesLines(names=[f"rotor {i + 1}" for i in range(rotors)],
-                                                   colors=[_ROTOR_COLORS[i % 4] for i in range(rotors)])),
+        ("timeseries/rotor_speeds", per_rotor),
+        ("timeseries/rotor_commands", per_rotor),
         ("timeseries/thrust", rr.SeriesLines(names=["u1"], colors=[(90, 90, 90)])),
         ("flight/desired_position", rr.Points3D.from_fields(colors=[(0, 190, 255)], radii=0.025)),
         ("flight/trail", rr.LineStrips3D.from_fields(colors=[(230, 60, 200)], radii=0.005)),

@@ -108,12 +108,14 @@ class SensedLog:
     """What a profiled flight's sensors and estimator gave (quadsim.profiles), row for row with
     its FlightLog: estimated_position, estimated_velocity (N, 3) m, m/s, world: the estimate the
     controller saw; wind (N, 3) m/s, world: the air at the vehicle; mocap_position (N, 3) m: the
-    frame the lab last received (NaN before the first)."""
+    frame the lab last received (NaN before the first); battery_voltage (N,) V: the battery's
+    voltage (what the firmware logs as pm.vbat), the profile's battery model."""
 
     estimated_position: np.ndarray
     estimated_velocity: np.ndarray
     wind: np.ndarray
     mocap_position: np.ndarray
+    battery_voltage: np.ndarray
 
     def rows(self, index) -> "SensedLog":
         return SensedLog(**{f: getattr(self, f)[index] for f in self.__dataclass_fields__})

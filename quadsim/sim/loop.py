@@ -201,7 +201,7 @@ class Simulator:
         k, dt = progress[0], cfg.control_dt
         log = self._build_log(times, table, progress[1], progress[2])
         # The profiled path also kept what its sensors and estimator gave, a row a logged step.
-        sensed = sensed_log(len(log), progress[3]) if len(progress) > 3 else None
+        sensed = sensed_log(log.time, progress[3], self.profile) if len(progress) > 3 else None
         end = data.qpos[0:3].copy()  # the state that ended the flight (not logged: no command came from it)
         if failure is None:
             collided = self.contacts.collided_with(data) if data.ncon else None

@@ -42,7 +42,7 @@ from quadsim.control.layout import REF_COLUMNS
 from quadsim.control.mixer import mix
 from quadsim.control.protocol import ThrustAttitude
 from quadsim.control.se3 import controller_constants, se3_wrench
-from quadsim.physics.actuation import Motors, add_payload, set_motor_lag
+from quadsim.physics.actuation import Motors, add_payload, battery_voltage, set_motor_lag
 from quadsim.physics.aero import GROUND_EFFECT_MAX_GAIN, add_ground_effect, aero_wrench
 from quadsim.physics.wind import in_zones, wind_series
 from quadsim.profiles.schema import Profile
@@ -342,10 +342,12 @@ def _rotation(w, x, y, z):
             2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
 
 
-def sensed_log(n: int, sensed: bytearray) -> SensedLog:
-    """The SensedLog of a flight whose log has n rows, from the profiled loop's sensing bytes."""
+def sensed_log(time: np.ndarray, sensed: bytearray, profile: Profile) -> SensedLog:
+    """The SensedLog of a flight logged at `time` (N,) s, from the profiled loop's sensing bytes
+    and the profile's battery (a function of time alone, computed here rather than each step)."""
+    n = len(time)
     m = min(n, len(sensed) // (8 * SENSED_COLUMNS))  # an interrupt may leave the last step unsensed
     rows = np.full((n, SENSED_COLUMNS), np.nan)
     rows[:m] = np.frombuffer(sensed, count=m * SENSED_COLUMNS).reshape(m, SENSED_COLUMNS)
     return SensedLog(estimated_position=rows[:, 0:3], estimated_velocity=rows[:, 3:6], wind=rows[:, 6:9],
-                     mocap_position=rows[:, 9:12])
+                     mocap_position=rows[:, 9:12], battery_voltage=battery_voltage(profile.battery, time))

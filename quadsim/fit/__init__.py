@@ -1,0 +1,1 @@
+"""Calibration against flight logs (work in progress)."""
