@@ -22,7 +22,7 @@ LAYERS = (
     ("sim",),
     ("record",),
     ("mission",),
-    ("sweep", "envs", "commander"),
+    ("sweep", "envs", "commander", "fit"),
     ("cli", "__main__", "__init__"),
 )
 # The one reach upward, documented in quadsim/world/__init__.py: a generated map is kept only

@@ -26,7 +26,10 @@ from quadsim.errors import MapError, PlanningError, QuadsimError, WriteError
 # it in its own add_parser (tests/test_cli_startup.py keeps the two equal).
 COMMANDS = {
     "check": "validate a map file and print a summary",
+    "compare": "compare two flights of one reference (recordings or cfclient logs)",
     "compile": "write the MJCF scene of a map",
+    "excite": "the excitation flight for quadsim fit: export it for a Crazyflie, fly it here",
+    "fit": "identify a profile (payload, motors, drag, battery, mocap) from flight logs",
     "fly": "plan a map and fly it in MuJoCo (the main job)",
     "generate": "write a generated map (forest, maze, windows, hoops, city)",
     "plan": "plan a trajectory (A* + pruning + minimum snap) and print it",

@@ -14,11 +14,16 @@ src/drivers/src/motors.c):
     pm.vbat (V)   locSrv.x, .y, .z, .qx .. .qw (the mocap pose received)
     gyro.x, .y, .z (deg/s)   acc.x, .y, .z (g)   ctrltarget.x .. .z, .vx .. .vz (the setpoint)
 
-Motor PWM to thrust is the firmware's own curve (motors.c, motorsCompensateBatteryVoltage, fitted
-by Bitcraze to thrust measured against motor voltage): V_motor = a t^2 + b t with t the thrust in
-grams of the four motors at that ratio, a = -0.0006239, b = 0.088; the motor voltage is the duty
-cycle times pm.vbat. The battery-compensating firmware sets the duty cycle from the commanded
-thrust this way, so reading it back gives the command.
+Motor PWM to thrust is Bitcraze's measured curve (motors.c, above motorsCompensateBatteryVoltage:
+thrust of the four motors against PWM and supply voltage, fitted as V_motor = a t^2 + b t + c with
+t in grams, a = -0.00062390, b = 0.08835522, c = 0.06865956); the motor voltage is the duty cycle
+times pm.vbat. (The firmware drops c when it sets the duty cycle, so that zero thrust is zero
+PWM; the curve with c is the measurement.)
+
+Written from a quadsim flight, the PWM is the duty cycle at which the firmware's curve gives the
+thrust quadsim's battery model lets the command deliver (quadsim.physics.actuation: the command
+itself up to the ceiling of full duty when compensated, the command times (V / V_full)^2 when
+not): reading the file back gives what the motors were asked to deliver.
 """
 
 from __future__ import annotations
@@ -26,17 +31,19 @@ from __future__ import annotations
 import csv
 import datetime
 import io
-import math
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from quadsim.atomic import write_atomically
-from quadsim.fit.logs import FlightData, LogError
+from quadsim.fit.data import FlightData, LogError, model_vehicle
+from quadsim.physics.actuation import Motors
+from quadsim.profiles.schema import Battery
+from quadsim.profiles.schema import Motors as MotorsProfile
 
-CURVE_A, CURVE_B = -0.0006239, 0.088  # V per g^2, V per g: motors.c's thrust-voltage curve
-CURVE_MAX_VOLTS = -CURVE_B * CURVE_B / (4.0 * CURVE_A)  # the curve's vertex, 3.10 V: its top
+CURVE_A, CURVE_B, CURVE_C = -0.00062390, 0.08835522, 0.06865956  # V/g^2, V/g, V: motors.c's polyfit
+CURVE_MAX_VOLTS = CURVE_C - CURVE_B * CURVE_B / (4.0 * CURVE_A)  # the curve's vertex, 3.20 V: its top
 G0 = 9.81  # m/s^2, the firmware's g (stabilizer.c compressState): acc is in g, thrust in grams
 GRAM = G0 / 1000.0  # N per gram-force
 PWM_MAX = 65535
@@ -74,15 +81,16 @@ def motor_thrust(pwm, vbat) -> np.ndarray:
     """Thrust (N) of one motor at PWM `pwm` (0..65535) on a battery at `vbat` (V): the firmware's
     curve, capped at its top."""
     volts = np.minimum(np.clip(np.asarray(pwm, float) / PWM_MAX, 0.0, 1.0) * vbat, CURVE_MAX_VOLTS)
-    grams = (-CURVE_B + np.sqrt(CURVE_B * CURVE_B + 4.0 * CURVE_A * volts)) / (2.0 * CURVE_A)
+    above = np.maximum(volts - CURVE_C, 0.0)  # below c the motors do not turn
+    grams = (-CURVE_B + np.sqrt(CURVE_B * CURVE_B + 4.0 * CURVE_A * above)) / (2.0 * CURVE_A)
     return grams / 4.0 * GRAM
 
 
 def motor_pwm(thrust, vbat) -> np.ndarray:
-    """The PWM (0..65535, whole) a battery-compensating firmware sets for `thrust` (N) of one motor
-    at `vbat` (V): motor_thrust's inverse."""
+    """The PWM (0..65535, whole) at which one motor gives `thrust` (N) on a battery at `vbat` (V):
+    motor_thrust's inverse (zero thrust is zero PWM)."""
     grams = 4.0 * np.maximum(np.asarray(thrust, float), 0.0) / GRAM
-    volts = CURVE_A * grams * grams + CURVE_B * grams
+    volts = np.where(grams > 0, CURVE_A * grams * grams + CURVE_B * grams + CURVE_C, 0.0)
     return np.round(np.clip(volts / vbat, 0.0, 1.0) * PWM_MAX)
 
 
@@ -176,9 +184,9 @@ def _flight(path: Path, time: np.ndarray, variables: dict, valid: np.ndarray, mo
     raw_mocap = None
     if mocap is not None:
         t_mocap = variables[MOCAP[0]][0]
-        raw_mocap = (t_mocap - time[0], np.column_stack([variables[n][1] for n in MOCAP]))
+        raw_mocap = (t_mocap, np.column_stack([variables[n][1] for n in MOCAP]))
     return FlightData(
-        source=str(path), time=time - time[0], position=estimate if estimate is not None else mocap,
+        source=str(path), time=time, position=estimate if estimate is not None else mocap,
         position_source="the onboard estimate (stateEstimate)" if estimate is not None else "the mocap pose (locSrv)",
         attitude=attitude, velocity=series(VELOCITY), rotor_commands=commands,
         battery=None if vbat is None else vbat[:, 0], mocap_position=mocap, desired_position=series(TARGET),
@@ -189,15 +197,16 @@ def _flight(path: Path, time: np.ndarray, variables: dict, valid: np.ndarray, mo
         notes=tuple(notes))
 
 
-def write_cfclient(folder: str | Path, data: FlightData, *, period: float = MIN_PERIOD, blocks=BLOCKS,
-                   accel_noise: float = 0.0, gyro_noise: float = 0.0, seed: int = 0,
+def write_cfclient(folder: str | Path, data: FlightData, *, battery: Battery | None = None, period: float = MIN_PERIOD,
+                   blocks=BLOCKS, accel_noise: float = 0.0, gyro_noise: float = 0.0, seed: int = 0,
                    clock_start: float = 10.0) -> list[Path]:
     """Write `data` (a flight flown or recorded by quadsim, `data.truth`) as the CSV files cfclient
     would log from a Crazyflie flying it: each of `blocks` ({name: [(variable, type)]}, at most 26
     bytes each) every `period` s (at least 10 ms), block i i control steps after block 0, the values
     the firmware holds at that moment. stateEstimate is the controller's estimate (the true state
-    without one), the attitude the vehicle's own; motor PWM is what a battery-compensating firmware
-    sets for the rotor commands at pm.vbat (4.2 V, a full battery, when the flight has none); acc
+    without one), the attitude the vehicle's own; motor PWM gives at pm.vbat (4.2 V, a full
+    battery, when the flight has none) what `battery` (the flight's profile's; None: full) let
+    the rotor commands deliver; acc
     and gyro are the true specific force and body rates plus white noise of `accel_noise` (m/s^2)
     and `gyro_noise` (rad/s) drawn from a generator seeded with `seed`. Timestamps start at
     `clock_start` s (the Crazyflie's clock runs from its power-on). Returns the files written."""
@@ -210,7 +219,7 @@ def write_cfclient(folder: str | Path, data: FlightData, *, period: float = MIN_
         size = sum(TYPE_BYTES[kind] for _, kind in variables)
         if size > MAX_BLOCK_BYTES:
             raise LogError(f"log block {name}: {size} bytes of variables; a block holds at most {MAX_BLOCK_BYTES}")
-    values = _firmware_values(data, accel_noise, gyro_noise, seed)
+    values = _firmware_values(data, battery or Battery(), accel_noise, gyro_noise, seed)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     stamp = datetime.datetime(2024, 1, 1).strftime("%Y%m%dT%H-%M-%S")
@@ -235,7 +244,8 @@ def write_cfclient(folder: str | Path, data: FlightData, *, period: float = MIN_
     return written
 
 
-def _firmware_values(data: FlightData, accel_noise: float, gyro_noise: float, seed: int) -> dict[str, np.ndarray]:
+def _firmware_values(data: FlightData, battery: Battery, accel_noise: float, gyro_noise: float,
+                     seed: int) -> dict[str, np.ndarray]:
     """{variable: (N,) values} the firmware would log at each row of `data`, in its units."""
     rng = np.random.default_rng(seed)
     h, n = data.period, len(data)
@@ -243,8 +253,10 @@ def _firmware_values(data: FlightData, accel_noise: float, gyro_noise: float, se
     estimate = data.estimated_position if data.estimated_position is not None else data.position
     velocity = data.estimated_velocity if data.estimated_velocity is not None else data.velocity
     roll, pitch, yaw = np.degrees(rotation.as_euler("xyz")).T
-    vbat = data.battery if data.battery is not None else np.full(n, 4.2)
-    pwm = motor_pwm(data.rotor_commands, vbat[:, None])
+    vbat = data.battery if data.battery is not None else np.full(n, battery.voltage_full)
+    motors = Motors(MotorsProfile(), battery, model_vehicle(), h, n, rng)
+    delivered = np.array([motors.command(k, u) for k, u in enumerate(data.rotor_commands.tolist())])
+    pwm = motor_pwm(delivered, vbat[:, None])
     accel = np.zeros((n, 3))  # the world acceleration of each step (the simulator's, exactly: Euler steps)
     accel[1:-1] = (data.position[2:] - 2 * data.position[1:-1] + data.position[:-2]) / (h * h)
     accel[0], accel[-1] = accel[1], accel[-2]
@@ -261,6 +273,6 @@ def _firmware_values(data: FlightData, accel_noise: float, gyro_noise: float, se
             out[TARGET[axis]] = data.desired_position[:, axis]
         if data.desired_velocity is not None:
             out[TARGET_VELOCITY[axis]] = data.desired_velocity[:, axis]
-    out.update(zip(EULER[0], (roll, -pitch, yaw)))
-    out.update(zip(MOTORS[0], pwm.T))
+    out.update(zip(EULER[0], (roll, -pitch, yaw), strict=True))
+    out.update(zip(MOTORS[0], pwm.T, strict=True))
     return out

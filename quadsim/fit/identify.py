@@ -31,20 +31,18 @@ the samples the filter makes dependent; what the model leaves out is not in them
 from __future__ import annotations
 
 import math
-import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import butter, lfilter, sosfiltfilt
 from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
+from quadsim.fit.data import FlightData, LogError, model_vehicle
 from quadsim.fit.estimates import Estimate, FitResult
 from quadsim.fit.latency import frames_against_accelerometer, frames_against_truth
-from quadsim.fit.logs import FlightData, LogError
 from quadsim.physics.aero import ground_effect_gain
 from quadsim.profiles import Profile, as_profile
-from quadsim.world.scene import VEHICLE_XML
-from quadsim.world.vehicle import Vehicle, vehicle_from_model
+from quadsim.world.vehicle import Vehicle
 
 MIN_AIRBORNE = 2.0  # s of flight a log needs
 EDGE = 0.3  # s dropped at each end of a stretch of flight: take-off, landing, the filter's ends
@@ -83,11 +81,6 @@ MANOEUVRES = {
     "mocap.dropout": "mocap frames logged faster than they come",
 }
 MOCAP_KEYS = ("mocap.latency", "mocap.position_noise", "mocap.rate", "mocap.dropout")
-
-
-def model_vehicle() -> Vehicle:
-    """The vehicle the controller knows (assets/crazyflie.xml), the fit's starting point."""
-    return vehicle_from_model(mujoco.MjModel.from_xml_path(str(VEHICLE_XML)))
 
 
 def fit_profile(logs: list[FlightData], base=None, mass: float | None = None) -> FitResult:
@@ -213,7 +206,10 @@ class _Equations:
         battery's factor on commands given before it (a cfclient log's are read at the voltage)."""
         u = self.u
         if self.voltage is not None and not self.data.battery_in_commands:
-            u = u * ((self.voltage / self.v_ref) ** exponent)[:, None]
+            # (V / V_full)^n of the command, and never more than full duty gives (a compensating
+            # firmware's ceiling; an uncompensated one's commands stay under it anyway)
+            ratio = (self.voltage / self.v_ref)[:, None]
+            u = np.minimum(u * ratio ** exponent, self.vehicle.thrust_max * ratio ** 2)
         h = self.h
         alpha = math.exp(-h / tau)
         if self.steps:  # the actuator's exact filter on commands held for a step, one step behind
@@ -456,7 +452,8 @@ def _report(solver, result, equations, vehicle, mass, fit_exponent, horizontal, 
     where = f"{seconds:.1f} s of flight in {len(equations)} log{'s' if len(equations) > 1 else ''}"
     residuals["translational equation, RMS of the specific force (N/kg)"] = float(np.sqrt(np.mean(res_t ** 2)))
     if res_r is not None:
-        residuals["rotational equation, RMS of the roll and pitch moment (N m)"] = float(np.sqrt(np.mean(res_r ** 2)))
+        residuals["rotational equation, RMS of the roll and pitch moment (N m)"] = \
+            float(np.sqrt(np.mean(res_r ** 2)))
     fit_note = f"fit: equation error over {where}"
 
     # Thrust over mass: the mass, or with the weighed mass the thrust coefficient.
@@ -479,19 +476,24 @@ def _report(solver, result, equations, vehicle, mass, fit_exponent, horizontal, 
             "is this fraction of the model's thrust coefficient (every rotor alike)")
         how_mass = f"the weighed take-off mass {mass * 1e3:.2f} g less the model's {vehicle.mass * 1e3:.1f} g"
     payload = m_total - vehicle.mass
+    if payload < 0 and mass is None:  # lighter than the model: as much more thrust a command, no payload
+        scale, sigma_scale = vehicle.mass / m_total, vehicle.mass * sigma_m / m_total ** 2
+        estimates["motors.thrust_scale"] = Estimate(
+            "motors.thrust_scale", (scale,) * 4, (sigma_scale,) * 4, sigma_m < ABSOLUTE_LIMIT["payload.mass"],
+            f"{how_mass}: lighter than the model, which a payload cannot be; in flight that is the same as this "
+            "much more thrust a command (every rotor alike)")
+        how_mass += "; lighter than the model: no payload, and the thrust scale carries it"
     estimates["payload.mass"] = Estimate("payload.mass", max(payload, 0.0), sigma_m,
-                                         sigma_m < ABSOLUTE_LIMIT["payload.mass"] and payload > -3 * sigma_m - 5e-4,
-                                         how_mass if payload > -3 * sigma_m - 5e-4 else
-                                         f"{how_mass}: lighter than the model, which a payload cannot be")
+                                         sigma_m < ABSOLUTE_LIMIT["payload.mass"], how_mass)
     estimates["motors.time_constant"] = Estimate(
         "motors.time_constant", tau, sigma_tau,
         sigma_tau < RELATIVE_LIMIT["motors.time_constant"] * tau and TAU_RANGE[0] * 1.01 < tau < TAU_RANGE[1] * 0.99,
         f"{fit_note}: the first-order lag that best relates the rotor commands to the "
         + ("attitude's accelerations" if res_r is not None else "accelerations")
-        + ("" if sigma_tau < 0.2 * tau else f"; not identified: needs {MANOEUVRES['motors.time_constant']}"))
+        + ("" if sigma_tau < RELATIVE_LIMIT["motors.time_constant"] * tau
+           else f"; not identified: needs {MANOEUVRES['motors.time_constant']}"))
     root = math.sqrt(scale)  # the drag columns use the model's rotor speeds: a thrust scale s makes them sqrt(s) faster
-    for key, i, needed, excited in (("aero.k_d", 1, MIN_HORIZONTAL_SPEED, horizontal),
-                                    ("aero.k_z", 2, MIN_VERTICAL_SPEED, vertical)):
+    for key, i, excited in (("aero.k_d", 1, horizontal), ("aero.k_z", 2, vertical)):
         value, sigma = _ratio(theta_t, cov_t, i, 0)
         value, sigma = value * root / scale, sigma * root / scale
         ok = sigma < RELATIVE_LIMIT[key] * abs(value) and value > 0
@@ -566,9 +568,11 @@ def _report(solver, result, equations, vehicle, mass, fit_exponent, horizontal, 
             f"needs {MANOEUVRES['battery.compensated']}")
     else:
         estimates["battery.compensated"] = Estimate(
-            "battery.compensated", None, None, False,
-            "not identified: no log gives the commands before the battery (a cfclient log's PWM is read as "
-            "thrust at its pm.vbat, which holds whether the firmware compensates or not)")
+            "battery.compensated", True, None, True,
+            "assumed: a cfclient log's motor PWM, read through the firmware's thrust-voltage curve at pm.vbat, is "
+            "the thrust a compensating firmware delivers for its command at any voltage (motors.c, "
+            "CONFIG_ENABLE_THRUST_BAT_COMPENSATED); a firmware built without it needs the controller's thrust "
+            "logged to tell")
 
 
 def _static_sigma(equations, tau, exponent) -> float:
@@ -611,10 +615,9 @@ def _battery(logs: list[FlightData], base: Profile, estimates) -> None:
         s_slopes.append(math.sqrt(max(cov[1, 1], 0.0)))
     k = len(with_voltage)
     how = f"a line through pm.vbat over {sum(d.duration for d in with_voltage):.1f} s in {k} log{'s' * (k > 1)}"
-    start = float(np.mean(starts))
-    estimates["battery.voltage_start"] = Estimate("battery.voltage_start", start,
-                                                  float(np.sqrt(np.sum(np.square(s_starts)))) / k + float(np.std(starts)),
-                                                  True, how + (" (the mean of the logs' starts)" if k > 1 else ""))
+    spread = float(np.sqrt(np.sum(np.square(s_starts)))) / k + float(np.std(starts))
+    estimates["battery.voltage_start"] = Estimate("battery.voltage_start", float(np.mean(starts)), spread, True,
+                                                  how + (" (the mean of the logs' starts)" if k > 1 else ""))
     sag = float(np.mean(slopes))
     estimates["battery.sag_rate"] = Estimate("battery.sag_rate", max(sag, 0.0),
                                              float(np.sqrt(np.sum(np.square(s_slopes)))) / k, True, how)

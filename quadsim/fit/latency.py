@@ -17,8 +17,8 @@ from scipy.optimize import least_squares
 from scipy.signal import butter, savgol_coeffs, savgol_filter, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
+from quadsim.fit.data import FlightData
 from quadsim.fit.estimates import Estimate
-from quadsim.fit.logs import FlightData
 
 MAX_LATENCY = 0.1  # s searched
 MIN_FRAMES = 20

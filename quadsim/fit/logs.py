@@ -1,4 +1,4 @@
-"""Flight logs as one dataclass, whatever wrote them: quadsim's recordings (.rrd), a flight flown
+"""Flight logs read into FlightData (quadsim.fit.data): quadsim's recordings (.rrd), a flight flown
 in this process, and (quadsim.fit.cfclient) the CSV files cfclient's logging writes.
 
 `read_log(path)` reads any of them: a `.rrd`, a `.csv` file, or a folder of `.csv` files (cfclient
@@ -8,97 +8,23 @@ lacks what every use needs (time, position), is a LogError naming the file and w
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from quadsim.errors import QuadsimError
+from quadsim.errors import RecordingError
+from quadsim.fit.cfclient import read_cfclient
+from quadsim.fit.data import TRUE_STATE, FlightData, LogError
 from quadsim.physics.actuation import battery_voltage
+from quadsim.record.recording import TIMELINE
+from quadsim.record.replay import check_recording
 from quadsim.sim.flightlog import Flight
-
-TRUE_STATE = "the simulator's true state"
-
-
-class LogError(QuadsimError, ValueError):
-    """A flight log is unreadable or lacks what was asked of it; the message names the file and
-    what is missing (exit 2)."""
-
-
-@dataclass(frozen=True, eq=False)
-class FlightData:
-    """One flight as a log holds it, on a uniform time base; SI units, world frame z up, body FLU.
-
-    time: (N,) s, spacing `period`. position: (N, 3) m, from `position_source`. attitude: (N, 4)
-    quaternion [w, x, y, z], body to world. The rest is None when the log lacks it:
-    velocity (N, 3) m/s; rotor_commands (N, 4) N, the thrust each motor was commanded (rotor
-    order M1..M4 of assets/crazyflie.xml); battery (N,) V; mocap_position (N, 3) m, the last mocap
-    frame received (NaN before the first); desired_position, desired_velocity (N, 3), the
-    reference; estimated_position, estimated_velocity (N, 3), what the controller's estimator
-    gave; body_rates (N, 3) rad/s body (a gyro); specific_force (N, 3) m/s^2 body (an
-    accelerometer). mocap_samples: (times (K,) s, positions (K, 3) m), the mocap pose as logged,
-    before resampling (a cfclient log's). valid: (N,) rows the log really covers (False in a gap
-    the radio lost).
-    truth: position and attitude are the simulator's true state (a recording), so the mocap
-    frames can be checked against them. steps: each row is one control step of one physics step,
-    so the simulator's discrete equations hold exactly between rows. battery_in_commands: the rotor
-    commands are the thrust at the logged battery voltage (a cfclient log's PWM, read through the
-    firmware's curve), not the command before the battery. notes: what reading assumed."""
-
-    source: str
-    time: np.ndarray
-    position: np.ndarray
-    position_source: str
-    attitude: np.ndarray
-    velocity: np.ndarray | None = None
-    rotor_commands: np.ndarray | None = None
-    battery: np.ndarray | None = None
-    mocap_position: np.ndarray | None = None
-    desired_position: np.ndarray | None = None
-    desired_velocity: np.ndarray | None = None
-    estimated_position: np.ndarray | None = None
-    estimated_velocity: np.ndarray | None = None
-    body_rates: np.ndarray | None = None
-    specific_force: np.ndarray | None = None
-    mocap_samples: tuple[np.ndarray, np.ndarray] | None = None
-    valid: np.ndarray | None = None
-    truth: bool = False
-    steps: bool = False
-    battery_in_commands: bool = False
-    notes: tuple[str, ...] = field(default=())
-
-    def __len__(self) -> int:
-        return len(self.time)
-
-    @property
-    def period(self) -> float:
-        """s between rows."""
-        return float(self.time[1] - self.time[0]) if len(self.time) > 1 else float("nan")
-
-    @property
-    def duration(self) -> float:
-        return float(self.time[-1] - self.time[0]) if len(self.time) else 0.0
-
-    @property
-    def covered(self) -> np.ndarray:
-        """(N,) bool: `valid`, all True when the log has no gaps."""
-        return np.ones(len(self.time), bool) if self.valid is None else self.valid
-
-    def rows(self, index) -> "FlightData":
-        """The log at some of its rows (a slice keeps the time base uniform)."""
-        changes = {}
-        for name in self.__dataclass_fields__:
-            value = getattr(self, name)
-            if isinstance(value, np.ndarray):
-                changes[name] = value[index]
-        return replace(self, **changes)
+from quadsim.world.scene import vehicle_timestep
 
 
 def read_log(path: str | Path) -> FlightData:
     """The flight in `path`: a quadsim recording (.rrd), a cfclient CSV file, or a folder of them
     (one flight's log blocks). LogError when it is none of these or cannot be read."""
-    from quadsim.fit.cfclient import read_cfclient
-
     path = Path(path)
     if not path.exists():
         raise LogError(f"{path}: no such file or folder")
@@ -132,10 +58,6 @@ def flight_data(flight: Flight, profile=None, *, steps: bool = True) -> FlightDa
 def read_recording(path: str | Path) -> FlightData:
     """The flight of a quadsim recording (quadsim.record.recording's layout). LogError when the
     file is not a readable recording or lacks the vehicle's pose."""
-    from quadsim.errors import RecordingError
-    from quadsim.record.replay import check_recording
-    from quadsim.world.scene import vehicle_timestep
-
     path = Path(path)
     try:
         check_recording(path)
@@ -190,8 +112,6 @@ def _recording_series(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     rows in time order."""
     import pyarrow.compute as pc
     from rerun.chunk import RrdReader
-
-    from quadsim.record.recording import TIMELINE
 
     parts: dict[str, list] = {}
     for chunk in RrdReader(str(path)).stream().to_chunks():

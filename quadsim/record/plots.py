@@ -1,5 +1,6 @@
 """The report's figures as PNGs (matplotlib, the `plot` extra): the step response (its Fig. 1),
-the waypoint response (Fig. 2), and a map flight in 3D with its tracking errors (Fig. 3).
+the waypoint response (Fig. 2), a map flight in 3D with its tracking errors (Fig. 3), and two
+flights of one reference against time (Fig. 4, real against simulated).
 
 Each function draws on its own Figure (no pyplot state, no display needed) and writes the
 PNG atomically, so a failed draw leaves no file behind.
@@ -168,4 +169,27 @@ def plot_flight(result, path: str | Path) -> Path:
         ax.set(ylabel=f"{name} error ({unit})", xlabel="time (s)" if row else None)
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8, ncol=3)
+    return _save(fig, path)
+
+
+def plot_two_flights(time, first, second, reference, labels: tuple[str, str], title: str,
+                     path: str | Path) -> Path:
+    """Fig. 4: x, y and z of two flights of one reference against `time` (N,) s, `first` and
+    `second` (N, 3) m on that clock, `reference` (N, 3) m or None, and below them second - first."""
+    fig = _figure((9, 8))
+    axes = fig.subplots(4, 1, sharex=True)
+    for i, ax in enumerate(axes[:3]):
+        if reference is not None:
+            ax.plot(time, reference[:, i], color=REFERENCE, ls="--", lw=1, label="reference")
+        ax.plot(time, first[:, i], color=FLOWN, lw=1.5, label=labels[0])
+        ax.plot(time, second[:, i], color="tab:orange", lw=1.2, label=labels[1])
+        ax.set_ylabel(f"{AXIS_NAMES[i]} (m)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    for i in range(3):
+        axes[3].plot(time, second[:, i] - first[:, i], lw=1, label=AXIS_NAMES[i])
+    axes[3].set(ylabel="difference (m)", xlabel="time (s)")
+    axes[3].grid(alpha=0.3)
+    axes[3].legend(loc="best", fontsize=8, ncol=3)
+    fig.suptitle(title)
     return _save(fig, path)
