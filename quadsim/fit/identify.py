@@ -53,10 +53,13 @@ TAU_RANGE = (0.002, 0.2)  # s, the motor time constants searched
 EXPONENT_RANGE = (-1.0, 4.0)  # battery exponents searched
 MIN_VOLTAGE_SPAN = 0.1  # V of sag before the battery's exponent can be told
 MIN_HORIZONTAL_SPEED = 0.5  # m/s: rotor drag needs this much
-MIN_VERTICAL_SPEED = 0.3  # m/s: induced inflow needs climbs and descents this fast
+MIN_VERTICAL_SPEED = 0.2  # m/s: induced inflow needs climbs and descents this fast
 MIN_BODY_DRAG_SPEED = 2.0  # m/s: parasitic drag (v^2) parts from rotor drag (Omega v) only this fast
 MAX_PAYLOAD_OFFSET = 0.1  # m: a payload's offset beyond this is rotor asymmetry, not a payload
-# A parameter is identified when its standard error is below these (relative, or absolute, unit of the key).
+MIN_STATIC_OFFSET = 0.0005  # m: a smaller centre-of-mass offset is not worth unequal rotors in a profile
+# A parameter is identified when its standard error is below these (relative, or absolute, unit of the
+# key) and, for the drags, the flight was as fast as MIN_*_SPEED (95th percentile): the standard error
+# trusts the model, which a slow flight's tiny drag does not test.
 RELATIVE_LIMIT = {"motors.time_constant": 0.2, "aero.k_d": 0.25, "aero.k_z": 0.5}
 ABSOLUTE_LIMIT = {"payload.mass": 0.0005, "payload.offset": 0.002, "aero.body_drag": 0.002,
                   "mocap.latency": 0.003}
@@ -493,10 +496,11 @@ def _report(solver, result, equations, vehicle, mass, fit_exponent, horizontal, 
         + ("" if sigma_tau < RELATIVE_LIMIT["motors.time_constant"] * tau
            else f"; not identified: needs {MANOEUVRES['motors.time_constant']}"))
     root = math.sqrt(scale)  # the drag columns use the model's rotor speeds: a thrust scale s makes them sqrt(s) faster
-    for key, i, excited in (("aero.k_d", 1, horizontal), ("aero.k_z", 2, vertical)):
+    for key, i, excited, needed in (("aero.k_d", 1, horizontal, MIN_HORIZONTAL_SPEED),
+                                    ("aero.k_z", 2, vertical, MIN_VERTICAL_SPEED)):
         value, sigma = _ratio(theta_t, cov_t, i, 0)
         value, sigma = value * root / scale, sigma * root / scale
-        ok = sigma < RELATIVE_LIMIT[key] * abs(value) and value > 0
+        ok = sigma < RELATIVE_LIMIT[key] * abs(value) and value > 0 and excited >= needed
         what = "horizontal" if key == "aero.k_d" else "vertical"
         estimates[key] = Estimate(key, max(value, 0.0), sigma, ok,
                                   f"{fit_note}, {what} speeds to {excited:.2f} m/s (95th percentile)" + (
@@ -548,7 +552,7 @@ def _report(solver, result, equations, vehicle, mass, fit_exponent, horizontal, 
             "payload.offset", None, None, False,
             f"{how_com}: an offset of {cx * 1e3:.2f}, {cy * 1e3:.2f} mm, held by rotors of unequal thrust "
             f"(no payload to carry it)")
-        if offset_ok and max(abs(cx), abs(cy)) > 2 * max(s_cx, s_cy):
+        if offset_ok and max(abs(cx), abs(cy)) > max(2 * max(s_cx, s_cy), MIN_STATIC_OFFSET):
             estimates["motors.thrust_scale"] = Estimate(
                 "motors.thrust_scale", pattern, (sigma_scale,) * 4, True,
                 f"{how_com}: rotors of these thrusts make the static moments of a centre of mass "
