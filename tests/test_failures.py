@@ -123,7 +123,7 @@ def test_fly_past_the_file_size_limit_exits_4(tmp_path, tiny_map):
 
 
 def test_a_sweep_whose_recordings_fill_the_disk_stops_and_resumes_to_whole_files(disk, tiny_map, tmp_path):
-    folder = disk("1200k")  # room for one recording of the tiny map, not two
+    folder = disk("1500k")  # room for one recording of the tiny map (1.35 MB), not two
     out = tmp_path / "rows.csv"
     args = ["sweep", tiny_map, "--speeds", "2,2.5,3", "--workers", "1", "--batch", "1", "--record-dir", folder,
             "--out", out, "--quiet"]
