@@ -23,6 +23,7 @@ from quadsim.record.replay import check_recording
 
 MIN_OVERLAP = 1.0  # s the aligned flights must share
 MAX_LAG = 1.0  # s a flight may trail its own reference
+COARSE_STEP = 0.02  # s between the shifts the search tries first
 
 
 @dataclass(frozen=True)
@@ -101,20 +102,24 @@ def time_shift(a: FlightData, b: FlightData) -> float:
 
 
 def _best_shift(a: FlightData, b: FlightData, low: float, high: float) -> float:
+    """The shift in [low, high] (s) that best matches b's positions to a's: a grid at COARSE_STEP
+    on every few rows of a, then least_squares on all of them near the best."""
     step = max(min(a.period, b.period), 1e-3)
+    sparse = a.rows(slice(None, None, max(int(COARSE_STEP / a.period), 1)))
 
     def cost(s: float) -> float:
-        _, pa, pb = aligned(a, b, s)
+        _, pa, pb = aligned(sparse, b, s)
         return float(np.mean(np.sum((pb - pa) ** 2, axis=1))) if len(pa) > 1 else math.inf
 
-    coarse = np.arange(low, high + step, max(step, (high - low) / 2000))
+    coarse = np.arange(low, high + COARSE_STEP, COARSE_STEP)
     start = float(coarse[int(np.argmin([cost(s) for s in coarse]))])
 
     def residual(x):
         _, pa, pb = aligned(a, b, x[0], window=(start - 0.5, start + 0.5))
         return (pb - pa).reshape(-1)
 
-    fit = least_squares(residual, [start], bounds=([start - 2 * step], [start + 2 * step]), diff_step=1e-4)
+    fit = least_squares(residual, [start], bounds=([start - COARSE_STEP], [start + COARSE_STEP]),
+                        diff_step=1e-4, x_scale=[step])
     return float(fit.x[0])
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from quadsim.atomic import write_atomically
 from quadsim.fit.estimates import FitResult
+from quadsim.profiles import _merge as merge_layers  # the one deep merge of profile layers
 from quadsim.profiles import load_profile, resolve_profile_path
 
 UNITS = {"payload.mass": "kg", "payload.offset": "m", "motors.time_constant": "s", "motors.thrust_scale": "",
@@ -31,7 +32,7 @@ def fitted_layer(result: FitResult, base_specs=()) -> dict:
         data = json.loads(Path(resolve_profile_path(spec)).read_text())
         sources.update(data.pop("sources", {}))
         data.pop("comment", None)
-        layer = _merge(layer, data)
+        layer = merge_layers(layer, data)
     base_name = " + ".join(str(s) for s in base_specs) or "the schema's defaults (ideal)"
     logs = ", ".join(result.logs)
     residuals = "; ".join(f"{name} {value:.3g}" for name, value in result.residuals.items())
@@ -64,13 +65,6 @@ def write_fitted_profile(result: FitResult, path: str | Path, base_specs=()) -> 
     path = Path(path)
     write_atomically(path, (json.dumps(layer, indent=2) + "\n").encode())
     return path
-
-
-def _merge(base: dict, layer: dict) -> dict:
-    out = dict(base)
-    for k, v in layer.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
 
 
 def _set(layer: dict, key: str, value) -> None:

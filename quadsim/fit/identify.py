@@ -84,6 +84,10 @@ MANOEUVRES = {
     "mocap.dropout": "mocap frames logged faster than they come",
 }
 MOCAP_KEYS = ("mocap.latency", "mocap.position_noise", "mocap.rate", "mocap.dropout")
+# What a centred difference of samples h apart averages a smooth signal's derivative over, as
+# weights on the model's samples at -h, 0, h: a second difference the triangle of half-width h,
+# a first difference over 2h the box.
+TRIANGLE, BOX = (1 / 6, 4 / 6, 1 / 6), (0.25, 0.5, 0.25)
 
 
 def fit_profile(logs: list[FlightData], base=None, mass: float | None = None) -> FitResult:
@@ -157,6 +161,7 @@ class _Equations:
         rel = (rot[:-1].inv() * rot[1:]).as_rotvec() / h  # body rates over each interval
         self.w, self.wdot = np.zeros((n, 3)), np.zeros((n, 3))
         self.v, self.a = np.zeros((n, 3)), np.zeros((n, 3))
+        self.rate_window = TRIANGLE  # the differencing of the attitude (or of a gyro) the model side is given
         if self.steps:  # MuJoCo's Euler step: v_k = (p_k - p_(k-1)) / h, a_k = (v_(k+1) - v_k) / h
             self.w[1:] = rel
             self.wdot[1:-1] = (rel[1:] - rel[:-1]) / h
@@ -166,11 +171,10 @@ class _Equations:
             if data.body_rates is not None:
                 self.w = data.body_rates.copy()
                 self.wdot[1:-1] = (self.w[2:] - self.w[:-2]) / (2 * h)
-                self.rate_window = (0.25, 0.5, 0.25)  # the centred difference's box, on the model side
+                self.rate_window = BOX
             else:
                 self.w[1:-1] = 0.5 * (rel[1:] + rel[:-1])
                 self.wdot[1:-1] = (rel[1:] - rel[:-1]) / h
-                self.rate_window = (1 / 6, 4 / 6, 1 / 6)  # the second difference's triangle
             self.v = data.velocity.copy() if data.velocity is not None else np.gradient(p, h, axis=0)
             self.a[1:-1] = (p[2:] - 2 * p[1:-1] + p[:-2]) / (h * h)
         self.specific = data.specific_force if not self.steps else None  # body frame, from an accelerometer
@@ -195,11 +199,11 @@ class _Equations:
         flat = sosfiltfilt(self.sos, x.reshape(len(x), -1), axis=0)[self.rows]
         return flat.reshape((len(self.rows),) + x.shape[1:])
 
-    def window(self, x: np.ndarray) -> np.ndarray:
+    def window(self, x: np.ndarray, weights) -> np.ndarray:
         """The model side given the measured side's differencing window (none for exact steps)."""
         if self.steps:
             return x
-        w0, w1, w2 = self.rate_window
+        w0, w1, w2 = weights
         out = x.copy()
         out[1:-1] = w0 * x[:-2] + w1 * x[1:-1] + w2 * x[2:]
         return out
@@ -252,7 +256,7 @@ class _Equations:
             columns[:, :2, 5] = -speed * self.v_body[:, :2]
             columns[:, 2, 6] = -speed[:, 0] * self.v_body[:, 2]
         if self.specific is None:
-            columns = self.window(np.einsum("nij,njk->nik", self.R, columns))
+            columns = self.window(np.einsum("nij,njk->nik", self.R, columns), TRIANGLE)
         return self.filtered(columns).reshape(-1, k)
 
     def rotational(self, T: np.ndarray, inertia: np.ndarray, k_z: float):
@@ -267,7 +271,7 @@ class _Equations:
         stack[:, 0, 0], stack[:, 1, 0] = (r[:, 1] * T).sum(1), -(r[:, 0] * T).sum(1)
         stack[:, 1, 1], stack[:, 0, 2] = total, -total
         stack[:, 0, 3], stack[:, 1, 3] = (r[:, 1] * inflow).sum(1), -(r[:, 0] * inflow).sum(1)
-        stack = self.filtered(self.window(stack))
+        stack = self.filtered(self.window(stack, self.rate_window))
         measured = self.filtered((self.wdot * inertia + np.cross(self.w, self.w * inertia))[:, :2]) - stack[:, :, 3]
         return measured.reshape(-1), stack[:, :, :3].reshape(-1, 3)
 
@@ -373,8 +377,7 @@ def _dynamics(equations, vehicle: Vehicle, base: Profile, mass, estimates, check
         result = solver.fit(x0, bounds, search=i == 0)
         x0 = result.x
         theta_t, theta_r, res_t, res_r = solver.solve(x0)
-        weights = (float(np.sqrt(np.mean(res_t ** 2))) or 1.0,
-                   float(np.sqrt(np.mean(res_r ** 2))) or 1.0 if res_r is not None else 1.0)
+        weights = (_rms(res_t), 1.0 if res_r is None else _rms(res_r))
         k_z = float(theta_t[2] / theta_t[0])
         m_total = mass if mass is not None else 1.0 / theta_t[0]
         if theta_r is not None:
@@ -389,6 +392,11 @@ def _dynamics(equations, vehicle: Vehicle, base: Profile, mass, estimates, check
     result = solver.fit(x0, bounds, search=False)
     _report(solver, result, equations, vehicle, mass, fit_exponent, horizontal, vertical, body_drag,
             estimates, checks, residuals)
+
+
+def _rms(x: np.ndarray) -> float:
+    """The RMS of a residual (1 for none at all): the weight that gives its equation unit scale."""
+    return float(np.sqrt(np.mean(x ** 2))) or 1.0
 
 
 def _static_offset(equations, tau: float, exponent: float) -> np.ndarray:
