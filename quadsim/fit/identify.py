@@ -487,7 +487,7 @@ def _report(solver, result, equations, vehicle, mass, fit_exponent, horizontal, 
             "is this fraction of the model's thrust coefficient (every rotor alike)")
         how_mass = f"the weighed take-off mass {mass * 1e3:.2f} g less the model's {vehicle.mass * 1e3:.1f} g"
     payload = m_total - vehicle.mass
-    if payload < 0 and mass is None:  # lighter than the model: as much more thrust a command, no payload
+    if payload < -max(3 * sigma_m, 1e-5) and mass is None:  # lighter than the model: more thrust a command
         scale, sigma_scale = vehicle.mass / m_total, vehicle.mass * sigma_m / m_total ** 2
         estimates["motors.thrust_scale"] = Estimate(
             "motors.thrust_scale", (scale,) * 4, (sigma_scale,) * 4, sigma_m < ABSOLUTE_LIMIT["payload.mass"],
