@@ -55,7 +55,7 @@ def test_a_cfclient_log_round_trips_at_a_radios_rate(flown, tmp_path):
     data = flight_data(flight, profile)
     files = write_cfclient(tmp_path / "log", data, battery=profile.battery)
     assert sorted(f.stem.split("-")[0] for f in files) == sorted(BLOCKS)
-    for name, variables in BLOCKS.items():
+    for variables in BLOCKS.values():
         assert sum(TYPE_BYTES[kind] for _, kind in variables) <= MAX_BLOCK_BYTES
     stamps = [int(line.split(",")[0]) for line in files[0].read_text().splitlines()[1:]]
     assert set(np.diff(stamps)) == {round(MIN_PERIOD * 1000)}  # every 10 ms, on the Crazyflie's clock

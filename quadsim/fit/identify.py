@@ -31,6 +31,7 @@ the samples the filter makes dependent; what the model leaves out is not in them
 from __future__ import annotations
 
 import math
+
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import butter, lfilter, sosfiltfilt
