@@ -414,7 +414,8 @@ class SimCrazyflie:
         rows = np.frombuffer(bytes(log), count=n * cols).reshape(n, cols).copy()
         table = np.frombuffer(bytes(self._refs), count=n * REF_COLUMNS).reshape(n, REF_COLUMNS)
         flown = flight_log(np.arange(n) * self.dt, table, rows, self.row, self.vehicle, self.actuation)
-        sensed = sensed_log(n, self._progress[3]) if len(self._progress) > 3 and not self.profile.is_ideal else None
+        sensed = sensed_log(flown.time, self._progress[3], self.profile) \
+            if len(self._progress) > 3 and not self.profile.is_ideal else None
         end = self.data.qpos[0:3].copy()
         if self._ended is not None:
             status, message, hit = self._ended
