@@ -1,11 +1,13 @@
-"""What one flight may cost, checked at the boundary (CLI flags, public API arguments) before
-anything is allocated.
+"""What one flight, one sweep or one generated map may cost, checked at the boundary (CLI flags,
+public API arguments, profiles) from an estimate made before anything is allocated.
 
 A flight's memory and time grow with its simulated duration (a log row and a reference row a
-control step, plus the planner's samples), so an absurd number (`--speed 1e-9`, `step
---duration 1e7`) is refused with one line naming the limit instead of allocating tens of GB;
-and a speed past MAX_SPEED gives segment times so short that the minimum-snap solve loses
-every digit (NaN waypoints) instead of flying.
+control step, plus the planner's samples) and its physics steps, a sweep's with its flights, a
+generated map's with its obstacles and voxels. So an absurd number (`--speed 1e-9`, `step
+--duration 1e7`, `sweep --repeat 1e9`, `--physics-timestep 1e-9`, a gust rate of 1e9 a second)
+is refused with one line naming the input and the limit, instead of allocating tens of GB or
+stepping for days; and a speed past MAX_SPEED gives segment times so short that the minimum-snap
+solve loses every digit (NaN waypoints) instead of flying.
 """
 
 from __future__ import annotations
@@ -21,6 +23,23 @@ MAX_FLIGHT_TIME = 600.0
 # m/s requested: three times the speed of sound, far past any quadrotor; beyond ~1e100 the
 # report's timing gives segments of 1e-50 s, whose 7th powers underflow.
 MAX_SPEED = 1000.0
+# MuJoCo steps of one flight: the longest flight (MAX_FLIGHT_TIME) at a 10 us timestep, a
+# two-hundredth of the vehicle model's 2 ms. A finer step resolves nothing of a Crazyflie (its
+# fastest dynamics, the motors, take ~10 ms) and would step for hours.
+MAX_PHYSICS_STEPS = 60_000_000
+# Control steps one flight may take: its reference table and log are allocated up front, at
+# ~0.3 kB a step, so this caps a flight at ~0.6 GB (67 min at 500 Hz). The wind a flight meets is
+# drawn up front too, at most this many samples an axis, a turbulence filter's burn-in included.
+MAX_STEPS = 2_000_000
+# gusts one flight may draw (profile wind.gusts.rate times its duration): each is drawn and
+# shaped on its own. A hundred thousand is 170 a second over the longest flight, far past any
+# discrete-gust model (1 s gusts then overlap a hundredfold: turbulence, which wind.dryden models).
+MAX_GUSTS = 100_000
+# flights one sweep may hold: its tasks, table keys and rows stay in memory (~3 kB a flight), so
+# a sweep stays under ~300 MB; a larger benchmark is several sweeps (or --resume'd ones).
+MAX_SWEEP_FLIGHTS = 100_000
+# obstacles a map generator may draw: the largest maps quadsim flies in reasonable time.
+MAX_GENERATED_OBSTACLES = 100_000
 
 
 def check_speed(speed, what: str = "speed") -> float:
@@ -41,3 +60,11 @@ def check_flight_time(seconds: float, what: str) -> None:
     if not seconds <= MAX_FLIGHT_TIME:
         raise LimitError(f"{what}: the flight would last {seconds:.3g} s, more than the {MAX_FLIGHT_TIME:g} s "
                          "one flight may (quadsim.limits.MAX_FLIGHT_TIME)")
+
+
+def check_count(count: float, limit: int, what: str, unit: str, name: str) -> None:
+    """LimitError unless `count` (of `unit`, from the inputs `what` names, e.g. "--repeat 1e+09")
+    is at most `limit`, the constant quadsim.limits.`name`."""
+    if not count <= limit:
+        raise LimitError(f"{what}: {count:.3g} {unit}, more than the {limit:,} allowed "
+                         f"(quadsim.limits.{name})")

@@ -177,12 +177,12 @@ def test_temporaries_of_killed_writers_are_removed_by_the_next_writer(tmp_path):
 
 def test_a_symlink_is_written_through_and_stays_a_link(tmp_path, tiny_map, run_cli):
     real = tmp_path / "real.xml"
-    real.write_text("old")
+    real.write_text('<mujoco model="quadsim_old"/>')  # a scene compile wrote before
     link = tmp_path / "link.xml"
     link.symlink_to(real)
     code, _, err = run_cli("compile", tiny_map, "-o", link)
     assert code == 0, err
-    assert link.is_symlink() and real.read_text().startswith("<mujoco")
+    assert link.is_symlink() and real.read_text().startswith('<mujoco model="quadsim_tiny"')
 
 
 @pytest.mark.parametrize("kind", ["device", "fifo", "directory"])
@@ -428,10 +428,15 @@ def test_hostile_map_files_are_one_line(tmp_path, run_cli, text, says):
     assert code == EXIT_BAD_INPUT and says in one_error_line(err)
 
 
-def test_a_device_that_never_ends_is_read_no_further_than_the_limit(tmp_path):
+def test_a_device_that_never_ends_is_refused_unread_and_a_huge_file_read_no_further_than_the_limit(tmp_path):
     zero = char_device(tmp_path / "zero", 1, 5)
-    with pytest.raises(MapError, match=f"more than {MAX_MAP_BYTES / 2**20:g} MiB"):
+    with pytest.raises(MapError, match="is a character device, not a regular file"):
         load_world(zero)
+    huge = tmp_path / "huge.json"
+    with open(huge, "wb") as f:
+        f.truncate(MAX_MAP_BYTES + 1)  # sparse: no disk used
+    with pytest.raises(MapError, match=f"more than {MAX_MAP_BYTES / 2**20:g} MiB"):
+        load_world(huge)
 
 
 def test_a_map_in_a_folder_that_may_not_be_searched_is_one_line(shared_dir):

@@ -3,6 +3,7 @@ and come out the same from the local pool and from Ray."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -20,6 +21,7 @@ from quadsim.sim import SimConfig
 from quadsim.sweep import (COLUMNS, ERROR, NO_PATH, OK, WALL_TIME_COLUMNS, WALL_TIMEOUT, RowTable, SweepTask,
                            make_tasks, parse_speeds, read_table, run_sweep, run_task, runner, summarize, worker)
 from quadsim.sweep.tasks import settings_of
+from quadsim.world import resolve_map_path
 
 # The small grid every comparison uses: 4 speeds x 2 planners on map1, ~0.1 s a flight.
 GRID = dict(maps=["map1"], speeds=(1.5, 2.0, 2.5, 3.0), planners=("default", "report"))
@@ -85,7 +87,9 @@ def test_rows_equal_quadsim_fly_json(reference, run_cli):
                 expected.update({f"{key}_{axis}": v for axis, v in zip("xyz", value)})
             else:
                 expected[key] = value
-        expected["settings"] = settings_of(SimConfig(), None)  # fly's defaults: no profile, default gains
+        map_file = resolve_map_path("map1")  # fly's defaults (no profile, default gains), and the map's content
+        digest = hashlib.sha256(map_file.read_bytes()).hexdigest()[:12]
+        expected["settings"] = f"{settings_of(SimConfig(), None)}; map map1 ({map_file}) #{digest}"
         assert set(expected) == set(COLUMNS)
         row = json_safe(by_key[(planner, speed)])
         assert {k: row[k] for k in COLUMNS if k not in WALL_TIME_COLUMNS} == \

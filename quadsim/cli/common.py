@@ -11,7 +11,7 @@ import json
 import math
 from typing import TYPE_CHECKING
 
-from quadsim.atomic import check_writable
+from quadsim.atomic import FileKind, check_writable
 from quadsim.errors import QuadsimError
 from quadsim.sim.jit import ENGINES, resolve_engine
 
@@ -97,13 +97,21 @@ def planner_arg(text: str) -> str:
     return text
 
 
-def writable_arg(path, flag: str, inputs=()) -> None:
-    """Refuse, before any work, an output `flag` PATH that cannot be written (see
-    quadsim.atomic.check_writable): found after a long flight or sweep it would cost the result."""
+def writable_arg(path, flag: str, inputs=(), kind: FileKind | None = None, force: bool = False) -> None:
+    """Refuse, before any work, an output `flag` PATH that cannot be written, or that holds a
+    file of another kind than `kind` without --force (see quadsim.atomic.check_writable): found
+    after a long flight or sweep it would cost the result."""
     try:
-        check_writable(path, inputs=inputs)
+        check_writable(path, inputs=inputs, kind=kind, force=force)
     except QuadsimError as e:
         raise QuadsimError(f"{flag} {e}") from None
+
+
+def add_force_arg(p: argparse.ArgumentParser, what: str) -> None:
+    """--force, the same on every command that writes a file."""
+    p.add_argument("--force", action="store_true",
+                   help=f"replace an existing output file even when it is not of the kind this command writes "
+                        f"(without it, a text file, a mesh or another program's file is refused): {what}")
 
 
 def add_plan_args(p: argparse.ArgumentParser) -> None:
@@ -175,6 +183,13 @@ def profile_from_args(args):
     if args.seed is not None:
         profile = replace(profile, seed=args.seed)
     return profile
+
+
+def profile_files_from_args(args) -> list:
+    """The files --profile named (shipped profiles resolved to theirs)."""
+    from quadsim.profiles import resolve_profile_path
+
+    return [resolve_profile_path(spec) for spec in args.profile if not spec.lstrip().startswith("{")]
 
 
 def add_record_rate_arg(p: argparse.ArgumentParser, needs: str) -> None:
@@ -249,14 +264,15 @@ def add_plot_arg(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--plot", metavar="FILE.png", help=f"draw {what} to a PNG (needs pip install 'quadsim[plot]')")
 
 
-def check_plot_arg(path: str | None) -> None:
+def check_plot_arg(path: str | None, force: bool = False) -> None:
     """--plot, checked before anything flies: a .png that may be written, and matplotlib."""
     if path is None:
         return
     if not path.lower().endswith(".png"):
         raise QuadsimError(f"--plot {path}: the plot is a PNG; give a file ending in .png")
-    writable_arg(path, "--plot")
-    from quadsim.record.plots import require_matplotlib
+    from quadsim.record.plots import PNG, require_matplotlib
+
+    writable_arg(path, "--plot", kind=PNG, force=force)
 
     require_matplotlib("--plot")
 

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-from quadsim.atomic import write_atomically
-from quadsim.cli.common import positive_float
+from quadsim.atomic import FileKind, write_atomically
+from quadsim.cli.common import add_force_arg, positive_float, writable_arg
 from quadsim.world import load_world, resolve_map_path
 from quadsim.world.scene import scene_xml
+
+
+# What `compile` writes, and so what it replaces: the scene of a map, named quadsim_MAP (scene.build_spec).
+SCENE = FileKind("a MuJoCo scene written by quadsim compile", magic=b'<mujoco model="quadsim_')
 
 
 def add_parser(sub) -> None:
@@ -16,12 +20,14 @@ def add_parser(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="SCENE.xml", help="where to write the MJCF")
     p.add_argument("--timestep", type=positive_float, default=None, metavar="S",
                    help="physics timestep in seconds (default: the vehicle model's, 0.002)")
+    add_force_arg(p, "-o")
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
     world = load_world(args.map)
+    writable_arg(args.output, "-o", [resolve_map_path(args.map)], SCENE, args.force)  # before the compile
     xml = scene_xml(world, timestep=args.timestep)
-    write_atomically(args.output, xml.encode(), inputs=[resolve_map_path(args.map)])
+    write_atomically(args.output, xml.encode(), [resolve_map_path(args.map)], SCENE, args.force)
     print(f"wrote {args.output}: {len(world.blocks)} blocks, {len(world.shapes)} shapes, vehicle at {world.start.tolist() if world.start is not None else 'default start'}")
     return 0

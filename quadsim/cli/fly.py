@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_WRITE_FAILED
-from quadsim.cli.common import (add_controller_args, add_plan_args, add_plot_arg, add_profile_args, add_record_rate_arg,
+from quadsim.cli.common import (add_controller_args, add_force_arg, add_plan_args, add_plot_arg, add_profile_args, add_record_rate_arg,
                                 check_plot_arg, controller_from_args, planner_from_args, print_json, profile_from_args,
                                 record_every_from_args, sim_config_from_args, writable_arg)
 from quadsim.cli.plan import warn_if_capped
@@ -30,6 +30,7 @@ def add_parser(sub) -> None:
     p.add_argument("--record", metavar="FILE.rrd", help="record the flight for the rerun viewer")
     add_record_rate_arg(p, needs="--record")
     add_plot_arg(p, "the map, waypoints, planned and flown paths in 3D beside the tracking errors (Fig. 3)")
+    add_force_arg(p, "--record and --plot")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors; the exit code tells the outcome")
     v = p.add_argument_group("live view")
@@ -60,10 +61,10 @@ def print_result(r: FlightResult) -> None:
     print(f"  velocity (m/s)  x {vx:.4f}  y {vy:.4f}  z {vz:.4f}")
 
 
-def _record(path, result_world, flight, the_plan, every: int) -> None:
+def _record(path, result_world, flight, the_plan, every: int, force: bool) -> None:
     from quadsim.record.recording import record_flight
 
-    record_flight(path, result_world, flight, the_plan, every=every)
+    record_flight(path, result_world, flight, the_plan, every=every, force=force)
 
 
 def _open_view(connect, world, realtime):
@@ -76,9 +77,11 @@ def run(args) -> int:
     if args.record is not None:
         if Path(args.record).suffix != ".rrd":
             raise QuadsimError(f"--record {args.record}: the recording file must end in .rrd")
-        writable_arg(args.record, "--record")  # now, not after the flight
+        from quadsim.record.recording import RECORDING
+
+        writable_arg(args.record, "--record", kind=RECORDING, force=args.force)  # now, not after the flight
     every = record_every_from_args(args, args.record is not None, needs="--record")
-    check_plot_arg(args.plot)
+    check_plot_arg(args.plot, args.force)
     if (args.connect is not None or args.realtime) and not args.view:
         raise QuadsimError(f"{'--connect' if args.connect is not None else '--realtime'} needs --view")
     config, controller = sim_config_from_args(args), controller_from_args(args)
@@ -92,7 +95,7 @@ def run(args) -> int:
         if live is not None:
             live.finish(e.flight, e.plan)
         if args.record:
-            _record(args.record, e.world, e.flight, e.plan, every)
+            _record(args.record, e.world, e.flight, e.plan, every, args.force)
             print(f"{e.flight.message}: recorded the flight so far to {args.record}", file=sys.stderr)
         if isinstance(e, FlightError):
             raise  # a bug in quadsim, not a user mistake: the traceback helps
@@ -104,7 +107,7 @@ def run(args) -> int:
     record, failed = None, None  # a recording that fails keeps the flight's result: printed below
     if args.record:
         try:
-            _record(args.record, result.world, result.flight, result.plan, every)
+            _record(args.record, result.world, result.flight, result.plan, every, args.force)
             record = args.record
         except WriteError as e:
             failed = (f"error: {e}", EXIT_WRITE_FAILED)
@@ -116,7 +119,7 @@ def run(args) -> int:
     if args.plot:
         from quadsim.record.plots import plot_flight
 
-        plot_flight(result, args.plot)
+        plot_flight(result, args.plot, args.force)
     if args.json:
         print_json({**result.as_dict(), "record": record})
     elif not args.quiet:

@@ -5,10 +5,23 @@ from __future__ import annotations
 import argparse
 import json
 
-from quadsim.atomic import write_atomically
-from quadsim.cli.common import positive_float, seed_number, whole_number
+from quadsim.atomic import FileKind, write_atomically
+from quadsim.cli.common import add_force_arg, positive_float, seed_number, whole_number, writable_arg
 from quadsim.errors import QuadsimError
 from quadsim.world import DEFAULT_MARGIN, DEFAULT_RESOLUTION
+from quadsim.world.files import MAX_MAP_BYTES
+
+
+def _is_map(head: bytes) -> bool:
+    """Whether a file's bytes are a map's JSON: an object with bounds (what load_world needs)."""
+    try:
+        data = json.loads(head)
+    except ValueError:  # not JSON, not UTF-8, or longer than a map may be
+        return False
+    return isinstance(data, dict) and "bounds" in data
+
+
+MAP = FileKind("a map (a JSON object with bounds)", owns=_is_map, probe=MAX_MAP_BYTES)  # what -o replaces
 
 
 def add_parser(sub) -> None:
@@ -44,18 +57,20 @@ def add_parser(sub) -> None:
             else:
                 k.add_argument(flag, type=positive_float, default=default, metavar="X",
                                help=f"{text} (default {default})")
+        add_force_arg(k, "-o")
         k.set_defaults(run=run, options=list(module.OPTIONS))
 
 
 def run(args) -> int:
     from quadsim.world.generate import generate
 
+    if args.output.endswith("/"):
+        raise QuadsimError(f"--output {args.output}: give a file name, not a directory")
+    writable_arg(args.output, "--output", kind=MAP, force=args.force)  # before the draws
     options = {name: getattr(args, name) for name in args.options}
     data = generate(args.kind, args.seed, size=args.size, resolution=args.resolution,
                     margin=args.margin, **options)
-    if args.output.endswith("/"):
-        raise QuadsimError(f"--output {args.output}: give a file name, not a directory")
-    write_atomically(args.output, (json.dumps(data, indent=1) + "\n").encode())
+    write_atomically(args.output, (json.dumps(data, indent=1) + "\n").encode(), kind=MAP, force=args.force)
     print(f"wrote {args.output}: {args.kind} seed {args.seed}, {len(data.get('blocks', []))} blocks, "
           f"{len(data.get('shapes', []))} shapes, start {data['start']}, goal {data['goal']}")
     return 0

@@ -7,10 +7,11 @@ import math
 import warnings
 
 from quadsim.atomic import write_atomically
-from quadsim.cli.common import add_plan_args, controller_from_args, json_safe, planner_from_args, writable_arg
+from quadsim.cli.common import (add_force_arg, add_plan_args, controller_from_args, json_safe, planner_from_args,
+                                writable_arg)
 from quadsim.control.plugins import controller_label, controller_limits
 from quadsim.errors import QuadsimError
-from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
+from quadsim.planning.export import CRAZYFLIE_CSV, CRAZYFLIE_MAX_PIECES, crazyflie_csv
 from quadsim.planning.pipeline import STAGES, plan
 from quadsim.planning.plugin import is_spec
 from quadsim.world import load_world, resolve_map_path
@@ -34,13 +35,14 @@ def add_parser(sub) -> None:
     p.add_argument("--export", metavar="TRAJ.csv",
                    help="write the trajectory as a Crazyflie polynomial CSV (uav_trajectories / "
                         "crazyswarm format)")
+    add_force_arg(p, "--export")
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
     world = load_world(args.map)
     if args.export:
-        writable_arg(args.export, "--export", inputs=[resolve_map_path(args.map)])
+        writable_arg(args.export, "--export", [resolve_map_path(args.map)], CRAZYFLIE_CSV, args.force)
     controller = controller_from_args(args)
     declared = controller_limits(controller)
     result = plan(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal,
@@ -54,7 +56,8 @@ def run(args) -> int:
             warnings.warn(f"{args.export}: {result.trajectory.pieces} pieces exceed the "
                           f"{CRAZYFLIE_MAX_PIECES} a Crazyflie's trajectory memory holds",
                           stacklevel=1)
-        write_atomically(args.export, crazyflie_csv(result.trajectory).encode(), inputs=[resolve_map_path(args.map)])
+        write_atomically(args.export, crazyflie_csv(result.trajectory).encode(), [resolve_map_path(args.map)],
+                         CRAZYFLIE_CSV, args.force)
     if args.json:
         print(json.dumps(json_safe(_as_dict(result, args, controller)), allow_nan=False))
     else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from quadsim.cli.common import add_force_arg
 from quadsim.errors import RecordingError
 from quadsim.record.replay import SCREENSHOT_SIZE, VULKAN_HINT
 
@@ -25,6 +26,7 @@ def add_parser(sub) -> None:
                    help="with --screenshot: the time cursor, s of sim_time (default: the end)")
     p.add_argument("--size", type=_size, default=SCREENSHOT_SIZE, metavar="WxH",
                    help=f"with --screenshot: the picture size in pixels (default {w}x{h})")
+    add_force_arg(p, "--screenshot")
     p.set_defaults(run=run)
 
 
@@ -51,6 +53,6 @@ def run(args) -> int:
         return 0
     if not args.screenshot.lower().endswith(".png"):
         raise RecordingError(f"--screenshot {args.screenshot}: the picture must end in .png")
-    out = replay.screenshot(args.file, args.screenshot, at=args.at, size=args.size)
+    out = replay.screenshot(args.file, args.screenshot, at=args.at, size=args.size, force=args.force)
     print(f"screenshot  {out}")
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
-from quadsim.cli.common import print_json
+from quadsim.cli.common import add_force_arg, print_json
 from quadsim.errors import QuadsimError
 from quadsim.world import load_world
 
@@ -25,6 +25,7 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON (fly --json's keys plus "
                                                        "final_position)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_force_arg(p, "--record")
     p.set_defaults(run=run)
 
 
@@ -41,7 +42,7 @@ def run(args) -> int:
     if args.record:
         from quadsim.record.recording import record_flight
 
-        record_flight(args.record, world, flight)
+        record_flight(args.record, world, flight, force=args.force)
     metrics = flight_metrics(flight, world, cf.vehicle)
     end = [float(v) for v in flight.end_position]
     if args.json:

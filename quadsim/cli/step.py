@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
-from quadsim.cli.common import (add_controller_args, add_plot_arg, add_profile_args, check_plot_arg,
+from quadsim.cli.common import (add_controller_args, add_force_arg, add_plot_arg, add_profile_args, check_plot_arg,
                                 controller_from_args, finite_float, print_json, profile_from_args, sim_config_from_args)
 from quadsim.errors import QuadsimError
 from quadsim.limits import check_flight_time
@@ -26,6 +26,7 @@ def add_parser(sub) -> None:
                    help="how long to hold the new setpoint, s (default 5)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     add_plot_arg(p, "each axis against its reference, with rise, overshoot and settling marked (Fig. 1)")
+    add_force_arg(p, "--plot")
     add_controller_args(p)
     add_profile_args(p)
     p.set_defaults(run=run)
@@ -51,7 +52,7 @@ def run(args) -> int:
     if args.axis == "z" and HOVER_POINT[2] + args.size < MIN_HEIGHT:
         raise QuadsimError(f"--size: the target would be below {MIN_HEIGHT} m; "
                            f"use a size above {MIN_HEIGHT - HOVER_POINT[2]:g}")
-    check_plot_arg(args.plot)
+    check_plot_arg(args.plot, args.force)
     flight, metrics = step_response(args.axis, args.size, args.duration, sim_config_from_args(args),
                                     controller_from_args(args), profile_from_args(args))
     if args.plot:
@@ -59,7 +60,7 @@ def run(args) -> int:
 
         target = list(HOVER_POINT)
         target[AXES[args.axis]] += args.size
-        plot_step_response(flight, metrics, HOVER_POINT, target, args.duration, args.plot)
+        plot_step_response(flight, metrics, HOVER_POINT, target, args.duration, args.plot, args.force)
     if args.json:
         print_json({**metrics.as_dict(), "axis": args.axis, "size": args.size, "status": str(flight.status)})
     else:

@@ -11,12 +11,14 @@ from tqdm import tqdm
 
 from quadsim import sweep
 from quadsim.cli import EXIT_WRITE_FAILED
-from quadsim.cli.common import (add_controller_args, add_profile_args, add_record_rate_arg, controllers_from_args,
-                                planner_arg, positive_float, profile_from_args, record_every_from_args,
-                                sim_config_from_args, whole_number, writable_arg)
+from quadsim.cli.common import (add_controller_args, add_force_arg, add_profile_args, add_record_rate_arg,
+                                controllers_from_args, planner_arg, positive_float, profile_files_from_args,
+                                profile_from_args, record_every_from_args, sim_config_from_args, whole_number,
+                                writable_arg)
 from quadsim.errors import QuadsimError, WriteError
 from quadsim.planning.pipeline import PLANNERS
 from quadsim.planning.plugin import is_spec
+from quadsim.record.plots import PNG
 
 EXIT_OK, EXIT_BROKEN_FLIGHTS, EXIT_INTERRUPTED = 0, 1, 130
 
@@ -90,7 +92,9 @@ def add_parser(sub) -> None:
                    help="results file, a row a flight: .csv, .json (JSON Lines, as is .jsonl) or .parquet "
                         "(needs quadsim[parquet]); default sweep.csv")
     p.add_argument("--resume", action="store_true",
-                   help="continue the sweep in --out: skip every setting that already has a row")
+                   help="continue the sweep in --out: skip every setting that already has a row (refused when "
+                        "its rows were flown with other settings, or with a map, mesh, profile or plug-in file "
+                        "whose content has changed since)")
     p.add_argument("--flight-timeout", type=positive_float, default=sweep.DEFAULT_FLIGHT_TIMEOUT, metavar="S",
                    help=f"wall-time limit of one flight, s, after which its row says {sweep.WALL_TIMEOUT} "
                         f"(default {sweep.DEFAULT_FLIGHT_TIMEOUT:g})")
@@ -105,6 +109,8 @@ def add_parser(sub) -> None:
                         "'local' (a private Ray instance here); needs quadsim[ray]")
     p.add_argument("--quiet", action="store_true",
                    help="no progress bar and no summary; the exit code tells how the sweep ended")
+    add_force_arg(p, "--out, --plot and the recordings; for --out, start its table over instead of refusing one "
+                     "that holds rows (not with --resume)")
     add_controller_args(p, several=True)
     add_profile_args(p)
     p.add_argument("--vary", type=vary_arg, action="append", default=[], metavar="KEY=SPEC",
@@ -119,7 +125,7 @@ def _check_outputs(args, inputs: list[str]) -> None:
     """Every file the sweep will write can be written, and none is one of its maps."""
     writable_arg(args.out, "--out", inputs)
     if args.plot is not None:
-        writable_arg(args.plot, "--plot", inputs)
+        writable_arg(args.plot, "--plot", inputs, PNG, args.force)
     if args.record_dir is not None:
         folder = Path(args.record_dir)
         if folder.exists() and not folder.is_dir():
@@ -151,15 +157,16 @@ class _Progress:
         self.bar.set_postfix_str(", ".join(f"{k} {v}" for k, v in self.counts.items()), refresh=False)
 
 
-def _results_table(args, inputs, settings: str) -> sweep.RowTable:
-    """--out opened for this sweep, its error naming the CLI's way to resume."""
+def _results_table(args, inputs, tasks) -> sweep.RowTable:
+    """--out opened for this sweep, its error naming the CLI's ways to resume or start over."""
     from quadsim.sweep.table import TableNotEmpty
 
     try:
         return sweep.RowTable(args.out, resume=args.resume, inputs=inputs, extra=tuple(k for k, _ in args.vary),
-                              settings=settings)
+                              settings={(t.map_name, t.planner, t.controller): t.settings for t in tasks},
+                              force=args.force)
     except TableNotEmpty as e:
-        raise TableNotEmpty(e.path, e.rows, fix="--resume") from None
+        raise TableNotEmpty(e.path, e.rows, fix="--resume; --force starts it over") from None
 
 
 def run(args) -> int:
@@ -169,9 +176,12 @@ def run(args) -> int:
         sweep.require_extra("plot", "--plot")
     if args.ray is not None:
         sweep.require_extra("ray", "--ray")
+    if args.resume and args.force:
+        raise QuadsimError("--resume keeps the rows in --out and --force starts it over; give one")
     every = record_every_from_args(args, args.record_dir is not None, needs="--record-dir")
     tasks = sweep.make_tasks(args.maps, args.speeds, args.planner, args.repeat, sim_config_from_args(args),
-                             args.record_dir, every, controllers_from_args(args), profile_from_args(args))
+                             args.record_dir, every, controllers_from_args(args), profile_from_args(args),
+                             profile_files_from_args(args), force=args.force)
     if args.vary:
         keys = [k for k, _ in args.vary]
         if len(set(keys)) != len(keys):
@@ -179,7 +189,7 @@ def run(args) -> int:
         tasks = sweep.vary_tasks(tasks, args.vary)
     inputs = sorted({t.map_source for t in tasks})
     _check_outputs(args, inputs)  # now, not after the sweep
-    with _results_table(args, inputs, tasks[0].settings) as table:
+    with _results_table(args, inputs, tasks) as table:
         todo = table.pending(tasks)
         flights = sweep.run_tasks(todo, args.workers, args.ray, args.flight_timeout,  # connects, or says why not
                                   batch=args.batch)
@@ -209,7 +219,7 @@ def run(args) -> int:
         print(sweep.summary_markdown(sweep.summarize(rows)))
         print(f"\n{len(rows)} rows in {args.out}")
     if args.plot is not None:
-        sweep.plot_sweep(rows, args.plot)
+        sweep.plot_sweep(rows, args.plot, force=args.force)
         if not args.quiet:
             print(f"plot in {args.plot}")
     broken = sum(r["status"] in sweep.BROKEN for r in rows)

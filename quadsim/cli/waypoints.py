@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
-from quadsim.cli.common import (add_controller_args, add_plot_arg, add_profile_args, check_plot_arg,
+from quadsim.cli.common import (add_controller_args, add_force_arg, add_plot_arg, add_profile_args, check_plot_arg,
                                 controller_from_args, point, positive_float, print_json, profile_from_args,
                                 sim_config_from_args)
 from quadsim.cli.step import MAX_STEP, MIN_DWELL, MIN_HEIGHT, print_metrics
@@ -22,6 +22,7 @@ def add_parser(sub) -> None:
                    help="seconds to hold each setpoint (default 5)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON (a list, one entry per step)")
     add_plot_arg(p, "x, y and z against their setpoints (Fig. 2)")
+    add_force_arg(p, "--plot")
     add_controller_args(p)
     add_profile_args(p)
     p.set_defaults(run=run)
@@ -42,13 +43,13 @@ def run(args) -> int:
     if args.dwell < MIN_DWELL:
         raise QuadsimError(f"--dwell {args.dwell:g}: hold each setpoint at least {MIN_DWELL:g} s to measure it")
     check_flight_time(args.dwell * (len(args.points) - 1), f"--dwell {args.dwell:g} for {len(args.points) - 1} steps")
-    check_plot_arg(args.plot)
+    check_plot_arg(args.plot, args.force)
     flight, metrics = waypoint_response(args.points, args.dwell, sim_config_from_args(args),
                                         controller_from_args(args), profile_from_args(args))
     if args.plot:
         from quadsim.record.plots import plot_waypoint_response
 
-        plot_waypoint_response(flight, metrics, args.points, args.dwell, args.plot)
+        plot_waypoint_response(flight, metrics, args.points, args.dwell, args.plot, args.force)
     if args.json:
         print_json([{"from": list(a), "to": list(b), **m.as_dict()}
                     for a, b, m in zip(args.points, args.points[1:], metrics)])

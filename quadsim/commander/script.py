@@ -11,6 +11,7 @@ import traceback
 from pathlib import Path
 from unittest import mock
 
+from quadsim.atomic import check_input
 from quadsim.commander.crazyflie import SimCrazyflie
 from quadsim.errors import QuadsimError
 from quadsim.sim import SimConfig
@@ -21,8 +22,8 @@ from quadsim.world import World
 
 def load_script(path: str | Path):
     """The module of SCRIPT.py, checked to have a main(cf); QuadsimError naming what is wrong."""
-    path = Path(path)
-    if path.suffix != ".py" or not path.is_file():
+    path = check_input(path)
+    if path.suffix != ".py":
         raise QuadsimError(f"{path}: not a Python file; pass the lab script SCRIPT.py that defines main(cf)")
     spec = importlib.util.spec_from_file_location(f"quadsim_script_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)

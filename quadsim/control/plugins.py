@@ -16,6 +16,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from quadsim.atomic import check_input
 from quadsim.errors import ControllerError
 
 DEFAULT = "se3"
@@ -106,8 +107,7 @@ def _import(module_name: str, spec: str):
 
 
 def _load_file(path: Path, spec: str):
-    if not path.is_file():
-        raise ControllerError(f"controller '{spec}': file {path} does not exist")
+    check_input(path, lambda message: ControllerError(f"controller '{spec}': {message}"))
     name = f"quadsim_plugin_{abs(hash(str(path.resolve())))}"
     if name in sys.modules:  # loaded once a process, as an import is (checked, then flown)
         return sys.modules[name]

@@ -17,6 +17,7 @@ over the flight, V(t) = V_start - sag_rate t: the plateau of a 1S LiPo's dischar
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import mujoco
 import numpy as np
@@ -68,8 +69,10 @@ class Motors:
         self.k_f, self.dt = float(vehicle.k_thrust), control_dt
         self.f_max = tuple(map(float, vehicle.thrust_max))
         self.battery = battery if battery.active else None
-        self.delay = int(round(motors.delay / control_dt))
-        self.queue = [(vehicle.hover_thrust,) * 4] * self.delay  # the command flying before the start
+        # A dead time past the flight's last step holds the hover command throughout: the queue
+        # never needs more than n_steps entries, whatever the profile says.
+        self.delay = min(int(round(motors.delay / control_dt)), n_steps)
+        self.queue = deque([(vehicle.hover_thrust,) * 4] * self.delay)  # the command flying before the start
         self.noise = (motors.noise_std * rng.standard_normal((n_steps, 4))).tolist() if motors.noise_std > 0 else None
 
     @property
@@ -80,7 +83,7 @@ class Motors:
     def command(self, k: int, cmd) -> tuple[float, float, float, float]:
         if self.delay:
             self.queue.append(tuple(cmd))
-            cmd = self.queue.pop(0)
+            cmd = self.queue.popleft()
         f1, f2, f3, f4 = cmd
         if self.noise is not None:
             (e1, e2, e3, e4), kf = self.noise[k], self.k_f

@@ -23,13 +23,42 @@ import math
 import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 
+from quadsim.limits import MAX_GUSTS, MAX_STEPS, check_count
 from quadsim.profiles.schema import Dryden, Gusts, Wind
 
 BURN_IN = 12.0  # correlation times of turbulence drawn and dropped before the flight starts
 
 
+def check_wind_cost(wind: Wind, n: int, dt: float) -> None:
+    """LimitError, naming the profile key, when drawing `wind` for n steps of dt seconds would
+    take more than MAX_GUSTS gusts, or more than MAX_STEPS turbulence samples an axis (its
+    burn-in, BURN_IN correlation times L / V, included): estimated before anything is drawn."""
+    if wind.gusts.active:
+        check_count(wind.gusts.rate * n * dt, MAX_GUSTS, f"profile wind.gusts.rate {wind.gusts.rate:g} /s over "
+                    f"{n * dt:.3g} s of flight", "gusts", "MAX_GUSTS")
+    if wind.dryden.active:
+        airspeed = _airspeed(wind.dryden, wind.steady)
+        for axis, (sigma, scale) in zip("uvw", zip(wind.dryden.intensity, wind.dryden.length_scale)):
+            if sigma:
+                check_count(n + _burn_in(scale, airspeed, dt), MAX_STEPS,
+                            f"profile wind.dryden: a correlation time L_{axis} / V = {scale:g} m / {airspeed:g} m/s "
+                            f"at {1 / dt:g} Hz", "turbulence samples", "MAX_STEPS")
+
+
+def _airspeed(d: Dryden, steady) -> float:
+    """m/s, the speed the frozen turbulence field passes at."""
+    return d.airspeed if d.airspeed is not None else max(math.sqrt(sum(s * s for s in steady)), 1.0)
+
+
+def _burn_in(length_scale: float, airspeed: float, dt: float) -> float:
+    """Samples of a Dryden axis drawn and dropped before the flight: BURN_IN correlation times."""
+    return math.ceil(BURN_IN * length_scale / airspeed / dt)
+
+
 def wind_series(wind: Wind, n: int, dt: float, rng: np.random.Generator) -> np.ndarray:
-    """(n, 3) world-frame wind (m/s) at t = k dt, k = 0..n-1 (zones not applied)."""
+    """(n, 3) world-frame wind (m/s) at t = k dt, k = 0..n-1 (zones not applied); refused first
+    when it would cost too much (check_wind_cost)."""
+    check_wind_cost(wind, n, dt)
     out = np.empty((n, 3))
     out[:] = wind.steady
     if wind.gusts.active:
@@ -74,14 +103,14 @@ def dryden_series(d: Dryden, steady, n: int, dt: float, rng: np.random.Generator
     it stationary to e^-BURN_IN."""
     from scipy.signal import lfilter  # ~0.4 s to import: only a Dryden profile pays it
 
-    airspeed = d.airspeed if d.airspeed is not None else max(math.sqrt(sum(s * s for s in steady)), 1.0)
+    airspeed = _airspeed(d, steady)
     heading = math.atan2(steady[1], steady[0]) if steady[0] or steady[1] else 0.0
     uvw = np.zeros((n, 3))
     for axis, (sigma, scale) in enumerate(zip(d.intensity, d.length_scale)):
         if sigma == 0:
             continue
         noise_sqrt, numerators, denominator = _dryden_recursion(scale, airspeed, axis > 0, dt)
-        burn = int(math.ceil(BURN_IN * scale / airspeed / dt))
+        burn = _burn_in(scale, airspeed, dt)
         noise = rng.standard_normal((burn + n, len(noise_sqrt))) @ noise_sqrt.T  # x_{k+1} = Ad x_k + noise_k
         y = np.zeros(burn + n)
         for i, num in enumerate(numerators):

@@ -14,12 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
+from quadsim.atomic import FileKind, open_input
 from quadsim.errors import QuadsimError
 from quadsim.planning.polynomial import N_COEFFS, PiecewisePolynomial
 
 AXES = ("x", "y", "z", "yaw")
 HEADER = ",".join(["Duration"] + [f"{a}^{k}" for a in AXES for k in range(N_COEFFS)])
 CRAZYFLIE_MAX_PIECES = 31  # firmware: 4096 bytes / 132 bytes per poly4d piece
+CRAZYFLIE_CSV = FileKind("a Crazyflie trajectory CSV", magic=HEADER.encode())  # what --export replaces
 
 
 def crazyflie_csv(trajectory: PiecewisePolynomial) -> str:
@@ -36,7 +38,8 @@ def load_crazyflie_csv(path: str | Path) -> PiecewisePolynomial:
     what is wrong (missing file, wrong column count, non-positive duration)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        with open_input(path) as f:
+            text = f.read().decode()
     except (OSError, UnicodeDecodeError) as e:
         raise QuadsimError(f"{path}: cannot read the trajectory CSV ({e})") from None
     lines = text.splitlines()

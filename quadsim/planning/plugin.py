@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadsim.atomic import check_input
 from quadsim.errors import QuadsimError
 
 PlannerFunction = Callable[..., object]
@@ -37,8 +38,7 @@ def load_planner(spec: str) -> PlannerFunction:
         raise QuadsimError(f"--planner {spec}: a user planner is FILE.py:function or module:function")
     if where.endswith(".py"):
         path = Path(where)
-        if not path.is_file():
-            raise QuadsimError(f"--planner {spec}: no such file {where}")
+        check_input(path, lambda message: QuadsimError(f"--planner {spec}: {message}"))
         module_name = f"quadsim_user_planner_{abs(hash(str(path.resolve())))}"
         module = sys.modules.get(module_name)
         if module is None:

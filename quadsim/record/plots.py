@@ -2,7 +2,8 @@
 the waypoint response (Fig. 2), and a map flight in 3D with its tracking errors (Fig. 3).
 
 Each function draws on its own Figure (no pyplot state, no display needed) and writes the
-PNG atomically, so a failed draw leaves no file behind.
+PNG atomically, so a failed draw leaves no file behind; an existing file that is not a PNG is
+left alone unless `force` (quadsim.atomic.check_target).
 """
 
 from __future__ import annotations
@@ -11,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.atomic import replaced_atomically
+from quadsim.atomic import FileKind, replaced_atomically
 from quadsim.errors import QuadsimError
 from quadsim.sim.experiments import SETTLING_BAND, StepMetrics, first_reaching, step_progress
 from quadsim.sim.flightlog import Flight
 
+PNG = FileKind("a PNG image", magic=b"\x89PNG\r\n\x1a\n")  # what every plot is; another file is not replaced
 AXIS_NAMES = "xyz"
 FLOWN, REFERENCE, MARK = "tab:blue", "black", "tab:red"
 DPI = 100
@@ -42,9 +44,9 @@ def _figure(size):
     return fig
 
 
-def _save(fig, path: str | Path) -> Path:
+def _save(fig, path: str | Path, force: bool) -> Path:
     path = Path(path)
-    with replaced_atomically(path) as tmp, open(tmp, "wb") as f:
+    with replaced_atomically(path, kind=PNG, force=force) as tmp, open(tmp, "wb") as f:
         fig.savefig(f, format="png", dpi=DPI)
     return path
 
@@ -67,7 +69,7 @@ def _axis_panels(fig, log, t):
 
 
 def plot_step_response(flight: Flight, metrics: StepMetrics, start, target, step_time: float,
-                       path: str | Path) -> Path:
+                       path: str | Path, force: bool = False) -> Path:
     """Fig. 1: each axis's position against its reference, time from the step (s), and on the
     stepped axis the 10-90% rise, the overshoot peak and the settling time with its 2% band.
     start, target: (3,) m; the step happens at `step_time` s of the flight."""
@@ -102,11 +104,11 @@ def plot_step_response(flight: Flight, metrics: StepMetrics, start, target, step
     axes[-1].set_xlabel("time from the step (s)")
     fig.suptitle(f"{AXIS_NAMES[i]} step of {target[i] - start[i]:g} m: damping {metrics.damping_ratio:.2f}, "
                  f"steady-state error {metrics.steady_state_error * 1000:.1f} mm ({flight.status})")
-    return _save(fig, path)
+    return _save(fig, path, force)
 
 
 def plot_waypoint_response(flight: Flight, metrics: list[StepMetrics], points, dwell: float,
-                           path: str | Path) -> Path:
+                           path: str | Path, force: bool = False) -> Path:
     """Fig. 2: x, y and z against their setpoints over the whole sequence, a dotted line where
     each setpoint begins and a dot where each step settled. points: (K, 3) m; dwell: s each."""
     points = np.asarray(points, float)
@@ -126,7 +128,7 @@ def plot_waypoint_response(flight: Flight, metrics: list[StepMetrics], points, d
             ax.legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(f"waypoint response: {len(points)} setpoints, {dwell:g} s each ({flight.status})")
-    return _save(fig, path)
+    return _save(fig, path, force)
 
 
 def _box_faces(extents) -> list:
@@ -137,7 +139,7 @@ def _box_faces(extents) -> list:
     return [c[list(q)] for q in quads]
 
 
-def plot_flight(result, path: str | Path) -> Path:
+def plot_flight(result, path: str | Path, force: bool = False) -> Path:
     """Fig. 3 for one map flight (a FlightResult): the map's blocks, the waypoints, the planned
     and the flown paths in 3D, beside the position and velocity tracking errors against time."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -168,4 +170,4 @@ def plot_flight(result, path: str | Path) -> Path:
         ax.set(ylabel=f"{name} error ({unit})", xlabel="time (s)" if row else None)
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8, ncol=3)
-    return _save(fig, path)
+    return _save(fig, path, force)

@@ -54,7 +54,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from quadsim.atomic import replaced_atomically
+from quadsim.atomic import FileKind, replaced_atomically
 from quadsim.errors import QuadsimError, RecordingError, WriteError
 from quadsim.sim.flightlog import Flight, FlightLog, SensedLog, Status
 from quadsim.world import World
@@ -63,6 +63,8 @@ if TYPE_CHECKING:
     import rerun.blueprint as rrb
 
 TIMELINE = "sim_time"
+RRD_MAGIC = b"RRF"  # every .rrd starts with "RRF" and a format digit ("RRF2" since 0.23)
+RECORDING = FileKind("a rerun recording (.rrd)", magic=RRD_MAGIC)
 TRAJECTORY_SAMPLE_RATE = 100.0  # Hz: the planned trajectory is drawn from this many samples a second
 MAX_TRAJECTORY_SAMPLES = 20_000  # cap on the samples of one planned trajectory
 AXIS_LENGTH = 0.2  # m, the vehicle's body axes as drawn (the vehicle is 9 cm across)
@@ -118,7 +120,8 @@ def steps_between_rows(rate: float | None, control_rate: float) -> int:
 
 
 def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = None, *,
-                  every: int = 1, vehicle_mesh: bool = True, application_id: str = "quadsim") -> Path:
+                  every: int = 1, vehicle_mesh: bool = True, application_id: str = "quadsim",
+                  force: bool = False) -> Path:
     """Write one flight to the rerun recording `path` (.rrd) and return its path.
 
     world: the map flown. flight: the simulator's result (its log may end early: a crash still
@@ -132,7 +135,8 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
 
     The file appears whole under `path` or not at all: it is written beside `path` under a
     temporary name, read back and renamed into place; on any error (KeyboardInterrupt too) the
-    temporary file is removed. Raises RecordingError when `path` cannot be a recording (see
+    temporary file is removed. An existing file that is not a recording is left alone unless
+    `force`. Raises RecordingError when `path` cannot be a recording (see
     quadsim.atomic.check_target) or rerun is disabled, WriteError when the disk is full or a
     file-size limit is reached (rerun only logs those; the file is read back to find them).
     """
@@ -146,7 +150,7 @@ def record_flight(path: str | Path, world: World, flight: Flight, plan: Any = No
     if not rec.is_enabled():
         raise RecordingError(f"{path}: rerun logging is disabled (RERUN=off in the environment); "
                              "unset RERUN to record flights")
-    with replaced_atomically(path, RecordingError) as tmp:
+    with replaced_atomically(path, RecordingError, kind=RECORDING, force=force) as tmp:
         try:
             try:
                 # strict: any misuse of the rerun API raises here instead of warning and writing less.

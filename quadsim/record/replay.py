@@ -6,11 +6,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from quadsim.atomic import replaced_atomically
+from quadsim.atomic import open_input, replaced_atomically
 from quadsim.errors import RecordingError
-from quadsim.record.recording import TIMELINE
+from quadsim.record.plots import PNG
+from quadsim.record.recording import RRD_MAGIC, TIMELINE
 
-RRD_MAGIC_PREFIX = b"RRF"  # every .rrd starts with "RRF" and a format digit ("RRF2" since 0.23)
 SCREENSHOT_SIZE = (1600, 900)  # px, the headless viewer's window
 VIEWER_TIMEOUT = 120.0  # s, for the headless viewer to start, load and paint
 VULKAN_HINT = ("headless rendering needs a Vulkan driver; on Debian/Ubuntu: "
@@ -22,18 +22,14 @@ def check_recording(path: str | Path) -> Path:
     import warnings
 
     path = Path(path)
-    if not path.exists():
-        raise RecordingError(f"{path}: no such file")
-    if not path.is_file():
-        raise RecordingError(f"{path}: not a file")
     try:
-        with open(path, "rb") as f:
-            head = f.read(len(RRD_MAGIC_PREFIX) + 1)
+        with open_input(path, RecordingError) as f:
+            head = f.read(len(RRD_MAGIC) + 1)
     except OSError as e:
         raise RecordingError(f"{path}: cannot read the file ({e.strerror})") from None
-    if not head.startswith(RRD_MAGIC_PREFIX):
+    if not head.startswith(RRD_MAGIC):
         raise RecordingError(f"{path}: not a rerun recording (an .rrd file starts with "
-                             f"{RRD_MAGIC_PREFIX.decode()!r}, this one with {head!r})")
+                             f"{RRD_MAGIC.decode()!r}, this one with {head!r})")
     from rerun.chunk import RrdReader
 
     with warnings.catch_warnings():
@@ -93,17 +89,18 @@ def view(path: str | Path) -> None:
 
 
 def screenshot(path: str | Path, out: str | Path, *, at: float | None = None,
-               size: tuple[int, int] = SCREENSHOT_SIZE, timeout: float = VIEWER_TIMEOUT) -> Path:
+               size: tuple[int, int] = SCREENSHOT_SIZE, timeout: float = VIEWER_TIMEOUT, force: bool = False) -> Path:
     """Render the recording `path` with its blueprint in a headless rerun viewer to the PNG `out`.
 
     at: the time cursor on `sim_time`, s (None: the end of the flight). size: (width, height) px.
     The viewer runs on a free port of 127.0.0.1 and is stopped afterwards; the PNG appears whole
-    under `out` or not at all. Raises RecordingError (e.g. when there is no Vulkan driver)."""
+    under `out` or not at all (an existing file that is not a PNG is left alone unless `force`).
+    Raises RecordingError (e.g. when there is no Vulkan driver)."""
     import tempfile
 
     path = check_recording(path).resolve()
     out = Path(out)
-    with replaced_atomically(out, RecordingError) as tmp, tempfile.TemporaryFile() as log:
+    with replaced_atomically(out, RecordingError, kind=PNG, force=force) as tmp, tempfile.TemporaryFile() as log:
         viewer = _HeadlessViewer(path, size, log)
         try:
             viewer.render(tmp, at, timeout)

@@ -8,11 +8,8 @@ from dataclasses import dataclass, field
 
 from quadsim.control.se3 import Gains
 from quadsim.errors import SimConfigError
+from quadsim.limits import MAX_PHYSICS_STEPS, MAX_STEPS, check_count, check_flight_time
 from quadsim.sim.jit import ENGINES
-
-# Control steps one flight may take: its reference table and log are allocated up front, at
-# ~0.3 kB a step, so this caps a flight at ~0.6 GB (67 min at 500 Hz).
-MAX_STEPS = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -48,6 +45,10 @@ class SimConfig:
             raise SimConfigError(f"SimConfig.settle_time {self.settle_time:g} s: at {self.control_rate:g} Hz "
                                  f"that is more than the {MAX_STEPS} control steps a flight may take; pass at "
                                  f"most {MAX_STEPS / self.control_rate:g} s")
+        if self.physics_timestep is not None:
+            check_count(self.settle_time / self.physics_timestep, MAX_PHYSICS_STEPS,
+                        f"SimConfig.physics_timestep {self.physics_timestep:g} s (--physics-timestep): the settle time "
+                        f"of {self.settle_time:g} s alone", "physics steps", "MAX_PHYSICS_STEPS")
         if not isinstance(self.gains, Gains):
             raise SimConfigError(f"SimConfig.gains: pass a quadsim.Gains, got {type(self.gains).__name__}")
         if self.engine not in ENGINES:
@@ -58,14 +59,22 @@ class SimConfig:
         return 1.0 / self.control_rate
 
     def flight_steps(self, duration: float) -> int:
-        """Control steps of a flight of a `duration` s reference, settle time included, or a
-        SimConfigError when that is more than MAX_STEPS (checked before anything is allocated)."""
+        """Control steps of a flight of a `duration` s reference, settle time included, checked
+        before anything is allocated: SimConfigError when that is more than MAX_STEPS, LimitError
+        when the steps would simulate more than MAX_FLIGHT_TIME (a control period of minutes) or
+        take more than MAX_PHYSICS_STEPS physics steps."""
         n = int(math.ceil((duration + self.settle_time) / self.control_dt)) + 1 \
             if math.isfinite(duration) else MAX_STEPS + 1
         if n > MAX_STEPS:
             raise SimConfigError(f"a reference of {duration:g} s at {self.control_rate:g} Hz is more than the "
                                  f"{MAX_STEPS} control steps a flight may take; fly a shorter trajectory "
                                  "or a lower control_rate")
+        check_flight_time(n * self.control_dt, f"{n} control steps of {self.control_dt:g} s (--control-rate "
+                                               f"{self.control_rate:g})")
+        if self.physics_timestep is not None:
+            check_count(n * round(self.control_dt / self.physics_timestep), MAX_PHYSICS_STEPS,
+                        f"a reference of {duration:g} s at --physics-timestep {self.physics_timestep:g}",
+                        "physics steps", "MAX_PHYSICS_STEPS")
         return n
 
 

@@ -35,6 +35,7 @@ from quadsim.control.layout import (QPOS, QVEL, REF_ACCELERATION, REF_COLUMNS, R
 from quadsim.control.mixer import Mixer, mix
 from quadsim.control.se3 import controller_constants, se3_wrench
 from quadsim.errors import ControllerError, QuadsimError
+from quadsim.physics.wind import check_wind_cost
 from quadsim.planning.trajectory import Trajectory
 from quadsim.sim import native, timers
 from quadsim.sim.config import SimConfig
@@ -180,6 +181,7 @@ class Simulator:
         self.start_hovering(model, data, table)
         lim = self.limits(table, trajectory, stop_at_goal)
         if self.profile is not None:
+            check_wind_cost(self.profile.wind, len(table) + 1, cfg.control_dt)  # up front: bad input, not a failed flight
             fly = functools.partial(fly_profiled, self, self.profile)
         elif self.controller is not None:
             fly = self._fly_plugin

@@ -14,6 +14,7 @@ flight's generator, so that a seed gives the same flight bit for bit.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -95,8 +96,8 @@ class Imu:
         self.gyro_bias, self.accel_bias = tuple(imu.gyro_bias), tuple(imu.accel_bias)
         self.gyro_noise = (rng.standard_normal((n_steps, 3)) * imu.gyro_noise).tolist()
         self.accel_noise = (rng.standard_normal((n_steps, 3)) * imu.accel_noise).tolist()
-        self.delay = steps_of(imu.latency, control_dt)
-        self.gyro_line, self.accel_line = [], []  # the last `delay` true samples, oldest first
+        self.delay = min(steps_of(imu.latency, control_dt), n_steps)  # later than the flight: its first sample throughout
+        self.gyro_line, self.accel_line = deque(), deque()  # the last `delay` true samples, oldest first
 
     def gyro(self, k: int, wx: float, wy: float, wz: float) -> tuple[float, float, float]:
         if self.delay:
@@ -111,12 +112,12 @@ class Imu:
         return ax + b[0] + n[0], ay + b[1] + n[1], az + b[2] + n[2]
 
 
-def _delayed(line: list, delay: int, sample):
+def _delayed(line: deque, delay: int, sample):
     """The sample `delay` calls before this one (the first one, until there is one)."""
     if not line:
         line.extend([sample] * delay)
     line.append(sample)
-    return line.pop(0)
+    return line.popleft()
 
 
 class KalmanFilter:

@@ -8,16 +8,18 @@ import statistics
 from pathlib import Path
 from typing import Iterable
 
+from quadsim.record.plots import PNG
 from quadsim.sweep.extras import require_extra
 from quadsim.sweep.rows import OK
 from quadsim.sweep.table import _replace_atomically, extra_columns
 
 
-def plot_sweep(rows: Iterable[dict], path: str | Path) -> Path:
+def plot_sweep(rows: Iterable[dict], path: str | Path, force: bool = False) -> Path:
     """A PNG at `path`: per map a row of two panels against requested speed, a line a planner:
     the fraction of flights that reached the goal and the median flight time of those that did.
     A sweep with --vary columns is drawn against the first of them instead (robustness curves),
-    its second panel the median tracking error |(e_x, e_y, e_z)| (Table I's mean absolute errors)."""
+    its second panel the median tracking error |(e_x, e_y, e_z)| (Table I's mean absolute errors).
+    An existing file that is not a PNG is left alone unless `force`."""
     require_extra("plot", "plot_sweep")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -59,5 +61,5 @@ def plot_sweep(rows: Iterable[dict], path: str | Path) -> Path:
             ax.grid(alpha=0.3)
         ax_ok.legend(loc="lower left")
     path = Path(path)
-    _replace_atomically(path, lambda f: fig.savefig(f, format="png", dpi=100))
+    _replace_atomically(path, lambda f: fig.savefig(f, format="png", dpi=100), PNG, force)
     return path

@@ -12,13 +12,13 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Sequence
+from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
-from quadsim.atomic import check_target, replaced_atomically
+from quadsim.atomic import FileKind, check_input, check_target, replaced_atomically
 from quadsim.errors import SweepError, WriteError
 from quadsim.sweep.extras import require_extra
 from quadsim.sweep.rows import COLUMNS, INT_COLUMNS, KEY_COLUMNS, TEXT_COLUMNS
-from quadsim.sweep.tasks import SweepTask
+from quadsim.sweep.tasks import SweepTask, resume_mismatch
 
 FORMATS = (".csv", ".json", ".jsonl", ".parquet")
 JOURNAL_SUFFIX = ".partial.csv"  # beside a .parquet file: the rows of a sweep still running
@@ -104,10 +104,10 @@ class _LineFile:
             itertools.chain([self.header()], map(self.encode, rows))).encode()))
 
 
-def _replace_atomically(path: Path, write: Callable) -> None:
+def _replace_atomically(path: Path, write: Callable, kind: FileKind | None = None, force: bool = False) -> None:
     """Write through `write(binary_file)` beside `path`, then rename into place: readers see the
-    old file or the new one, never half of one."""
-    with replaced_atomically(path, SweepError) as tmp, open(tmp, "wb") as f:
+    old file or the new one, never half of one (`kind`, `force`: quadsim.atomic.check_target)."""
+    with replaced_atomically(path, SweepError, kind=kind, force=force) as tmp, open(tmp, "wb") as f:
         write(f)
 
 
@@ -180,39 +180,48 @@ class RowTable:
     On close every format is rewritten atomically in (map, planner, speed, repeat) order, so
     the same sweep gives the same file. Use as a context manager.
 
+    The table is the file, whatever name reaches it: a symlink's target is the file (its lock
+    and journal sit beside it), so two sweeps on two names of one file are one table and the
+    second is refused; a file with several names (hard links) is refused, as rewriting it under
+    one name would split them.
+
     inputs: the files the sweep reads (its maps), which the table refuses to write over.
     extra: the --vary columns (dotted profile keys) each row carries after COLUMNS, part of its
-    key and of its sort order. settings: the sweep's (quadsim.sweep.tasks.settings_of); a
-    resumed table whose rows hold other settings is refused. None: not checked.
+    key and of its sort order. settings: the settings cell each (map, planner, controller) of the
+    sweep writes (SweepTask.settings); a resumed table whose rows were flown with other settings
+    or other input files is refused, naming what differs (quadsim.sweep.tasks.resume_mismatch).
+    None: not checked. force: the file's rows, or whatever else it holds, are replaced by this
+    sweep's (not with resume).
     done: keys (map, planner, controller, speed, repeat, *extra values) of the rows already in the file.
     """
 
     def __init__(self, path: str | Path, resume: bool = False, inputs: Sequence[str | Path] = (),
-                 extra: tuple[str, ...] = (), settings: str | None = None):
+                 extra: tuple[str, ...] = (), settings: Mapping[tuple[str, str, str], str] | None = None,
+                 force: bool = False):
         self.path = Path(path)
         if self.path.suffix not in FORMATS:
             raise SweepError(f"{self.path}: a results file ends in {', '.join(FORMATS)}")
-        if not self.path.parent.is_dir():
-            raise SweepError(f"{self.path}: directory {self.path.parent} does not exist")
+        if resume and force:
+            raise SweepError(f"{self.path}: resume keeps the rows in it and force replaces them; choose one")
+        self.file = check_target(self.path, SweepError, inputs)  # a symlink's target: the table itself
         self.parquet = self.path.suffix == ".parquet"
         if self.parquet:
             _pyarrow()
-        self.lines = _LineFile(Path(f"{self.path}{JOURNAL_SUFFIX}") if self.parquet else self.path, tuple(extra))
-        for target in {self.path, self.lines.path}:
-            check_target(target, SweepError, inputs)
-        self._lock = _Lock(self.path)
+        self.force = force
+        self.lines = _LineFile(Path(f"{self.file}{JOURNAL_SUFFIX}") if self.parquet else self.file, tuple(extra))
+        check_target(self.lines.path, SweepError, inputs)
+        self._lock = _Lock(self.file, self.path)
         try:
-            rows = list(read_table(self.path))  # refuses a foreign file, cuts nothing
+            _check_one_name(self.path, self.file)
+            rows = [] if force else list(read_table(self.file))  # refuses a foreign file, cuts nothing
             if rows and extra_columns(rows[0]) != tuple(extra):
                 raise SweepError(f"{self.path}: its --vary columns {list(extra_columns(rows[0]))} are not this "
                                  f"sweep's {list(extra)}; choose another file")
-            flown = {r["settings"] or "none recorded" for r in rows}
-            if resume and settings is not None and flown - {settings}:
-                raise SweepError(f"{self.path}: its rows were flown with other settings ({', '.join(sorted(flown))}) "
-                                 f"than this sweep's ({settings}): the profile, --seed, gains or rates differ; "
-                                 "give those flags as they were, or choose another file")
+            mismatch = resume_mismatch(rows, settings) if resume and settings is not None else None
+            if mismatch is not None:
+                raise SweepError(f"{self.path}: {mismatch}")
             self.done = {_sort_key(r) for r in rows}
-            if self.lines.path.exists():
+            if not force and self.lines.path.exists():
                 self.lines.drop_partial_tail()
         except BaseException:
             self._lock.release()
@@ -231,7 +240,7 @@ class RowTable:
         """Append `row`; a failed write (a full disk) is a WriteError, the rows before it kept."""
         try:
             if self._file is None:
-                fresh = not _has_rows(self.lines.path)
+                fresh = self.force or not _has_rows(self.lines.path)
                 self._file = self.lines.path.open("w" if fresh else "a", newline="", encoding="utf-8")
                 if fresh:
                     self._file.write(self.lines.header())
@@ -252,11 +261,11 @@ class RowTable:
                     self._file.close()
                 except OSError:
                     pass  # the row it failed on was reported by `write`; the file keeps the ones before
-            if not self.done:
-                return
-            rows = sorted(read_table(self.path), key=_sort_key)
+            if not self.done or (self.parquet and not self.lines.path.exists()):
+                return  # nothing flown, or a finished parquet table resumed with nothing left to fly
+            rows = sorted(self.lines.read() if self.force else read_table(self.file), key=_sort_key)
             if self.parquet:
-                _write_parquet(self.path, rows)
+                _write_parquet(self.file, rows)
                 self.lines.path.unlink()
             else:
                 self.lines.write_all(rows)
@@ -273,22 +282,24 @@ class RowTable:
 class _Lock:
     """One sweep at a time on a results file: an exclusive lock on a hidden file beside it
     (.NAME.lock, holding the sweep's pid), released, and the file removed, when the sweep
-    ends; the kernel releases it when the process dies, so a killed sweep never blocks one."""
+    ends; the kernel releases it when the process dies, so a killed sweep never blocks one.
+    `file` is the table's own file (a symlink resolved), so every name of it shares one lock;
+    `name` is what the messages call it."""
 
-    def __init__(self, path: Path):
-        self.path = path.with_name(f".{path.name}.lock")
+    def __init__(self, file: Path, name: Path):
+        self.path = file.with_name(f".{file.name}.lock")
         while True:
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
             except OSError as e:
-                raise SweepError(f"{path}: cannot create its lock file {self.path.name} beside it "
-                                 f"({e.strerror})") from None
+                raise SweepError(f"{name}: cannot create its lock file {self.path} ({e.strerror})") from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
                 holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
                 os.close(fd)
-                raise SweepError(f"{path}: another sweep (pid {holder}) is writing it; wait for it to "
+                shown = "" if file == name else f" (the file {file})"
+                raise SweepError(f"{name}: another sweep (pid {holder}) is writing it{shown}; wait for it to "
                                  "finish, or give this one another --out") from None
             try:  # the file we locked may have been removed by the sweep that just finished
                 current = os.stat(self.path).st_ino
@@ -308,6 +319,17 @@ class _Lock:
             self.fd = None
 
 
+def _check_one_name(name: Path, file: Path) -> None:
+    """SweepError when the table's file has more than one name (hard links)."""
+    try:
+        links = os.stat(file).st_nlink
+    except FileNotFoundError:
+        return
+    if links > 1:
+        raise SweepError(f"{name}: the file has {links} names (hard links); a sweep rewrites its table under one "
+                         "name, which would part it from the others: give the sweep a file of its own")
+
+
 def _has_rows(path: Path) -> bool:
     return next(iter(read_table(path)), None) is not None
 
@@ -321,12 +343,12 @@ def read_table(path: str | Path) -> Iterator[dict]:
     try:
         in_parquet: set = set()
         if path.suffix == ".parquet":
-            if path.exists():
-                for row in _read_parquet(path):
+            if os.path.lexists(path):
+                for row in _read_parquet(check_input(path, SweepError)):
                     in_parquet.add(_sort_key(row))
                     yield row
             path = Path(f"{path}{JOURNAL_SUFFIX}")
-        if path.exists() and path.stat().st_size > 0:
+        if os.path.lexists(path) and check_input(path, SweepError).stat().st_size > 0:
             yield from (r for r in _LineFile(path).read() if _sort_key(r) not in in_parquet)
     except SweepError:
         raise  # already one line naming the file

@@ -1,19 +1,23 @@
 """What a sweep flies: `SweepTask`s, built by `make_tasks` from maps x planners x speeds x
-repeats, and the speed specs ('1,2,4' or '1:8:0.5') that `parse_speeds` reads."""
+repeats, the speed specs ('1,2,4' or '1:8:0.5') that `parse_speeds` reads, and the settings a
+row was flown with (`settings_of`, `input_digests`), which a resumed sweep must match
+(`resume_mismatch`)."""
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib.util
 import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Iterable, Mapping, Sequence
 
+from quadsim.atomic import open_input
 from quadsim.control.plugins import DEFAULT as DEFAULT_CONTROLLER
-from quadsim.errors import LimitError, SweepError
-from quadsim.limits import check_speed
+from quadsim.errors import LimitError, MapError, SweepError
+from quadsim.limits import MAX_SWEEP_FLIGHTS, check_count, check_speed
 from quadsim.planning.pipeline import PLANNERS
 from quadsim.planning.plugin import is_spec
 from quadsim.profiles import Profile
@@ -80,7 +84,8 @@ class SweepTask:
     config: controller and simulation settings. controller: the controller's spec (a string,
     so that a worker on any node resolves it: quadsim.control.plugins). profile: the world the
     flight meets (quadsim.profiles; None is ideal). record_dir: where to write a .rrd, or None;
-    record_every: its rows, one every n-th control step (see quadsim.record.recording.record_flight).
+    record_every: its rows, one every n-th control step (see quadsim.record.recording.record_flight);
+    force: the recording replaces a file of its name that is not a recording (--force).
     """
 
     map_name: str
@@ -95,7 +100,8 @@ class SweepTask:
     controller: str = DEFAULT_CONTROLLER
     profile: Profile | None = None
     varied: tuple[tuple[str, float], ...] = ()  # (profile key, value) set by --vary, a row column each
-    settings: str = ""  # settings_of(config, profile) of the sweep, before --vary: the row's "settings"
+    settings: str = ""  # the row's "settings" (see make_tasks): settings_of, then its input files' digests
+    force: bool = False
 
     @property
     def key(self) -> tuple:
@@ -111,24 +117,101 @@ class SweepTask:
 
 
 def settings_of(config: SimConfig, profile: Profile | None) -> str:
-    """What a sweep's rows depend on beyond their key columns, as a row's "settings" cell: the
-    profile's names and seed, and a digest of its values and of the simulation settings
-    (gains, rates, tolerances; not the engine, which flies the same flight). A resumed sweep
-    must have the same."""
+    """What a sweep's rows depend on beyond their key columns and input files, the first part of
+    a row's "settings" cell: the profile's names and seed, and a digest of its values and of the
+    simulation settings (gains, rates, tolerances; not the engine, which flies the same flight)."""
     p = profile if profile is not None else Profile()
     values = repr((dataclasses.replace(config, engine="auto"), dataclasses.replace(p, names=())))
-    return f"{'+'.join(p.names)} seed {p.seed} #{hashlib.sha256(values.encode()).hexdigest()[:12]}"
+    return f"{'+'.join(p.names)} seed {p.seed} #{_digest(values.encode())}"
+
+
+def _digest(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()[:12]
+
+
+def file_digest(path: str | Path) -> str:
+    """The digest of a file's content, as a row's settings cell records it."""
+    try:
+        with open_input(path, SweepError) as f:
+            return _digest(f.read())
+    except OSError as e:
+        raise SweepError(f"{path}: cannot read it ({e.strerror or e})") from None
+
+
+def plugin_file(spec: str) -> Path | None:
+    """The Python file a plug-in spec (FILE.py:name or module:name) loads, or None (a built-in,
+    or a module without a file)."""
+    where, sep, _ = spec.rpartition(":")
+    if not sep:
+        return None
+    if where.endswith(".py"):
+        return Path(where)
+    try:
+        found = importlib.util.find_spec(where)
+    except (ImportError, ValueError):
+        return None
+    return Path(found.origin) if found is not None and found.has_location and found.origin else None
+
+
+def input_digests(labelled: Iterable[tuple[str, str | Path]]) -> str:
+    """'LABEL (FILE) #digest; ...' of (label, file) pairs: the part of a settings cell that names
+    the input files (map, meshes, profiles, plug-ins) and the content each had. A resumed sweep
+    compares them by label and digest, not by the file's path, which may be spelt another way."""
+    return "; ".join(f"{label} ({path}) #{file_digest(path)}" for label, path in labelled)
+
+
+def _joined(*parts: str) -> str:
+    return "; ".join(part for part in parts if part)
+
+
+def settings_parts(cell: str | None) -> dict[str, tuple[str, str]]:
+    """A settings cell split into {"settings": (its first part, ""), label: (digest, file), ...}."""
+    first, *inputs = (cell or "none recorded").split("; ")
+    parts = {"settings": (first, "")}
+    for part in inputs:
+        described, _, digest = part.rpartition(" #")
+        label, _, file = described.rpartition(" (")
+        parts[label] = (digest, file.removesuffix(")"))
+    return parts
+
+
+def resume_mismatch(rows: Iterable[dict], expected: Mapping[tuple[str, str, str], str]) -> str | None:
+    """Why `rows` are not this sweep's, or None: `expected` is the settings cell of each (map,
+    planner, controller) the sweep flies. A row of another map or plug-in keeps its file inputs
+    unchecked (this sweep does not read them) but must share the simulation settings."""
+    want_first = settings_parts(next(iter(expected.values()), None))["settings"]
+    reasons: dict[str, None] = {}
+    for row in rows:
+        flown = settings_parts(row["settings"])
+        key = (row["map"], row["planner"], row["controller"])
+        want = settings_parts(expected[key]) if key in expected else {"settings": want_first}
+        if flown["settings"] != want["settings"]:
+            reasons[f"its rows were flown with other settings ({flown['settings'][0]}) than this sweep's "
+                    f"({want['settings'][0]}): the profile, --seed, gains or rates differ"] = None
+        for label in want.keys() - {"settings"}:
+            digest, file = want[label]
+            if label not in flown:
+                reasons[f"{label} ({file}) is not among the inputs its rows record"] = None
+            elif flown[label][0] != digest:
+                reasons[f"{label} ({file}) changed since its rows were flown (#{flown[label][0]}, now #{digest})"] = None
+    if not reasons:
+        return None
+    return "; ".join(reasons) + "; give the inputs and flags as they were, or choose another file"
 
 
 def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Sequence[str] = ("default",),
                repeat: int = 1, config: SimConfig = SimConfig(),
                record_dir: str | Path | None = None, record_every: int = 1,
                controllers: Sequence[str] = (DEFAULT_CONTROLLER,),
-               profile: Profile | None = None) -> list[SweepTask]:
+               profile: Profile | None = None, profile_files: Sequence[str | Path] = (),
+               force: bool = False) -> list[SweepTask]:
     """Every map x planner x controller x speed x repeat, in that nesting order (controllers:
     specs, checked by the caller: quadsim.control.plugins.check_controller). Maps are files or shipped
     map names, loaded and validated here (MapError names the file); each must have its own start
-    and goal, and no two may share a name (the row's `map`)."""
+    and goal, and no two may share a name (the row's `map`). profile_files: the files `profile`
+    was loaded from. force: recordings replace files of their names of another kind. Each task's `settings` records the simulation settings and the content of
+    every file its row depends on: its map, the meshes the map names, the profile files and its
+    plug-in planner's and controller's files. At most MAX_SWEEP_FLIGHTS flights (LimitError)."""
     unknown = [p for p in planners if p not in PLANNERS and not is_spec(p)]
     if unknown:
         raise SweepError(f"planner '{','.join(unknown)}' is not known; choose from {', '.join(sorted(PLANNERS))}")
@@ -138,13 +221,16 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
         if isinstance(value, (str, Path)):
             raise TypeError(f"make_tasks() takes a list of {what}, got the single {value!r}: pass [{value!r}]"
                             + (" or parse_speeds(spec)" if what == "speeds" else ""))
+    check_count(len(maps) * len(planners) * len(controllers) * len(speeds) * repeat, MAX_SWEEP_FLIGHTS,
+                f"{len(maps)} maps x {len(planners)} planners x {len(controllers)} controllers x {len(speeds)} "
+                f"speeds x {repeat} repeats", "flights", "MAX_SWEEP_FLIGHTS")
     speeds = [check_speed(v, "a sweep's speed") for v in speeds]
     if not all(isinstance(c, str) for c in controllers):
         raise SweepError("controllers are specs (a name, FILE.py:Class or module:Class), so that every "
                          f"worker loads its own; got {[type(c).__name__ for c in controllers]}")
     if not maps or not speeds or not planners or not controllers:
         raise SweepError("a sweep needs at least one map, one planner, one controller and one speed")
-    loaded: dict[str, tuple[str, str]] = {}
+    loaded: dict[str, tuple[str, str, str]] = {}  # name -> (source, text, its inputs' digests)
     for m in maps:
         path = resolve_map_path(m)
         world = load_world(path)
@@ -155,11 +241,21 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
         if world.name in loaded and loaded[world.name][0] != str(path):
             raise SweepError(f"{path}: another map in the sweep is also named '{world.name}' "
                              f"({loaded[world.name][0]}); rename one, rows are keyed by map name")
-        loaded[world.name] = (str(path), path.read_text())
-    folder, settings = None if record_dir is None else str(record_dir), settings_of(config, profile)
+        with open_input(path, MapError) as f:
+            data = f.read()  # what the workers fly and the digest covers: one read
+        meshes = input_digests((f"mesh {s.name}", s.file) for s in world.shapes if s.type == "mesh")
+        loaded[world.name] = (str(path), data.decode(), _joined(f"map {world.name} ({path}) #{_digest(data)}", meshes))
+    base = _joined(settings_of(config, profile), input_digests((f"profile {Path(f).stem}", f) for f in profile_files))
+    plugins = {spec: input_digests([(f"{kind} {spec}", file)]) for kind, specs in (("planner", planners),
+               ("controller", controllers)) for spec in specs if (file := plugin_file(spec)) is not None}
+
+    def settings(inputs: str, planner: str, controller: str) -> str:
+        return _joined(base, inputs, plugins.get(planner, ""), plugins.get(controller, ""))
+
+    folder = None if record_dir is None else str(record_dir)
     return [SweepTask(name, source, text, planner, float(v), r, config, folder, record_every, controller, profile,
-                      settings=settings)
-            for name, (source, text) in loaded.items() for planner in planners for controller in controllers
+                      settings=settings(inputs, planner, controller), force=force)
+            for name, (source, text, inputs) in loaded.items() for planner in planners for controller in controllers
             for v in speeds for r in range(repeat)]
 
 
@@ -172,6 +268,9 @@ def vary_tasks(tasks: Sequence[SweepTask], grid: Sequence[tuple[str, Sequence[fl
 
     from quadsim.profiles import load_profile, with_value
 
+    check_count(len(tasks) * math.prod(len(v) for _, v in grid), MAX_SWEEP_FLIGHTS,
+                f"{len(tasks)} flights x " + " x ".join(f"{len(v)} values of --vary {k}" for k, v in grid),
+                "flights", "MAX_SWEEP_FLIGHTS")
     out = []
     for task in tasks:
         for values in product(*(v for _, v in grid)):

@@ -84,7 +84,7 @@ def _result_row(task: SweepTask, result: FlightResult) -> dict:
         folder = Path(task.record_dir)
         folder.mkdir(parents=True, exist_ok=True)  # here, so it exists on whichever node flew
         record = str(record_flight(folder / task.record_name, result.world, result.flight, result.plan,
-                                   every=task.record_every))
+                                   every=task.record_every, force=task.force))
     return {**row_from_result({**result.as_dict(), "record": record, "settings": task.settings}, task.repeat),
             **dict(task.varied)}
 

@@ -10,6 +10,7 @@ import json
 import os
 from pathlib import Path
 
+from quadsim.atomic import open_input
 from quadsim.errors import MapError
 from quadsim.world.model import World
 from quadsim.world.validate import world_from_dict
@@ -76,7 +77,7 @@ def read_json_file(path: Path, error: type[Exception], what: str, empty_fix: str
 def _read_text(path: Path, error: type[Exception], what: str) -> str:
     """The file's UTF-8 text, read up to MAX_MAP_BYTES; every failure a one-line `error`."""
     try:
-        with open(path, "rb") as f:
+        with open_input(path, error) as f:
             data = f.read(MAX_MAP_BYTES + 1)
     except OSError as e:
         raise error(f"{path}: cannot read the file ({e.strerror or e})") from None
