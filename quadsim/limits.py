@@ -38,6 +38,15 @@ MAX_GUSTS = 100_000
 # flights one sweep may hold: its tasks, table keys and rows stay in memory (~3 kB a flight), so
 # a sweep stays under ~300 MB; a larger benchmark is several sweeps (or --resume'd ones).
 MAX_SWEEP_FLIGHTS = 100_000
+# voxels of a planner grid: A* needs about 34 bytes a voxel (occupancy, costs, parents, open
+# set), so 1e8 voxels is ~3.4 GB.
+MAX_VOXELS = 100_000_000
+# s of wall time one flight of a sweep may be given (--flight-timeout): a day; the timer that
+# enforces it cannot be set much further (setitimer overflows past ~1e9 s).
+MAX_FLIGHT_WALL_TIME = 86_400.0
+# local sweep workers a core (--workers): a worker process costs its memory (MuJoCo, numpy,
+# the flight) and past the cores adds no speed.
+MAX_WORKERS_PER_CORE = 4
 # obstacles a map generator may draw: the largest maps quadsim flies in reasonable time.
 MAX_GENERATED_OBSTACLES = 100_000
 
@@ -66,5 +75,5 @@ def check_count(count: float, limit: int, what: str, unit: str, name: str) -> No
     """LimitError unless `count` (of `unit`, from the inputs `what` names, e.g. "--repeat 1e+09")
     is at most `limit`, the constant quadsim.limits.`name`."""
     if not count <= limit:
-        raise LimitError(f"{what}: {count:.3g} {unit}, more than the {limit:,} allowed "
-                         f"(quadsim.limits.{name})")
+        shown = f"{int(count):,}" if math.isfinite(count) and count == int(count) and count < 1e15 else f"{count:.3g}"
+        raise LimitError(f"{what}: {shown} {unit}, more than the {limit:,} allowed (quadsim.limits.{name})")

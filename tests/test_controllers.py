@@ -109,7 +109,7 @@ def test_a_controller_in_a_file_flies_map1_from_the_cli(tmp_path, run_cli):
 
 
 BAD_PLUGINS = {
-    "missing file": ("{dir}/nowhere.py:PD", "does not exist"),
+    "missing file": ("{dir}/nowhere.py:PD", "nowhere.py: no such file"),
     "no such class": ("{dir}/ctl.py:Pd", "has no 'Pd'; did you mean 'PD'?"),
     "no such name": ("mellinge", "did you mean 'mellinger'?"),
     "no such module": ("no_such_module_here:PD", "no module named 'no_such_module_here'"),

@@ -30,10 +30,14 @@ def test_table_one_equals_an_independent_computation():
     vel_err = [sum(abs(log.velocity[i, a] - log.desired_velocity[i, a]) for i in range(n)) / n for a in range(3)]
     assert np.allclose(result.metrics.mean_abs_position_error, pos_err, rtol=1e-9)
     assert np.allclose(result.metrics.mean_abs_velocity_error, vel_err, rtol=1e-9)
-    speeds = [float(np.sqrt(v @ v)) for v in log.velocity]
+    path = [*log.position, result.flight.end_position]  # through the state that ended the flight
+    times = [*log.time, result.flight.end_time]
+    hops = [(float(np.sqrt((b - a) @ (b - a))), t1 - t0) for a, b, t0, t1 in zip(path, path[1:], times, times[1:])]
+    speeds = [float(np.sqrt(v @ v)) for v in log.velocity] + [d / dt for d, dt in hops if dt > 0]
     assert result.metrics.max_speed == pytest.approx(max(speeds))
-    length = sum(float(np.sqrt((b - a) @ (b - a))) for a, b in zip(log.position, log.position[1:]))
+    length = sum(d for d, _ in hops)
     assert result.metrics.path_length == pytest.approx(length)
+    assert result.metrics.mean_speed == pytest.approx(length / result.flight.end_time)
 
 
 def test_fly_json_keys_and_exit_0(tiny_map, run_cli):

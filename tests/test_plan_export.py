@@ -89,5 +89,5 @@ def test_loader_errors_name_the_file(tmp_path, text, match):
     path.write_text(text)
     with pytest.raises(QuadsimError, match=match):
         load_crazyflie_csv(path)
-    with pytest.raises(QuadsimError, match="cannot read"):
+    with pytest.raises(QuadsimError, match="missing.csv: no such file"):
         load_crazyflie_csv(tmp_path / "missing.csv")

@@ -54,7 +54,7 @@ def test_plan_takes_a_function_returning_waypoints_or_a_trajectory(tiny_map):
 
 
 @pytest.mark.parametrize("spec, message", [
-    ("missing_planner.py:plan", "no such file missing_planner.py"),
+    ("missing_planner.py:plan", "missing_planner.py: no such file"),
     (f"{EXAMPLE}:nope", "has no function 'nope' (it defines straight_lines)"),
     ("quadsim_no_such_module:plan", "cannot import module 'quadsim_no_such_module'"),
     ("json:dumps", r"the function raised TypeError"),

@@ -247,10 +247,10 @@ def test_an_error_while_recording_leaves_no_file_under_the_final_name(flown, tmp
     with pytest.raises(type(error)):
         record_flight(tmp_path / "new.rrd", world, flight, plan)
     assert not (tmp_path / "new.rrd").exists()
-    (tmp_path / "old.rrd").write_bytes(b"previous recording")
+    (tmp_path / "old.rrd").write_bytes(b"RRF2 previous recording")
     with pytest.raises(type(error)):
         record_flight(tmp_path / "old.rrd", world, flight, plan)
-    assert (tmp_path / "old.rrd").read_bytes() == b"previous recording"
+    assert (tmp_path / "old.rrd").read_bytes() == b"RRF2 previous recording"
     assert leftovers(tmp_path) == []
 
 

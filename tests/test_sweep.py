@@ -366,10 +366,13 @@ def test_summary_per_map_planner_and_controller():
     rows = [row(1.0, OK, 9.0), row(2.0, OK, 6.0), row(3.0, "collision", 1.0), row(4.0, OK, 6.0),
             row(5.0, WALL_TIMEOUT), row(1.0, NO_PATH, planner="report")]
     default, report = summarize(rows)
-    assert (default.flights, default.ok, default.max_ok_speed, default.first_failure_speed) == (5, 3, 4.0, 3.0)
+    # 4.0 succeeded again, but above the failure at 3.0: the speed all flights reach is 2.0
+    assert (default.flights, default.ok, default.max_ok_speed, default.first_failure_speed) == (5, 3, 2.0, 3.0)
     assert (default.fastest_time, default.fastest_speed) == (6.0, 2.0)  # a tie goes to the lower speed
     assert (report.ok, report.max_ok_speed, report.fastest_time) == (0, None, None)
-    assert "| m | report | se3 | 0/1 | - | 1 | - | - |" in sweep.summary_markdown([default, report])
+    table = sweep.summary_markdown([default, report])
+    assert "| m | report | se3 | 0/1 | - | 1 | - | - |" in table
+    assert "all reached the goal up to (m/s) | first failure (m/s)" in table and sweep.summary.LEGEND in table
     mine, se3 = summarize([row(1.0, OK, 9.0, controller="mine.py:PD"), row(1.0, "collision")])
     assert (mine.controller, mine.ok, se3.controller, se3.ok) == ("mine.py:PD", 1, "se3", 0)
 

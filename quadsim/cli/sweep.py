@@ -166,7 +166,7 @@ def _results_table(args, inputs, tasks) -> sweep.RowTable:
                               settings={(t.map_name, t.planner, t.controller): t.settings for t in tasks},
                               force=args.force)
     except TableNotEmpty as e:
-        raise TableNotEmpty(e.path, e.rows, fix="--resume; --force starts it over") from None
+        raise TableNotEmpty(e.path, e.rows, fix="--resume", restart="--force") from None
 
 
 def run(args) -> int:

@@ -132,6 +132,9 @@ class Plan:
         planner's), or None: none declared, or a planner that fits nothing (report, a user's
         trajectory) flew its timing as it was.
     requested_speed: m/s, what was asked for.
+    timed_speed: m/s, the mean speed of the trajectory as the planner's timing gave it from the
+        requested speed, before it was slowed to the vehicle (Eqn. 7 gives long segments more
+        than the requested v_avg); None when it was not slowed.
     astar_cost: m, length of the A* voxel-centre chain (what A* minimised).
     timings_ms: wall time of each stage in STAGES, plus "total"; "safety" includes repairs,
         "feasibility" the slow-down or minimum-time search.
@@ -153,6 +156,7 @@ class Plan:
     timings_ms: dict[str, float]
     planner: str
     controller_limits: FeasibilityLimits | None = None
+    timed_speed: float | None = None
 
     @property
     def total_time(self) -> float:
@@ -190,9 +194,17 @@ class Plan:
         declared = "" if self.controller_limits is None else self.controller_limits.describe()
         within = f"; the controller's limits: {declared}" if declared else ""
         who = "the vehicle and its controller" if declared else "the vehicle"
+        slowed = (f"slowed the trajectory to a mean of {self.mean_speed:.2f} m/s ({self.total_time:.2f} s; "
+                  f"binding: {self.feasibility.binding}{within})")
+        if self.timed_speed is not None and self.timed_speed > _TIMED_FASTER * self.requested_speed:
+            return (f"planner '{self.planner}' timed its path from the requested v_avg of {self.requested_speed:g} m/s "
+                    f"to a mean of {self.timed_speed:.2f} m/s (Eqn. 7 gives a segment of length L sqrt(alpha L / v), "
+                    f"not L / v, so long segments fly faster), beyond what {who} can fly here; it {slowed}")
         return (f"the requested speed {self.requested_speed:g} m/s is beyond what {who} can fly "
-                f"here; planner '{self.planner}' slowed the trajectory to a mean of {self.mean_speed:.2f} m/s "
-                f"({self.total_time:.2f} s; binding: {self.feasibility.binding}{within})")
+                f"here; planner '{self.planner}' {slowed}")
+
+
+_TIMED_FASTER = 1.05  # a timed mean this far above the request is the timing's doing, said so in cap_message
 
 
 def _summary(trajectory) -> tuple[float, float, float]:
@@ -305,31 +317,35 @@ def plan(world: World, speed: float = 1.5, planner: str | PlannerConfig | Callab
             return None
         return repaired, u_new
 
-    trajectory, stretch, capped = _fit_to_vehicle(trajectory, speed, config, verify, make_clear, u)
+    trajectory, stretch, capped, timed_speed = _fit_to_vehicle(trajectory, speed, config, verify, make_clear, u)
     feasibility = assess(trajectory, default_vehicle(), config.limits)
     clock.lap("feasibility")
     return _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, speed,
-                 found.cost, timings, config.name, t_begin, config.certified, limits if config.feasible else None)
+                 found.cost, timings, config.name, t_begin, config.certified, limits if config.feasible else None,
+                 timed_speed)
 
 
 def _fit_to_vehicle(trajectory: MinSnapTrajectory, speed: float, config: PlannerConfig, verify,
                     make_clear, tag=None):
-    """(trajectory, uniform stretch, capped): the configuration's timing made feasible.
-    verify(trajectory) -> a report with `clear`; make_clear(candidate, tag): see
-    allocation.minimum_time."""
+    """(trajectory, uniform stretch, capped, timed speed): the configuration's timing made
+    feasible, and when that slowed it, the mean speed (m/s) the timing had asked of the vehicle
+    (the requested one for "minimum_time", which times to it). verify(trajectory) -> a report
+    with `clear`; make_clear(candidate, tag): see allocation.minimum_time."""
     if not config.feasible:
-        return trajectory, 1.0, False
+        return trajectory, 1.0, False, None
     vehicle = default_vehicle()
     if config.allocation == "minimum_time":
         fastest = minimum_time(trajectory, vehicle, config.limits, make_clear, tag)
         k = _summary(fastest)[0] / speed / fastest.duration  # the requested mean speed's stretch
-        return (retimed(fastest, k), k, False) if k >= 1 else (fastest, 1.0, True)
+        return (retimed(fastest, k), k, False, None) if k >= 1 else (fastest, 1.0, True, speed)
     allocation = slow_to_feasible(trajectory, vehicle, config.limits, lambda t: verify(t).clear)
-    return allocation.trajectory, allocation.uniform_scale, allocation.slowed
+    timed = _summary(trajectory)[0] / trajectory.duration if allocation.slowed else None
+    return allocation.trajectory, allocation.uniform_scale, allocation.slowed, timed
 
 
 def _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, speed, cost, timings,
-          name, t_begin, certified: bool = True, controller_limits: FeasibilityLimits | None = None) -> Plan:
+          name, t_begin, certified: bool = True, controller_limits: FeasibilityLimits | None = None,
+          timed_speed: float | None = None) -> Plan:
     check_flight_time(trajectory.duration, f"speed {speed:g} m/s")  # as fitted to the vehicle, or the user's
     polynomial = isinstance(trajectory, PiecewisePolynomial)
     clearance = certify(trajectory, world) if polynomial else None
@@ -340,7 +356,7 @@ def _plan(path, trajectory, grid, world, feasibility, rounds, stretch, capped, s
     return Plan(path=path, waypoints=waypoints, segment_durations=durations, trajectory=trajectory,
                 safety=safety, clearance=clearance, feasibility=feasibility, repairs=rounds,
                 time_stretch=stretch, speed_capped=capped, requested_speed=float(speed), astar_cost=cost,
-                timings_ms=timings, planner=name, controller_limits=controller_limits)
+                timings_ms=timings, planner=name, controller_limits=controller_limits, timed_speed=timed_speed)
 
 
 def _user_plan(world, speed, user, label, config, clock, t_begin, controller_limits) -> Plan:
@@ -370,13 +386,13 @@ def _user_plan(world, speed, user, label, config, clock, t_begin, controller_lim
     def verify(t: MinSnapTrajectory):
         return certify(t, world)
 
-    trajectory, stretch, capped = _fit_to_vehicle(
+    trajectory, stretch, capped, timed_speed = _fit_to_vehicle(
         trajectory, speed, config, verify, lambda t, tag: (t, tag) if verify(t).clear else None)
     feasibility = assess(trajectory, default_vehicle(), config.limits)
     clock.lap("feasibility")
     cost = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
     return _plan(points, trajectory, grid, world, feasibility, 0, stretch, capped, speed, cost,
-                 clock.timings, label, t_begin, controller_limits=controller_limits)
+                 clock.timings, label, t_begin, controller_limits=controller_limits, timed_speed=timed_speed)
 
 
 def _with_ends(points: np.ndarray, world: World) -> np.ndarray:

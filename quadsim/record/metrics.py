@@ -17,8 +17,11 @@ CLEARANCE_PAIRS = 1 << 20
 
 @dataclass(frozen=True)
 class FlightMetrics:
-    """flight_time: s. path_length: m flown. mean_speed, max_speed: m/s. min_clearance: m from
-    the vehicle's centre to the nearest obstacle over the flown path. peak_rotor_saturation:
+    """flight_time: s. path_length: m flown, through the logged control steps to the state that
+    ended the flight (at a low control rate the vehicle moves far between steps). mean_speed:
+    path_length / flight_time, m/s. max_speed: m/s, the largest logged speed or mean speed between
+    two of those positions. min_clearance: m from the vehicle's centre to the nearest obstacle
+    over those positions. peak_rotor_saturation:
     largest commanded rotor thrust as a fraction of its limit (1 = saturated).
     rotor_limit_steps: the fraction of control steps with a rotor commanded at the thrust limit
     or floor the mixer clips to (the tightest rotor's): the mixer gave up part of the wrench, or
@@ -56,13 +59,18 @@ def flight_metrics(flight: Flight, world: World, vehicle: Vehicle) -> FlightMetr
     if len(log) == 0:  # ended before its first control step
         zero = (0.0, 0.0, 0.0)
         return FlightMetrics(0.0, 0.0, 0.0, 0.0, float("inf"), 0.0, 0.0, zero, zero)
-    speed = np.linalg.norm(log.velocity, axis=1)
+    path = np.vstack([log.position, flight.end_position])  # the last state: no command came from it, so no log row
+    steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    times = np.append(log.time, flight.end_time)
+    moving = np.diff(times) > 0
+    length, end_time = float(steps.sum()), float(flight.end_time)
     return FlightMetrics(
-        flight_time=float(flight.end_time),
-        path_length=float(np.linalg.norm(np.diff(log.position, axis=0), axis=1).sum()),
-        mean_speed=float(speed.mean()),
-        max_speed=float(speed.max()),
-        min_clearance=min_clearance(world, log.position),
+        flight_time=end_time,
+        path_length=length,
+        mean_speed=length / end_time if end_time > 0 else 0.0,
+        max_speed=float(max(np.linalg.norm(log.velocity, axis=1).max(),
+                            (steps[moving] / np.diff(times)[moving]).max(initial=0.0))),
+        min_clearance=min_clearance(world, path),
         peak_rotor_saturation=float((log.rotor_commands / vehicle.thrust_max).max()),
         rotor_limit_steps=rotor_limit_steps(log.rotor_commands, vehicle),
         mean_abs_position_error=tuple(np.abs(log.position - log.desired_position).mean(axis=0).tolist()),

@@ -25,7 +25,7 @@ The package, a module a job (this file only re-exports their public names):
     worker   flying one task or a chunk, in a worker process: `run_task`, `run_chunk`, `run_work`
     runner   the process pool and Ray backends: `run_tasks`, `chunk_size`, `run_sweep`
     table    the results file, CSV, JSON Lines or parquet, with resume: `RowTable`, `read_table`
-    summary  per map and planner: `summarize`, `summary_markdown`
+    summary  per map, planner, controller and --vary value: `summarize`, `summary_markdown`
     plot     `plot_sweep`
     extras   `require_extra`: the optional extras, with the pip line for a missing one
 

@@ -14,6 +14,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterable, Iterator, Sized
 
 from quadsim.errors import SweepError, WriteError
+from quadsim.limits import MAX_FLIGHT_WALL_TIME, MAX_WORKERS_PER_CORE, check_count
 from quadsim.sweep.extras import require_extra
 from quadsim.sweep.rows import ERROR, failed_row
 from quadsim.sweep.table import RowTable
@@ -163,8 +164,12 @@ def run_tasks(tasks: Iterable[SweepTask], workers: int | None = None, ray_addres
         raise SweepError(f"batch must be a whole number of flights >= 1, got {batch!r}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise SweepError(f"workers must be a whole number >= 1, got {workers!r}")
-    if not (isinstance(flight_timeout, (int, float)) and math.isfinite(flight_timeout) and flight_timeout > 0):
-        raise SweepError(f"the flight timeout must be a positive number of seconds, got {flight_timeout!r}")
+    if ray_address is None and workers is not None:
+        check_count(workers, MAX_WORKERS_PER_CORE * default_workers(), f"workers {workers} on {default_workers()} "
+                    f"cores (--workers)", "worker processes", "MAX_WORKERS_PER_CORE times the cores")
+    if not (isinstance(flight_timeout, (int, float)) and 0 < flight_timeout <= MAX_FLIGHT_WALL_TIME):
+        raise SweepError(f"the flight timeout must be a positive number of seconds, at most {MAX_FLIGHT_WALL_TIME:g} "
+                         f"(quadsim.limits.MAX_FLIGHT_WALL_TIME), got {flight_timeout!r}")
     flights = len(tasks) if isinstance(tasks, Sized) else None
     backend = _PoolBackend(workers or default_workers()) if ray_address is None else _RayBackend(ray_address, workers)
     size = chunk_size(batch, flights, backend.workers)

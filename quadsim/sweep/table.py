@@ -161,12 +161,14 @@ def _write_parquet(path: Path, rows: list[dict]) -> None:
 
 
 class TableNotEmpty(SweepError):
-    """A results file already holds rows and the table was not opened to resume. `fix` names
-    the way to resume in the caller's terms (the CLI says --resume)."""
+    """A results file already holds rows and the table was not opened to resume. `fix` and
+    `restart` name the ways to resume and to start over in the caller's terms (the CLI says
+    --resume and --force)."""
 
-    def __init__(self, path: Path, rows: int, fix: str = "RowTable(path, resume=True)"):
+    def __init__(self, path: Path, rows: int, fix: str = "RowTable(path, resume=True)",
+                 restart: str = "RowTable(path, force=True)"):
         super().__init__(f"{path} already holds {rows} rows; resume the sweep ({fix}) to skip them, "
-                         "or remove the file")
+                         f"or start it over ({restart})")
         self.path, self.rows = path, rows
 
 

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+from quadsim.limits import MAX_VOXELS  # noqa: F401 - its old home; validation and the planner read it here
+
 DEFAULT_RESOLUTION = 0.2  # m, the report's voxel size
 DEFAULT_MARGIN = 0.175  # m, the report's safety margin
 DEFAULT_COLOR = [0.55, 0.55, 0.6]
-# A* needs about 34 bytes a voxel (occupancy, costs, parents, open set); 1e8 voxels is ~3.4 GB.
-MAX_VOXELS = 100_000_000
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,7 +1,9 @@
 """Map generators: `generate(kind, seed, **options)` -> a map dict in the map format.
 
 Every generator is a function `(rng, size, **options) -> dict` of bounds, blocks, shapes, start
-and goal. `generate` draws it from `numpy.random.default_rng(seed)` (the same seed gives the same
+and goal, and says first how many obstacles (or cells) it would draw, `draws(size, **options)`:
+a map past MAX_GENERATED_OBSTACLES, or whose planner grid would pass MAX_VOXELS, is refused
+before anything is drawn. `generate` draws it from `numpy.random.default_rng(seed)` (the same seed gives the same
 map), validates it as a World, and keeps it only if A* finds a path on the planner's own grid
 (the default planner's connectivity, at the map's resolution and margin); otherwise it draws
 again from the same stream, up to MAX_ATTEMPTS times. Start and goal sit at voxel centres, so a
@@ -10,11 +12,13 @@ free start or goal point is a free voxel.
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
 
 from quadsim.errors import MapError, PlanningError, QuadsimError
+from quadsim.limits import MAX_GENERATED_OBSTACLES, MAX_VOXELS, check_count
 from quadsim.planning.astar import astar
 from quadsim.planning.occupancy import build_occupancy
 from quadsim.planning.pipeline import PLANNERS
@@ -25,7 +29,8 @@ MAX_ATTEMPTS = 25
 RANGE_WORDS = ("smallest and largest", "lowest and highest")  # an option's help that makes it a (low, high) pair
 DECIMALS = 4  # coordinates are written to 0.1 mm
 
-# kind -> its module: KIND, DESCRIPTION, DEFAULT_SIZE (m), OPTIONS {name: (default, help)} and
+# kind -> its module: KIND, DESCRIPTION, DEFAULT_SIZE (m), OPTIONS {name: (default, help)},
+# draws(size, **options) -> obstacles or cells it draws, and
 # build(rng, size, margin, **options) -> map dict (its bounds may trim `size` to whole cells).
 GENERATORS = {m.KIND: m for m in (forest, maze, windows, hoops, city)}
 
@@ -51,6 +56,7 @@ def generate(kind: str, seed: int, size=None, resolution: float = DEFAULT_RESOLU
             raise QuadsimError(f"generate {kind}: --{name} {low:g} {high:g}: the {text.split(' and ')[0]} comes "
                                f"first; give --{name} {high:g} {low:g}")
     size = np.asarray(module.DEFAULT_SIZE if size is None else size, dtype=float)
+    _check_cost(kind, seed, size, resolution, margin, options)
     rng = np.random.default_rng(seed)
     last = ""
     for _ in range(MAX_ATTEMPTS):
@@ -75,6 +81,16 @@ def generate(kind: str, seed: int, size=None, resolution: float = DEFAULT_RESOLU
             last = str(e)
     raise QuadsimError(f"generate {kind} --seed {seed}: no solvable map in {MAX_ATTEMPTS} draws "
                        f"(last: {last}); use fewer or smaller obstacles")
+
+
+def _check_cost(kind: str, seed: int, size: np.ndarray, resolution: float, margin: float, options: dict) -> None:
+    """LimitError before any draw when the map would hold more than MAX_GENERATED_OBSTACLES
+    obstacles, or its planner grid more than MAX_VOXELS voxels."""
+    command = _command(kind, seed, size, resolution, margin, options)
+    voxels = math.prod(float(s) / resolution for s in size)
+    check_count(voxels, MAX_VOXELS, f"{command}: its planner grid", "voxels", "MAX_VOXELS")
+    check_count(GENERATORS[kind].draws(size, **options), MAX_GENERATED_OBSTACLES, command, "obstacles",
+                "MAX_GENERATED_OBSTACLES")
 
 
 def _fails_for_obstacles(data: dict, kind: str) -> bool:

@@ -13,6 +13,11 @@ OPTIONS = {"lot": (2.5, "lot pitch (a building plus a street), m"),
            "height": ((1.0, 4.5), "lowest and highest building, m")}
 
 
+def draws(size, lot: float, street: float, density: float, height) -> float:
+    """Lots of the city, each of which may hold a building."""
+    return max(float(size[0]) - street, 0.0) // lot * (max(float(size[1]) - street, 0.0) // lot)
+
+
 def build(rng: np.random.Generator, size: np.ndarray, margin: float, lot: float, street: float,
           density: float, height) -> dict:
     lx, ly, lz = size

@@ -14,6 +14,11 @@ _KEEP_CLEAR = 0.3  # m of bare ground kept around the start and the goal, beyond
 _EXTRA_DRAWS = 100  # a forest whose every trunk fell by the start or goal draws on until one stands
 
 
+def draws(size, density: float, radius) -> float:
+    """Trunks the forest draws."""
+    return density * float(size[0]) * float(size[1])
+
+
 def build(rng: np.random.Generator, size: np.ndarray, margin: float, density: float, radius) -> dict:
     lx, ly, lz = size
     z = min(1.0, lz / 2)

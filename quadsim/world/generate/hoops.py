@@ -24,6 +24,11 @@ PANEL_THICKNESS = 0.04  # m
 _HOLE_GAP = 0.01  # m between a hoop and its wall's hole
 
 
+def draws(size, hoops: int, radius: float, thickness: float, bend: float, walls: bool) -> float:
+    """Hoops, and the four blocks of the wall around each."""
+    return (5.0 if walls else 1.0) * hoops
+
+
 def build(rng: np.random.Generator, size: np.ndarray, margin: float, hoops: int, radius: float,
           thickness: float, bend: float, walls: bool) -> dict:
     lx, ly, lz = size

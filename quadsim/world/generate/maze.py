@@ -14,6 +14,11 @@ OPTIONS = {"cell": (1.0, "cell size (corridor width plus a wall), m"),
 WALL = [0.6, 0.62, 0.7]
 
 
+def draws(size, cell: float, wall: float) -> float:
+    """Cells of the maze (each adds up to two walls)."""
+    return (float(size[0]) // cell) * (float(size[1]) // cell)
+
+
 def build(rng: np.random.Generator, size: np.ndarray, margin: float, cell: float, wall: float) -> dict:
     nx, ny, lz = int(size[0] // cell), int(size[1] // cell), size[2]
     if nx < 2 or ny < 2:

@@ -13,6 +13,11 @@ OPTIONS = {"walls": (4, "number of walls"),
 WALL = [0.55, 0.55, 0.6]
 
 
+def draws(size, walls: int, opening, thickness: float) -> float:
+    """Blocks of the walls: four around each window."""
+    return 4.0 * walls
+
+
 def build(rng: np.random.Generator, size: np.ndarray, margin: float, walls: int, opening, thickness: float) -> dict:
     lx, ly, lz = size
     w, h = opening
