@@ -43,6 +43,9 @@ def add_payload(spec: mujoco.MjSpec, payload: Payload, body: str = VEHICLE_BODY)
     child.ipos, child.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
     child.mass = payload.mass
     child.inertia = [POINT_INERTIA] * 3
+    # Referenced, a static body stays a body of its own when the scene's compiler fuses static
+    # bodies (quadsim.world.scene): envs set its mass by name. Parent and child never collide anyway.
+    spec.add_exclude(bodyname1=body, bodyname2=PAYLOAD_BODY)
 
 
 def set_motor_lag(model: mujoco.MjModel, motors: MotorsProfile, default=None) -> None:

@@ -64,20 +64,40 @@ def build_occupancy(world: World, resolution=None, margin: float | None = None) 
     # Bounds shrunk by the margin.
     inside = [(ax >= world.lower[a] + margin) & (ax <= world.upper[a] - margin) for a, ax in enumerate(axes)]
     occupied = ~(inside[0][:, None, None] & inside[1][None, :, None] & inside[2][None, None, :])
-    for block in world.blocks:
-        sl = _window(axes, block[0::2] - margin, block[1::2] + margin)
-        if sl is None:
-            continue
-        d2 = []
-        for a in range(3):
-            c = axes[a][sl[a]]
-            d = np.maximum(np.maximum(block[2 * a] - c, c - block[2 * a + 1]), 0.0)
-            d2.append(d * d)
-        dist2 = d2[0][:, None, None] + d2[1][None, :, None] + d2[2][None, None, :]
-        occupied[sl[0], sl[1], sl[2]] |= dist2 <= margin * margin
+    _rasterise_blocks(occupied, axes, world.blocks, margin)
     for shape in world.shapes:
         lo, hi = shape.bounding_box()
         sl = _window(axes, lo - margin, hi + margin)
         if sl is not None:
             occupied[sl] |= shape.voxels_within([axes[a][sl[a]] for a in range(3)], margin)
     return OccupancyGrid(occupied=occupied, origin=origin, resolution=res, margin=margin)
+
+
+_BATCH_VOXELS = 1 << 22  # voxels of the blocks' windows rasterised at once
+
+
+def _rasterise_blocks(occupied: np.ndarray, axes: list[np.ndarray], blocks: np.ndarray, margin: float) -> None:
+    """Mark in `occupied` the voxel centres (`axes`, m) within `margin` (m, Euclidean) of any of
+    (B, 6) blocks. Each block's window of voxels that its inflated box can reach is found for
+    all blocks at once; blocks with windows of one shape go together, so that a map of 100k
+    small blocks costs a few array operations, not 100k (the same arithmetic as one at a time)."""
+    if len(blocks) == 0:
+        return
+    lo, hi = blocks[:, 0::2], blocks[:, 1::2]
+    start = np.column_stack([np.searchsorted(axes[a], lo[:, a] - margin, side="left") for a in range(3)])
+    stop = np.column_stack([np.searchsorted(axes[a], hi[:, a] + margin, side="right") for a in range(3)])
+    size = stop - start
+    reached = np.flatnonzero((size > 0).all(axis=1))
+    shapes, group = np.unique(size[reached], axis=0, return_inverse=True)
+    for g, (nx, ny, nz) in enumerate(shapes):
+        members = reached[group.ravel() == g]
+        for batch in np.array_split(members, -(-len(members) * int(nx * ny * nz) // _BATCH_VOXELS)):
+            offsets = [start[batch, a][:, None] + np.arange(n) for a, n in enumerate((nx, ny, nz))]  # (K, n) indices
+            d2 = []
+            for a, idx in enumerate(offsets):
+                c = axes[a][idx]
+                d = np.maximum(np.maximum(lo[batch, a][:, None] - c, c - hi[batch, a][:, None]), 0.0)
+                d2.append(d * d)
+            within = d2[0][:, :, None, None] + d2[1][:, None, :, None] + d2[2][:, None, None, :] <= margin * margin
+            k, i, j, l = np.nonzero(within)
+            occupied[offsets[0][k, i], offsets[1][k, j], offsets[2][k, l]] = True

@@ -10,10 +10,6 @@ from quadsim.sim.flightlog import Flight
 from quadsim.world import World
 from quadsim.world.vehicle import Vehicle
 
-# Point-obstacle pairs of the distance matrix computed at once: its temporaries, (pairs, 3)
-# floats, stay under ~100 MB however many obstacles (a 100k-block map: 10 positions a chunk).
-CLEARANCE_PAIRS = 1 << 20
-
 
 @dataclass(frozen=True)
 class FlightMetrics:
@@ -44,13 +40,10 @@ class FlightMetrics:
 
 def min_clearance(world: World, positions: np.ndarray) -> float:
     """Smallest distance (m) from any of (N, 3) positions to any obstacle, block or shape (inf
-    with none), in chunks of positions so that chunk x obstacles stays within CLEARANCE_PAIRS."""
-    obstacles = len(world.blocks) + len(world.shapes)
-    if obstacles == 0 or len(positions) == 0:
+    with none); World.distance_to_blocks keeps its memory bounded however many blocks."""
+    if len(world.blocks) + len(world.shapes) == 0 or len(positions) == 0:
         return float("inf")
-    rows = max(CLEARANCE_PAIRS // obstacles, 1)
-    return float(min(world.distance_to_obstacles(positions[i:i + rows]).min()
-                     for i in range(0, len(positions), rows)))
+    return float(world.distance_to_obstacles(positions).min())
 
 
 def flight_metrics(flight: Flight, world: World, vehicle: Vehicle) -> FlightMetrics:

@@ -6,6 +6,8 @@ trusts it.
 
 from __future__ import annotations
 
+import functools
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -63,26 +65,19 @@ class World:
     def distance_to_blocks(self, points: np.ndarray) -> np.ndarray:
         """(N,) distance from each of (N, 3) points to the nearest block, metres (inf if none).
 
-        Exact, and equal bit for bit to the minimum over every block: with many blocks, the
-        points go in runs of _RUN (trajectory samples in order, so a run is local); a run
-        takes the blocks no farther from its bounding box than the worst distance its
-        _SEED nearest boxes give, which no other block can beat."""
+        Exact, and equal bit for bit to the minimum over every block: with many blocks, each
+        point's nearest block is looked for only among the blocks that can beat the one whose
+        centre is nearest (see _BlockIndex), in memory bounded by a chunk of points."""
         points = np.atleast_2d(points)
         if len(self.blocks) == 0:
             return np.full(len(points), np.inf)
         if len(self.blocks) <= _INDEXED_FROM:
             return self.block_distances(points).min(axis=1)
-        out = np.empty(len(points))
-        lo, hi = self.blocks[:, 0::2], self.blocks[:, 1::2]
-        for i in range(0, len(points), _RUN):
-            run = points[i:i + _RUN]
-            box_gap = np.maximum(np.maximum(lo - run.max(axis=0), run.min(axis=0) - hi), 0.0)
-            reach = np.sqrt((box_gap * box_gap).sum(-1))  # (B,) no point of the run is nearer a block
-            seeds = np.argpartition(reach, _SEED)[:_SEED]
-            worst = _box_distances(run, lo[seeds], hi[seeds]).min(axis=1).max()
-            near = np.flatnonzero(reach <= worst)
-            out[i:i + _RUN] = _box_distances(run, lo[near], hi[near]).min(axis=1)
-        return out
+        return self._block_index.nearest(points)
+
+    @functools.cached_property
+    def _block_index(self) -> "_BlockIndex":
+        return _BlockIndex(self.blocks[:, 0::2], self.blocks[:, 1::2])
 
     def obstacle_distances(self, points: np.ndarray) -> np.ndarray:
         """(N, B + S) distance from each of (N, 3) points to each block, then each shape (0 inside)."""
@@ -104,9 +99,55 @@ class World:
         return f"block {index}" if index < n else f"{self.shapes[index - n].type} '{self.shapes[index - n].name}'"
 
 
-_INDEXED_FROM = 64  # blocks from which distance_to_blocks prunes them by runs of points
-_RUN = 256  # points a run
-_SEED = 8  # nearest boxes of a run that bound its search
+_INDEXED_FROM = 64  # blocks from which distance_to_blocks looks a point's nearest block up in _BlockIndex
+_CHUNK = 4096  # points looked up at once
+
+
+class _BlockIndex:
+    """Boxes (B, 3) lo-hi, their centres in k-d trees, for exact nearest-box distances.
+
+    A point's distance to the box whose centre is nearest bounds its distance d to the nearest
+    box from above; a box nearer than that has its centre within d + its half diagonal. The
+    boxes go in groups whose half diagonals differ at most twofold, so that one large box does
+    not widen the search among the small ones, and each group is searched within d + its
+    largest half diagonal: every box that can be the nearest is measured, the rest are not."""
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray):
+        from scipy.spatial import cKDTree
+
+        self.lo, self.hi = lo, hi
+        centre, half = (lo + hi) / 2, np.linalg.norm(hi - lo, axis=1) / 2
+        self.tree = cKDTree(centre)
+        order = np.argsort(half, kind="stable")
+        scale = np.floor(np.log2(np.maximum(half[order], 1e-6)))  # groups of half diagonals within 2x
+        cuts = np.flatnonzero(np.diff(scale)) + 1
+        self.groups = [(cKDTree(centre[ids]), ids, float(half[ids].max())) for ids in np.split(order, cuts)]
+
+    def nearest(self, points: np.ndarray) -> np.ndarray:
+        out = np.empty(len(points))
+        for i in range(0, len(points), _CHUNK):
+            p = points[i:i + _CHUNK]
+            _, seed = self.tree.query(p)
+            best = _pair_distances(p, self.lo[seed], self.hi[seed])
+            for tree, ids, reach in self.groups:
+                found = tree.query_ball_point(p, (best + reach) * (1 + 1e-9) + 1e-12, return_sorted=False)
+                counts = np.fromiter(map(len, found), dtype=np.intp, count=len(found))
+                if not counts.any():
+                    continue
+                boxes = ids[np.fromiter(itertools.chain.from_iterable(found), dtype=np.intp, count=counts.sum())]
+                rows = np.repeat(np.arange(len(p)), counts)
+                d = _pair_distances(p[rows], self.lo[boxes], self.hi[boxes])
+                hit = counts > 0
+                best[hit] = np.minimum(best[hit], np.minimum.reduceat(d, (np.cumsum(counts) - counts)[hit]))
+            out[i:i + _CHUNK] = best
+        return out
+
+
+def _pair_distances(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(M,) distance from each of (M, 3) points to its own (M, 3) lo-hi box: _box_distances'
+    arithmetic, element for element, so the two agree bit for bit."""
+    d = np.maximum(np.maximum(lo - points, points - hi), 0.0)
+    return np.sqrt((d * d).sum(-1))
 
 
 def _box_distances(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

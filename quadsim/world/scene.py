@@ -13,6 +13,7 @@ from quadsim.world import shapes as sh
 
 VEHICLE_XML = Path(__file__).parents[1] / "assets" / "crazyflie.xml"
 VEHICLE_BODY = "quad"
+OBSTACLES_BODY = "obstacles"  # the static body a map's blocks and shapes are built in, fused into the world
 WORLD_CONTYPE, WORLD_CONAFFINITY = 0, 1  # complements the quad's contype=1, conaffinity=0
 FLOOR = "floor"
 DEFAULT_START_HEIGHT = 1.0  # m, where the vehicle sits when a map has no start
@@ -38,9 +39,18 @@ def build_spec(world: World, start=None, timestep: float | None = None,
                vehicle_xml: Path = VEHICLE_XML) -> mujoco.MjSpec:
     """The scene for `world`: static boxes `block_<i>`, the shapes (see `_add_shape`), floor, non-colliding start and goal
     markers, lights, an overview and a chase camera, and the vehicle at `start` (default the
-    map's start, else the middle of the floor plan at 1 m). `timestep` overrides physics dt (s)."""
+    map's start, else the middle of the floor plan at 1 m). `timestep` overrides physics dt (s).
+
+    The blocks and shapes are built in a static body that the compiler fuses into the world
+    (fusestatic): MjSpec re-lists the world's elements on every geom added to the world itself
+    once it holds a body, so 100k blocks took minutes. Sleeping is enabled with the vehicle
+    never asleep: MuJoCo then skips the static geoms in each step's kinematics, which otherwise
+    cost a step in proportion to the map's obstacles; the vehicle's physics is the same."""
     spec = mujoco.MjSpec.from_file(str(vehicle_xml))
     spec.modelname = f"quadsim_{world.name}"
+    spec.compiler.fusestatic = True
+    spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
+    spec.body(VEHICLE_BODY).sleep = mujoco.mjtSleepPolicy.mjSLEEP_NEVER
     if timestep is not None:
         spec.option.timestep = float(timestep)
     lo, hi = world.lower, world.upper
@@ -54,9 +64,10 @@ def build_spec(world: World, start=None, timestep: float | None = None,
                         pos=[centre[0], centre[1], lo[2]], size=[size[0] / 2 + 1, size[1] / 2 + 1, 0.05],
                         rgba=[0.82, 0.84, 0.86, 1])
     _static(floor)
+    obstacles = wb.add_body(name=OBSTACLES_BODY)
     for i, (ext, rgb) in enumerate(zip(world.blocks, world.colors)):
         b_lo, b_hi = ext[0::2], ext[1::2]
-        g = wb.add_geom(name=block_name(i), type=mujoco.mjtGeom.mjGEOM_BOX,
+        g = obstacles.add_geom(name=block_name(i), type=mujoco.mjtGeom.mjGEOM_BOX,
                         pos=((b_lo + b_hi) / 2).tolist(), size=((b_hi - b_lo) / 2).tolist(),
                         rgba=[*rgb.tolist(), 1.0])
         _static(g)
@@ -103,7 +114,7 @@ def _add_shape(spec: mujoco.MjSpec, shape: sh.Shape) -> None:
     as a ring of HOOP_SEGMENTS capsules `<name>/<k>` along its centre circle; a mesh as one
     colliding mesh geom per convex piece (`<name>/<k>`, drawn in group 3, hidden by default) under
     a non-colliding geom of the mesh itself that the viewer draws."""
-    wb, rgba = spec.worldbody, [*shape.color.tolist(), 1.0]
+    wb, rgba = spec.body(OBSTACLES_BODY), [*shape.color.tolist(), 1.0]
     geom = mujoco.mjtGeom
     if isinstance(shape, sh.Sphere):
         _static(wb.add_geom(name=shape.name, type=geom.mjGEOM_SPHERE, pos=shape.center.tolist(),
