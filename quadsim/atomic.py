@@ -162,8 +162,8 @@ def replaced_atomically(path: str | Path, error: type[QuadsimError] = QuadsimErr
                         inputs: Sequence[str | Path] = (), kind: FileKind | None = None,
                         force: bool = False) -> Iterator[Path]:
     """Yield a new empty temporary file beside the file `path` names (see `check_target`,
-    whose refusals raise `error`; `kind` and `force` as there) for the caller to fill; when the block ends normally it is
-    flushed to the disk and renamed into place, on any error (KeyboardInterrupt too) it is
+    whose refusals raise `error`; `kind` and `force` as there) for the caller to fill; when
+    the block ends normally it is flushed to the disk and renamed into place, on any error (KeyboardInterrupt too) it is
     removed and the old file, if any, is left as it was. An OSError in the block or while
     finishing (a full disk, a file-size limit) becomes a WriteError. The file gets the usual
     permissions (0666 less the umask)."""

@@ -35,6 +35,9 @@ MAX_STEPS = 2_000_000
 # shaped on its own. A hundred thousand is 170 a second over the longest flight, far past any
 # discrete-gust model (1 s gusts then overlap a hundredfold: turbulence, which wind.dryden models).
 MAX_GUSTS = 100_000
+# boxes where a profile's wind blows (wind.zones): each control step looks the vehicle up in
+# every one, in Python, so a hundred already doubles a step's cost; a few are the use.
+MAX_WIND_ZONES = 100
 # flights one sweep may hold: its tasks, table keys and rows stay in memory (~3 kB a flight), so
 # a sweep stays under ~300 MB; a larger benchmark is several sweeps (or --resume'd ones).
 MAX_SWEEP_FLIGHTS = 100_000

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from quadsim.sim import open_world
-from quadsim.world import load_world, shipped_maps
+from quadsim.world import World, load_world, shipped_maps
 from quadsim.world.scene import block_name, compile_scene
 from quadsim.world.vehicle import vehicle_from_model
 
@@ -125,3 +125,49 @@ def test_motor_lag_is_first_order(hover_model):
     data, _ = _fly_open_loop(hover_model, [target] * 4, seconds)
     expected = target + (v.hover_thrust - target) * math.exp(-seconds / tau)
     assert np.allclose(data.act, expected, rtol=1e-3)
+
+
+def test_a_maps_obstacles_are_static_world_geoms_that_the_step_skips_and_the_vehicle_never_sleeps():
+    """The scene's blocks and shapes are built in a body the compiler fuses into the world (adding
+    them to the world directly was quadratic in MjSpec), and sleeping is on so that MuJoCo skips
+    the static geoms each step; the vehicle, and a profile's payload, keep their bodies."""
+    from quadsim.physics.actuation import PAYLOAD_BODY
+    from quadsim.profiles import load_profile
+    from quadsim.sim.profiled import profiled_model
+
+    world = load_world("arch")  # blocks and a mesh's convex pieces
+    model = compile_scene(world)
+    blocks = [model.geom(block_name(i)).id for i in range(len(world.blocks))]
+    pieces = [g for g in range(model.ngeom) if model.geom(g).name.startswith(world.shapes[0].name)]
+    assert model.nbody == 2 and set(model.geom_bodyid[blocks + pieces]) == {0}
+    assert model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP
+    quad = model.body("quad").id
+    assert model.tree_sleep_policy[model.body_treeid[quad]] == mujoco.mjtSleepPolicy.mjSLEEP_NEVER
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    assert np.array_equal(data.geom_xpos[blocks], model.geom_pos[blocks])  # the static poses are set
+    loaded = profiled_model(world, None, load_profile({"payload": {"mass": 0.004}}))
+    assert loaded.body(PAYLOAD_BODY).mass[0] == 0.004  # not fused into the vehicle: envs set it by name
+
+
+def test_a_scene_of_many_blocks_builds_in_time_linear_in_them():
+    """20,000 blocks built through MjSpec in about 5 times what 4,000 take (the world's add_geom
+    re-listed every element: 25 times). Timed twice, the smaller of each, against a bound of 12x."""
+    import time
+
+    from quadsim.world.scene import build_spec
+
+    def seconds(n: int) -> float:
+        rng = np.random.default_rng(n)
+        lo = rng.uniform(0, 49, (n, 3))
+        world = World(bounds=np.array([0, 50, 0, 50, 0, 50.0]), colors=np.zeros((n, 3)), start=None, goal=None,
+                      blocks=np.column_stack([lo[:, 0], lo[:, 0] + 0.2, lo[:, 1], lo[:, 1] + 0.2, lo[:, 2],
+                                              lo[:, 2] + 0.2]), resolution=np.ones(3), margin=0.0)
+        best = math.inf
+        for _ in range(2):
+            t = time.perf_counter()
+            build_spec(world)
+            best = min(best, time.perf_counter() - t)
+        return best
+
+    assert seconds(20_000) < 12 * seconds(4_000)

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from quadsim.errors import MapError
 from quadsim.planning.occupancy import build_occupancy
-from quadsim.world import load_world, shipped_maps, world_from_dict
+from quadsim.world import World, load_world, shipped_maps, world_from_dict
 from quadsim.world.model import MAX_VOXELS
 
 BAD_INPUTS = {
@@ -146,6 +146,28 @@ def test_occupancy_matches_pointwise_distance(boxes, margin, res):
     assert np.array_equal(grid.occupied[~boundary], expected[~boundary])
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_occupancy_of_many_blocks_equals_rasterising_them_one_at_a_time(seed):
+    """The batched rasterisation (blocks grouped by window shape) against the obvious loop:
+    each block's window of voxels, their distance to it, within the margin."""
+    rng = np.random.default_rng(seed)
+    n = 600
+    lo = rng.uniform(-0.5, 9.5, (n, 3))
+    size = np.where(rng.uniform(size=(n, 1)) < 0.9, rng.uniform(0.01, 0.6, (n, 3)), rng.uniform(0.5, 6, (n, 3)))
+    boxes = np.stack([lo, lo + size], axis=2).reshape(n, 6)
+    margin, res = float(rng.uniform(0, 0.4)), rng.uniform(0.07, 0.3, 3)
+    world = World(bounds=np.array([0, 10, 0, 10, 0, 5.0]), blocks=boxes, colors=np.zeros((n, 3)), start=None,
+                  goal=None, resolution=res, margin=margin)
+    grid = build_occupancy(world)
+    axes = [world.lower[a] + (np.arange(grid.shape[a]) + 0.5) * res[a] for a in range(3)]
+    inside = [(ax >= world.lower[a] + margin) & (ax <= world.upper[a] - margin) for a, ax in enumerate(axes)]
+    expected = ~(inside[0][:, None, None] & inside[1][None, :, None] & inside[2][None, None, :])
+    for b in boxes:
+        d2 = [np.maximum(np.maximum(b[2 * a] - ax, ax - b[2 * a + 1]), 0.0) ** 2 for a, ax in enumerate(axes)]
+        expected |= d2[0][:, None, None] + d2[1][None, :, None] + d2[2][None, None, :] <= margin * margin
+    assert np.array_equal(grid.occupied, expected)
+
+
 def test_tiny_map_fixture_loads():
     assert len(world_from_dict(TINY_MAP).blocks) == 3
 
@@ -174,11 +196,14 @@ def test_check_warns_when_nothing_is_free(tmp_path, run_cli):
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(65, 400), st.sampled_from([1, 7, 300, 2000]))
 def test_nearest_block_distance_equals_the_minimum_over_every_block(seed, blocks, points):
-    """The pruned search over many blocks (runs of points) gives the brute-force minimum, bit for
-    bit, for scattered and for trajectory-like (ordered, local) points."""
+    """The pruned search over many blocks (k-d trees of blocks of like size) gives the brute-force
+    minimum, bit for bit, for scattered and for trajectory-like (ordered, local) points, among
+    blocks of very different sizes (a few walls among pebbles)."""
     rng = np.random.default_rng(seed)
     lo = rng.uniform(0, 20, (blocks, 3))
-    boxes = np.stack([lo, lo + rng.uniform(0.05, 2.0, (blocks, 3))], axis=2).reshape(blocks, 6)
+    size = np.where(rng.uniform(size=(blocks, 1)) < 0.95, rng.uniform(0.05, 2.0, (blocks, 3)),
+                    rng.uniform(0.01, 15.0, (blocks, 3)))
+    boxes = np.stack([lo, lo + size], axis=2).reshape(blocks, 6)
     world = world_from_dict({"bounds": {"extents": [-1, 23, -1, 23, -1, 23]}, "blocks": [{"extents": b.tolist()} for b in boxes]})
     walk = np.cumsum(rng.normal(0, 0.05, (points, 3)), axis=0) + rng.uniform(0, 20, 3)
     for p in (rng.uniform(-1, 23, (points, 3)), walk):

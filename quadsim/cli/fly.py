@@ -7,9 +7,10 @@ import sys
 from pathlib import Path
 
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_WRITE_FAILED
-from quadsim.cli.common import (add_controller_args, add_force_arg, add_plan_args, add_plot_arg, add_profile_args, add_record_rate_arg,
-                                check_plot_arg, controller_from_args, planner_from_args, print_json, profile_from_args,
-                                record_every_from_args, sim_config_from_args, writable_arg)
+from quadsim.cli.common import (add_controller_args, add_force_arg, add_plan_args, add_plot_arg, add_profile_args,
+                                add_record_rate_arg, check_plot_arg, controller_from_args, planner_from_args,
+                                print_json, profile_from_args, record_every_from_args, sim_config_from_args,
+                                writable_arg)
 from quadsim.cli.plan import warn_if_capped
 from quadsim.control.plugins import controller_label
 from quadsim.errors import QuadsimError, WriteError

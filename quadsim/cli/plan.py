@@ -127,7 +127,8 @@ def _print_text(result, args, controller: str, declared) -> None:
     print(f"max speed    {result.max_speed:.3f} m/s")
     print(f"max accel    {result.max_acceleration:.3f} m/s^2")
     f = result.feasibility
-    print(f"mean speed   {result.mean_speed:.3f} m/s" + ("  (capped: slowed to what the vehicle can fly)" if result.speed_capped else ""))
+    print(f"mean speed   {result.mean_speed:.3f} m/s"
+          + ("  (capped: slowed to what the vehicle can fly)" if result.speed_capped else ""))
     print(f"feasibility  {'feasible' if f.feasible else 'INFEASIBLE'}: binding {f.binding} at {f.utilisation:.0%} of its "
           f"limit; peak rotor {f.peaks['rotor_fraction']:.0%} of its thrust, tilt "
           f"{math.degrees(f.peaks['tilt']):.1f} deg, body rate {f.peaks['body_rate']:.2f} rad/s")

@@ -23,7 +23,7 @@ import math
 import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 
-from quadsim.limits import MAX_GUSTS, MAX_STEPS, check_count
+from quadsim.limits import MAX_GUSTS, MAX_STEPS, MAX_WIND_ZONES, check_count
 from quadsim.profiles.schema import Dryden, Gusts, Wind
 
 BURN_IN = 12.0  # correlation times of turbulence drawn and dropped before the flight starts
@@ -32,7 +32,9 @@ BURN_IN = 12.0  # correlation times of turbulence drawn and dropped before the f
 def check_wind_cost(wind: Wind, n: int, dt: float) -> None:
     """LimitError, naming the profile key, when drawing `wind` for n steps of dt seconds would
     take more than MAX_GUSTS gusts, or more than MAX_STEPS turbulence samples an axis (its
-    burn-in, BURN_IN correlation times L / V, included): estimated before anything is drawn."""
+    burn-in, BURN_IN correlation times L / V, included), or when it blows in more than
+    MAX_WIND_ZONES zones (each looked up every step): estimated before anything is drawn."""
+    check_count(len(wind.zones), MAX_WIND_ZONES, "profile wind.zones", "zones", "MAX_WIND_ZONES")
     if wind.gusts.active:
         check_count(wind.gusts.rate * n * dt, MAX_GUSTS, f"profile wind.gusts.rate {wind.gusts.rate:g} /s over "
                     f"{n * dt:.3g} s of flight", "gusts", "MAX_GUSTS")

@@ -181,7 +181,7 @@ class Simulator:
         self.start_hovering(model, data, table)
         lim = self.limits(table, trajectory, stop_at_goal)
         if self.profile is not None:
-            check_wind_cost(self.profile.wind, len(table) + 1, cfg.control_dt)  # up front: bad input, not a failed flight
+            check_wind_cost(self.profile.wind, len(table) + 1, cfg.control_dt)  # now: bad input, not a failed flight
             fly = functools.partial(fly_profiled, self, self.profile)
         elif self.controller is not None:
             fly = self._fly_plugin

@@ -96,7 +96,7 @@ class Imu:
         self.gyro_bias, self.accel_bias = tuple(imu.gyro_bias), tuple(imu.accel_bias)
         self.gyro_noise = (rng.standard_normal((n_steps, 3)) * imu.gyro_noise).tolist()
         self.accel_noise = (rng.standard_normal((n_steps, 3)) * imu.accel_noise).tolist()
-        self.delay = min(steps_of(imu.latency, control_dt), n_steps)  # later than the flight: its first sample throughout
+        self.delay = min(steps_of(imu.latency, control_dt), n_steps)  # past the flight: its first sample throughout
         self.gyro_line, self.accel_line = deque(), deque()  # the last `delay` true samples, oldest first
 
     def gyro(self, k: int, wx: float, wy: float, wz: float) -> tuple[float, float, float]:

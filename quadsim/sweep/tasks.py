@@ -193,7 +193,8 @@ def resume_mismatch(rows: Iterable[dict], expected: Mapping[tuple[str, str, str]
             if label not in flown:
                 reasons[f"{label} ({file}) is not among the inputs its rows record"] = None
             elif flown[label][0] != digest:
-                reasons[f"{label} ({file}) changed since its rows were flown (#{flown[label][0]}, now #{digest})"] = None
+                reasons[f"{label} ({file}) changed since its rows were flown "
+                        f"(#{flown[label][0]}, now #{digest})"] = None
     if not reasons:
         return None
     return "; ".join(reasons) + "; give the inputs and flags as they were, or choose another file"
@@ -209,9 +210,10 @@ def make_tasks(maps: Sequence[str | Path], speeds: Sequence[float], planners: Se
     specs, checked by the caller: quadsim.control.plugins.check_controller). Maps are files or shipped
     map names, loaded and validated here (MapError names the file); each must have its own start
     and goal, and no two may share a name (the row's `map`). profile_files: the files `profile`
-    was loaded from. force: recordings replace files of their names of another kind. Each task's `settings` records the simulation settings and the content of
-    every file its row depends on: its map, the meshes the map names, the profile files and its
-    plug-in planner's and controller's files. At most MAX_SWEEP_FLIGHTS flights (LimitError)."""
+    was loaded from. force: recordings replace files of their names of another kind. Each
+    task's `settings` records the simulation settings and the content of every file its row
+    depends on: its map, the meshes the map names, the profile files and its plug-in planner's
+    and controller's files. At most MAX_SWEEP_FLIGHTS flights (LimitError)."""
     unknown = [p for p in planners if p not in PLANNERS and not is_spec(p)]
     if unknown:
         raise SweepError(f"planner '{','.join(unknown)}' is not known; choose from {', '.join(sorted(PLANNERS))}")
