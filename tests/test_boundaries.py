@@ -365,44 +365,60 @@ def test_resuming_a_finished_parquet_sweep_twice_changes_nothing(tmp_path, run_c
 
 # --- 6. costs estimated up front ---------------------------------------------------------------------
 
-@pytest.mark.parametrize("args, says", [
+# The issue's cases, each in a process of its own with 2 GB of address space: a refusal, not a
+# MemoryError, an OOM kill or a hang.
+CANNOT_FINISH = [
     (["sweep", "map1", "--speeds", "1,2", "--repeat", "1000000000"], "MAX_SWEEP_FLIGHTS"),
-    (["sweep", "map1", "--speeds", "1", "--vary", "payload.mass=0:0.01:0.000002", "--vary",
-      "wind.steady.0=0:1:0.0002"], "MAX_SWEEP_FLIGHTS"),
-    (["sweep", "map1", "--speeds", "1", "--workers", "100000"], "MAX_WORKERS_PER_CORE"),
-    (["sweep", "map1", "--speeds", "1", "--flight-timeout", "1e300"], f"at most {MAX_FLIGHT_WALL_TIME:g}"),
     (["fly", "map1", "--physics-timestep", "1e-9"], "MAX_PHYSICS_STEPS"),
-    (["fly", "map1", "--control-rate", "1e-6"], f"more than the {MAX_FLIGHT_TIME:g} s"),
     (["fly", "map1", "--profile", '{"wind": {"gusts": {"rate": 1e9, "speed": 1}}, "aero": {"rotor_drag": true}}'],
      "MAX_GUSTS"),
     (["fly", "map1", "--profile", '{"wind": {"dryden": {"intensity": [1, 1, 1], "airspeed": 1e-9}}, '
                                   '"aero": {"rotor_drag": true}}'], "MAX_STEPS"),
+    (["generate", "forest", "--density", "1e9"], "MAX_GENERATED_OBSTACLES"),
+]
+# The other inputs found to cost without bound, refused in this process.
+UNBOUNDED = [
+    (["sweep", "map1", "--speeds", "1", "--vary", "payload.mass=0:0.01:0.000002", "--vary",
+      "wind.steady.0=0:1:0.0002"], "MAX_SWEEP_FLIGHTS"),
+    (["sweep", "map1", "--speeds", "1", "--workers", "100000"], "MAX_WORKERS_PER_CORE"),
+    (["sweep", "map1", "--speeds", "1", "--flight-timeout", "1e300"], f"at most {MAX_FLIGHT_WALL_TIME:g}"),
+    (["fly", "map1", "--control-rate", "1e-6"], f"more than the {MAX_FLIGHT_TIME:g} s"),
     (["fly", "map1", "--profile", json.dumps({"wind": {"steady": [1, 0, 0], "zones": [{"extents": [0, 1, 0, 1, 0, 1]}]
                                                         * 1000}, "aero": {"rotor_drag": True}})], "MAX_WIND_ZONES"),
-    (["generate", "forest", "--density", "1e9"], "MAX_GENERATED_OBSTACLES"),
     (["generate", "maze", "--cell", "1e-6"], "MAX_GENERATED_OBSTACLES"),
     (["generate", "windows", "--walls", "100000000"], "MAX_GENERATED_OBSTACLES"),
     (["generate", "hoops", "--hoops", "100000000"], "MAX_GENERATED_OBSTACLES"),
     (["generate", "city", "--lot", "1e-6"], "MAX_GENERATED_OBSTACLES"),
     (["generate", "city", "--size", "1e308", "1e308", "1e308"], "MAX_VOXELS"),
-])
-def test_what_cannot_finish_is_refused_in_one_line_before_it_starts(tmp_path, args, says):
-    """In a process of its own with 2 GB of address space: a refusal, not a MemoryError or a hang."""
-    args = [a if not a.startswith("{") else _profile(tmp_path, a) for a in args]
-    if args[0] == "generate":
-        args += ["-o", tmp_path / "g.json"]
-    if args[0] == "sweep":
-        args += ["--out", tmp_path / "rows.csv", "--quiet"]
+]
 
+
+def _command(tmp_path: Path, args: list) -> list:
+    """`args` with a profile's JSON in a file, and the output each command writes in tmp_path."""
+    args = [a if not a.startswith("{") else _profile(tmp_path, a) for a in args]
+    return args + {"generate": ["-o", tmp_path / "g.json"], "sweep": ["--out", tmp_path / "rows.csv", "--quiet"]
+                   }.get(args[0], [])
+
+
+@pytest.mark.parametrize("args, says", CANNOT_FINISH)
+def test_what_cannot_finish_is_refused_in_one_line_before_it_starts(tmp_path, args, says):
     def two_gigabytes():
         import resource
 
         resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
 
     t0 = time.perf_counter()
-    done = quadsim(*args, timeout=120, preexec_fn=two_gigabytes)
+    done = quadsim(*_command(tmp_path, args), timeout=120, preexec_fn=two_gigabytes)
     assert done.returncode == EXIT_BAD_INPUT and says in one_error_line(done.stderr), done.stderr
     assert time.perf_counter() - t0 < 60
+    assert not (tmp_path / "rows.csv").exists() and not (tmp_path / "g.json").exists()
+
+
+@pytest.mark.parametrize("args, says", UNBOUNDED)
+def test_every_input_that_sets_a_cost_is_bounded(tmp_path, run_cli, args, says):
+    t0 = time.perf_counter()
+    code, out, err = run_cli(*_command(tmp_path, args))
+    assert code == EXIT_BAD_INPUT and says in one_error_line(err) and time.perf_counter() - t0 < 30, err
     assert not (tmp_path / "rows.csv").exists() and not (tmp_path / "g.json").exists()
 
 

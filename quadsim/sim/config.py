@@ -45,6 +45,8 @@ class SimConfig:
             raise SimConfigError(f"SimConfig.settle_time {self.settle_time:g} s: at {self.control_rate:g} Hz "
                                  f"that is more than the {MAX_STEPS} control steps a flight may take; pass at "
                                  f"most {MAX_STEPS / self.control_rate:g} s")
+        check_flight_time(self.control_dt, f"SimConfig.control_rate {self.control_rate:g} Hz (--control-rate): one "
+                                           "control period")
         if self.physics_timestep is not None:
             check_count(self.settle_time / self.physics_timestep, MAX_PHYSICS_STEPS,
                         f"SimConfig.physics_timestep {self.physics_timestep:g} s (--physics-timestep): the settle time "
@@ -61,16 +63,13 @@ class SimConfig:
     def flight_steps(self, duration: float) -> int:
         """Control steps of a flight of a `duration` s reference, settle time included, checked
         before anything is allocated: SimConfigError when that is more than MAX_STEPS, LimitError
-        when the steps would simulate more than MAX_FLIGHT_TIME (a control period of minutes) or
-        take more than MAX_PHYSICS_STEPS physics steps."""
+        when they would take more than MAX_PHYSICS_STEPS physics steps."""
         n = int(math.ceil((duration + self.settle_time) / self.control_dt)) + 1 \
             if math.isfinite(duration) else MAX_STEPS + 1
         if n > MAX_STEPS:
             raise SimConfigError(f"a reference of {duration:g} s at {self.control_rate:g} Hz is more than the "
                                  f"{MAX_STEPS} control steps a flight may take; fly a shorter trajectory "
                                  "or a lower control_rate")
-        check_flight_time(n * self.control_dt, f"{n} control steps of {self.control_dt:g} s (--control-rate "
-                                               f"{self.control_rate:g})")
         if self.physics_timestep is not None:
             check_count(n * round(self.control_dt / self.physics_timestep), MAX_PHYSICS_STEPS,
                         f"a reference of {duration:g} s at --physics-timestep {self.physics_timestep:g}",
