@@ -43,9 +43,10 @@ def build_spec(world: World, start=None, timestep: float | None = None,
 
     The blocks and shapes are built in a static body that the compiler fuses into the world
     (fusestatic): MjSpec re-lists the world's elements on every geom added to the world itself
-    once it holds a body, so 100k blocks took minutes. Sleeping is enabled with the vehicle
-    never asleep: MuJoCo then skips the static geoms in each step's kinematics, which otherwise
-    cost a step in proportion to the map's obstacles; the vehicle's physics is the same."""
+    once it holds a body, which makes n blocks cost O(n^2) to add. Sleeping is enabled with the
+    vehicle never asleep: MuJoCo then skips the static geoms in each step's kinematics, which
+    otherwise cost every step in proportion to the map's obstacles; the vehicle's physics is the
+    same."""
     spec = mujoco.MjSpec.from_file(str(vehicle_xml))
     spec.modelname = f"quadsim_{world.name}"
     spec.compiler.fusestatic = True
