@@ -10,10 +10,10 @@ import pytest
 
 from quadsim.commander import SimCrazyflie, run_script
 from quadsim.commander.crazyflie import TOUCHDOWN_DROP
-from quadsim.profiles import load_profile
 from quadsim.commander.planner import FLYING, IDLE, Planner, at_rest, no_jerk_piece
 from quadsim.planning.export import load_crazyflie_csv
 from quadsim.planning.polynomial import PiecewisePolynomial
+from quadsim.profiles import load_profile
 from quadsim.world import load_world
 
 LAB_SCRIPT = '''

@@ -79,8 +79,10 @@ def test_a_cfclient_log_round_trips_at_a_radios_rate(flown, tmp_path):
 def test_pwm_and_thrust_are_the_firmwares_curve_both_ways(thrust, vbat):
     pwm = motor_pwm(thrust, vbat)
     assert 0 <= pwm <= 65535 and float(pwm).is_integer()
-    if pwm < 65535:  # below full duty the PWM holds the thrust to a PWM step
-        assert motor_thrust(pwm, vbat) == pytest.approx(thrust, abs=3e-6)
+    if pwm < 65535:  # below full duty the PWM holds the thrust to a PWM step (steeper near full duty)
+        step = motor_thrust(pwm + 1, vbat) - motor_thrust(pwm, vbat)
+        assert 0 <= step < 1e-5  # nothing below the motors' dead band
+        assert abs(motor_thrust(pwm, vbat) - thrust) <= max(step, 1e-12)
 
 
 @pytest.mark.parametrize("grams, pwm, supply", [(4.8, 0.1225, 3.95), (24.4, 0.5, 3.71), (41.7, 0.75, 3.56),

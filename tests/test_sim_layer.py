@@ -10,8 +10,9 @@ import pytest
 
 from quadsim.control import layout, mixer, se3
 from quadsim.errors import SimConfigError
+from quadsim.limits import MAX_STEPS
 from quadsim.planning.trajectory import Circle, Hover
-from quadsim.sim import MAX_STEPS, SimConfig, Simulator, flightlog, open_world, termination
+from quadsim.sim import SimConfig, Simulator, flightlog, open_world, termination
 from quadsim.sim.batch import fly_batch
 from quadsim.sim.jit import ENGINES, numba_available, resolve_engine
 

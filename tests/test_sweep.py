@@ -3,6 +3,7 @@ and come out the same from the local pool and from Ray."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -20,6 +21,7 @@ from quadsim.sim import SimConfig
 from quadsim.sweep import (COLUMNS, ERROR, NO_PATH, OK, WALL_TIME_COLUMNS, WALL_TIMEOUT, RowTable, SweepTask,
                            make_tasks, parse_speeds, read_table, run_sweep, run_task, runner, summarize, worker)
 from quadsim.sweep.tasks import settings_of
+from quadsim.world import resolve_map_path
 
 # The small grid every comparison uses: 4 speeds x 2 planners on map1, ~0.1 s a flight.
 GRID = dict(maps=["map1"], speeds=(1.5, 2.0, 2.5, 3.0), planners=("default", "report"))
@@ -85,7 +87,9 @@ def test_rows_equal_quadsim_fly_json(reference, run_cli):
                 expected.update({f"{key}_{axis}": v for axis, v in zip("xyz", value)})
             else:
                 expected[key] = value
-        expected["settings"] = settings_of(SimConfig(), None)  # fly's defaults: no profile, default gains
+        map_file = resolve_map_path("map1")  # fly's defaults (no profile, default gains), and the map's content
+        digest = hashlib.sha256(map_file.read_bytes()).hexdigest()[:12]
+        expected["settings"] = f"{settings_of(SimConfig(), None)}; map map1 ({map_file}) #{digest}"
         assert set(expected) == set(COLUMNS)
         row = json_safe(by_key[(planner, speed)])
         assert {k: row[k] for k in COLUMNS if k not in WALL_TIME_COLUMNS} == \
@@ -362,10 +366,13 @@ def test_summary_per_map_planner_and_controller():
     rows = [row(1.0, OK, 9.0), row(2.0, OK, 6.0), row(3.0, "collision", 1.0), row(4.0, OK, 6.0),
             row(5.0, WALL_TIMEOUT), row(1.0, NO_PATH, planner="report")]
     default, report = summarize(rows)
-    assert (default.flights, default.ok, default.max_ok_speed, default.first_failure_speed) == (5, 3, 4.0, 3.0)
+    # 4.0 succeeded again, but above the failure at 3.0: the speed all flights reach is 2.0
+    assert (default.flights, default.ok, default.max_ok_speed, default.first_failure_speed) == (5, 3, 2.0, 3.0)
     assert (default.fastest_time, default.fastest_speed) == (6.0, 2.0)  # a tie goes to the lower speed
     assert (report.ok, report.max_ok_speed, report.fastest_time) == (0, None, None)
-    assert "| m | report | se3 | 0/1 | - | 1 | - | - |" in sweep.summary_markdown([default, report])
+    table = sweep.summary_markdown([default, report])
+    assert "| m | report | se3 | 0/1 | - | 1 | - | - |" in table
+    assert "all reached the goal up to (m/s) | first failure (m/s)" in table and sweep.summary.LEGEND in table
     mine, se3 = summarize([row(1.0, OK, 9.0, controller="mine.py:PD"), row(1.0, "collision")])
     assert (mine.controller, mine.ok, se3.controller, se3.ok) == ("mine.py:PD", 1, "se3", 0)
 

@@ -7,11 +7,12 @@ import math
 import warnings
 
 from quadsim.atomic import write_atomically
-from quadsim.cli.common import add_plan_args, controller_from_args, json_safe, planner_from_args, writable_arg
+from quadsim.cli.common import (add_force_arg, add_plan_args, controller_from_args, json_safe, planner_from_args,
+                                writable_arg)
 from quadsim.cli.mapfile import world_from_args
 from quadsim.control.plugins import controller_label, controller_limits
 from quadsim.errors import QuadsimError
-from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
+from quadsim.planning.export import CRAZYFLIE_CSV, CRAZYFLIE_MAX_PIECES, crazyflie_csv
 from quadsim.planning.pipeline import STAGES, plan
 from quadsim.planning.plugin import is_spec
 from quadsim.world import resolve_map_path
@@ -35,13 +36,14 @@ def add_parser(sub) -> None:
     p.add_argument("--export", metavar="TRAJ.csv",
                    help="write the trajectory as a Crazyflie polynomial CSV (uav_trajectories / "
                         "crazyswarm format)")
+    add_force_arg(p, "--export")
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
     world = world_from_args(args)
     if args.export:
-        writable_arg(args.export, "--export", inputs=[resolve_map_path(args.map)])
+        writable_arg(args.export, "--export", [resolve_map_path(args.map)], CRAZYFLIE_CSV, args.force)
     controller = controller_from_args(args)
     declared = controller_limits(controller)
     result = plan(world, speed=args.speed, planner=planner_from_args(args), start=args.start, goal=args.goal,
@@ -55,7 +57,8 @@ def run(args) -> int:
             warnings.warn(f"{args.export}: {result.trajectory.pieces} pieces exceed the "
                           f"{CRAZYFLIE_MAX_PIECES} a Crazyflie's trajectory memory holds",
                           stacklevel=1)
-        write_atomically(args.export, crazyflie_csv(result.trajectory).encode(), inputs=[resolve_map_path(args.map)])
+        write_atomically(args.export, crazyflie_csv(result.trajectory).encode(), [resolve_map_path(args.map)],
+                         CRAZYFLIE_CSV, args.force)
     if args.json:
         print(json.dumps(json_safe(_as_dict(result, args, controller)), allow_nan=False))
     else:
@@ -125,7 +128,8 @@ def _print_text(result, args, controller: str, declared) -> None:
     print(f"max speed    {result.max_speed:.3f} m/s")
     print(f"max accel    {result.max_acceleration:.3f} m/s^2")
     f = result.feasibility
-    print(f"mean speed   {result.mean_speed:.3f} m/s" + ("  (capped: the request was infeasible)" if result.speed_capped else ""))
+    print(f"mean speed   {result.mean_speed:.3f} m/s"
+          + ("  (capped: slowed to what the vehicle can fly)" if result.speed_capped else ""))
     print(f"feasibility  {'feasible' if f.feasible else 'INFEASIBLE'}: binding {f.binding} at {f.utilisation:.0%} of its "
           f"limit; peak rotor {f.peaks['rotor_fraction']:.0%} of its thrust, tilt "
           f"{math.degrees(f.peaks['tilt']):.1f} deg, body rate {f.peaks['body_rate']:.2f} rad/s")

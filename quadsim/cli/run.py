@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
-from quadsim.cli.common import (add_controller_args, add_profile_args, controller_from_args, positive_float,
-                                print_json, profile_from_args, sim_config_from_args)
+from quadsim.cli.common import (add_controller_args, add_force_arg, add_profile_args, controller_from_args,
+                                positive_float, print_json, profile_from_args, sim_config_from_args)
 from quadsim.errors import QuadsimError
 from quadsim.limits import MAX_FLIGHT_TIME, SCRIPT_TIME, check_flight_time
 from quadsim.world import load_world
@@ -38,6 +38,7 @@ def add_parser(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     add_controller_args(p)
     add_profile_args(p)
+    add_force_arg(p, "--record")
     p.set_defaults(run=run)
 
 
@@ -60,7 +61,7 @@ def run(args) -> int:
     if args.record:
         from quadsim.record.recording import record_flight
 
-        record_flight(args.record, world, flight)
+        record_flight(args.record, world, flight, force=args.force)
     metrics = flight_metrics(flight, world, cf.vehicle)
     end = [float(v) for v in flight.end_position]
     if args.json:

@@ -24,6 +24,7 @@ import traceback
 from pathlib import Path
 from unittest import mock
 
+from quadsim.atomic import check_input
 from quadsim.commander import cflib as cflib_shim
 from quadsim.commander.cflib import crtp
 from quadsim.commander.crazyflie import SimCrazyflie
@@ -35,11 +36,10 @@ from quadsim.world import World
 
 
 def check_script(path: str | Path) -> Path:
-    """`path` as a Path, if it names a Python file; QuadsimError naming what is wrong."""
-    path = Path(path)
-    if not path.exists():
-        raise QuadsimError(f"{path}: no such file; pass the lab script SCRIPT.py")
-    if path.suffix != ".py" or not path.is_file():
+    """`path` as a Path, if it names a Python file; QuadsimError naming what is wrong (a FIFO or
+    a device is refused without being opened)."""
+    path = check_input(path, lambda message: QuadsimError(f"{message}; pass the lab script SCRIPT.py"))
+    if path.suffix != ".py":
         raise QuadsimError(f"{path}: not a Python file; pass the lab script SCRIPT.py")
     return path
 

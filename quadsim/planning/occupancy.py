@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim.errors import MapError
-from quadsim.world.model import MAX_VOXELS, World
+from quadsim.limits import MAX_VOXELS
+from quadsim.world.model import World
 from quadsim.world.shapes import grid_window as _window
 
 

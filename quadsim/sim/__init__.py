@@ -9,8 +9,8 @@ at once (batch) and the report's step and waypoint experiments (experiments). It
 layers before it: world, planning, control, profiles and physics.
 """
 
-from quadsim.sim.config import MAX_STEPS, SimConfig
+from quadsim.sim.config import SimConfig
 from quadsim.sim.loop import FlightError, FlightInterrupted, FlightStopped, Simulator, flight_log, open_world
 
-__all__ = ["MAX_STEPS", "SimConfig", "Simulator", "FlightError", "FlightInterrupted", "FlightStopped",
+__all__ = ["SimConfig", "Simulator", "FlightError", "FlightInterrupted", "FlightStopped",
            "flight_log", "open_world"]

@@ -11,6 +11,7 @@ import json
 import os
 from pathlib import Path
 
+from quadsim.atomic import open_input
 from quadsim.errors import MapError
 from quadsim.world.fields import closest
 from quadsim.world.model import World
@@ -98,7 +99,7 @@ def _unique_keys(pairs: list) -> dict:
 def _read_text(path: Path, error: type[Exception], what: str) -> str:
     """The file's UTF-8 text, read up to MAX_MAP_BYTES; every failure a one-line `error`."""
     try:
-        with open(path, "rb") as f:
+        with open_input(path, error) as f:
             data = f.read(MAX_MAP_BYTES + 1)
     except OSError as e:
         raise error(f"{path}: cannot read the file ({e.strerror or e})") from None

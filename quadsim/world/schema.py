@@ -22,11 +22,13 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter,
 from pydantic.functional_validators import AfterValidator
 from typing_extensions import NotRequired, TypedDict
 
+from quadsim.atomic import check_input
 from quadsim.errors import MapError
+from quadsim.limits import MAX_VOXELS
 from quadsim.world import shapes as sh
 from quadsim.world.fields import (Box, Extents, Number, Text, described, did_you_mean, first_disordered, num, validated,
                                   vec)
-from quadsim.world.model import DEFAULT_COLOR, DEFAULT_MARGIN, DEFAULT_RESOLUTION, MAX_VOXELS, World
+from quadsim.world.model import DEFAULT_COLOR, DEFAULT_MARGIN, DEFAULT_RESOLUTION, World
 
 # Set to 1 to let maps name mesh files outside their own folder (what --allow-outside-files does).
 ALLOW_OUTSIDE_FILES_ENV = "QUADSIM_ALLOW_OUTSIDE_FILES"
@@ -357,8 +359,7 @@ def _mesh(m: MeshShape, name: str, color: np.ndarray, where: str, folder: Path, 
         raise MapError(f"{source}: field '{where}': {m.file} is {real}, outside the map's folder {home}; a map "
                        f"shared with you may not read your files: copy the mesh beside the map, or pass "
                        f"--allow-outside-files ({ALLOW_OUTSIDE_FILES_ENV}=1) if you trust the map")
-    if not path.is_file():
-        raise MapError(f"{source}: field '{where}': {path} is not a regular file; give an STL or OBJ file")
+    check_input(path, lambda message: MapError(f"{source}: field '{where}': {message}; give an STL or OBJ file"))
     try:
         mesh = trimesh.load(path, force="mesh", process=True)
     except Exception as e:  # trimesh raises many kinds for unreadable files
