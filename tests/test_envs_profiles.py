@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import quadsim.envs  # noqa: F401  (registers the environments)
-from quadsim.errors import ProfileError, QuadsimError
+from quadsim.errors import ProfileError
 
 pytest.importorskip("numba")
 pytestmark = pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is")
@@ -119,7 +119,31 @@ def test_what_the_environments_do_not_model_is_one_clear_error():
         gym.make("quadsim/Hover-v0", randomize={"payload.mass": (-1.0, 0.1)})
     with pytest.raises(ProfileError, match="low <= high"):
         gym.make("quadsim/Hover-v0", randomize={"payload.mass": (0.1, 0.0)})
-    from quadsim.sim import SimConfig
 
-    with pytest.raises(QuadsimError, match="need the environments' compiled step"):
-        gym.make("quadsim/Hover-v0", profile="windy", config=SimConfig(engine="python"))
+
+@pytest.mark.parametrize("without", ["engine python", "no compiled step here"])
+def test_without_the_compiled_step_a_profile_and_randomisation_step_the_same(without, monkeypatch):
+    """engine="python", or a machine where quadsim.sim.native.available() is False (no numba,
+    another MuJoCo layout): the CPython step flies the profile's drag and gusts and each copy's
+    drawn payload, lag and rotor scale as the compiled step does."""
+    from quadsim.sim import SimConfig, native
+
+    def run(config):
+        vec = gym.make_vec("quadsim/Hover-v0", num_envs=3, vectorization_mode="vector_entry_point", profile="windy",
+                           randomize=RANDOM, config=config)
+        obs, _ = vec.reset(seed=5)
+        rng, out = np.random.default_rng(1), [obs]
+        for _ in range(80):
+            obs, reward, terminated, truncated, infos = vec.step(rng.uniform(-0.5, 0.5, (3, 4)) + vec.copies.actions.hover)
+            out += [obs, reward, terminated, infos["status"]]
+        return vec.copies.native, out, vec.copies.drawn
+
+    compiled, expected, drawn = run(SimConfig())
+    if without == "engine python":
+        fallback, got, drawn_again = run(SimConfig(engine="python"))
+    else:
+        monkeypatch.setattr(native, "available", lambda: False)
+        fallback, got, drawn_again = run(SimConfig())
+    assert compiled and not fallback and drawn_again == drawn
+    for a, b in zip(expected, got, strict=True):
+        np.testing.assert_array_equal(a, b)

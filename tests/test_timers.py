@@ -100,7 +100,7 @@ def test_environment_steps_and_the_commander_step_untimed_and_give_the_timers_ba
     for _ in range(5):
         env.step(env.action_space.sample())
     copies = env.unwrapped.copies
-    stepped = copies._data if copies.native else copies._rollout_data[0]
+    stepped = copies._data
     assert stepped.timer[mujoco.mjtTimer.mjTIMER_STEP].number > 0
     assert stepped.timer[mujoco.mjtTimer.mjTIMER_STEP].duration == 0
     assert step_duration(model) > 0

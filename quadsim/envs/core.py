@@ -9,8 +9,9 @@ physics with the profile's drag (quadsim.envs.disturbances), then asks
 quadsim.sim.termination whether it crashed; a copy that ends inside an agent step stops
 there. All of it, for every copy, is one compiled call (quadsim.envs.native) where
 quadsim.sim.native.available(); otherwise (no numba, engine="python", or a MuJoCo whose
-layout the probe does not know) the same plain-float functions run in CPython around one
-`mujoco.rollout` call a control step, for the ideal profile only.
+layout the probe does not know) the same plain-float functions run in CPython around MuJoCo's
+mj_step, in the compiled step's order: the same transitions, profiles and randomisation
+included, slower.
 
 Observation (float32), in order (position and attitude with the profile's mocap noise, if any):
     position - goal (3,) m, world frame
@@ -38,7 +39,6 @@ import math
 from dataclasses import dataclass, replace
 
 import mujoco
-import mujoco.rollout
 import numpy as np
 
 from quadsim.control.se3 import Gains
@@ -54,7 +54,6 @@ from quadsim.sim.flightlog import Status
 from quadsim.sim.jit import resolve_engine
 from quadsim.sim.profiled import profiled_model
 from quadsim.sim.termination import COLLISION, Contacts, failure_limits, outcome, termination
-from quadsim.world.scene import build_spec
 
 AGENT_RATE = 100.0
 ATTITUDES = ("matrix", "quaternion")
@@ -123,20 +122,12 @@ class Copies:
         self.matrix = attitude == "matrix"
         self.lim = failure_limits(config, task.world.bounds.tolist())  # the env keeps its own clock and goals
         self.native = resolve_engine(config.engine, TRAINING_STEPS) == "numba" and native.available()
-        if not self.native and (not dist.profile.is_ideal or dist.ranges):
-            raise QuadsimError("profile= and randomize= need the environments' compiled step (numba: pip install "
-                               "'quadsim[fast]', and an engine other than 'python')")
-        if self.native:  # no sensors: the compiled step reads ncon, and sensors cost a step and change nothing
-            self.model = profiled_model(task.world, config.physics_timestep, dist.model_profile())
-            self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR.value
-            self.contacts_of = Contacts(self.model, self.vehicle.body_id)
-        else:
-            self.model, self.contact_adr = _counting_contacts(sim)
-            self.contacts_of = Contacts(self.model, self.vehicle.body_id)
-            self.rollout = mujoco.rollout.Rollout(nthread=0)
-            self._rollout_data = [mujoco.MjData(self.model)]
+        # No sensors: both steps read ncon, and sensors cost a step and change nothing.
+        self.model = profiled_model(task.world, config.physics_timestep, dist.model_profile())
+        self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR.value
+        self.contacts_of = Contacts(self.model, self.vehicle.body_id)
         # No warm start: the step that makes contact (the episode's last) then depends on the state alone,
-        # not on what the data (the rollout's is shared) solved before.
+        # not on what the one mjData the copies share solved before.
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_WARMSTART.value
         self.models = [copy.deepcopy(self.model) for _ in range(self.n)] if dist.per_copy_model else [self.model] * self.n
         self._lag = self.model.actuator_dynprm[:, 0].copy()
@@ -145,7 +136,6 @@ class Copies:
         nstate = mujoco.mj_stateSize(self.model, _FULL)
         self.state = np.zeros((self.n, nstate))
         self.pre = np.zeros((self.n, nstate))  # each copy's state before its last physics step
-        self.contacts = np.zeros(self.n)  # the fallback's contact counts
         self._ended_at = np.zeros(self.n, dtype=np.int64)  # the control step a copy's episode ended
         self.goals = np.zeros((self.n, 1, 3))  # padded to the most goals an episode had
         self.n_goals = np.ones(self.n, dtype=np.int64)
@@ -165,11 +155,11 @@ class Copies:
         self._task = np.array([task.goal_radius, 1.0 if task.final_goal_ends else 0.0])
         w = reward
         self._weights = np.array([w.alive, w.distance, w.body_rate, w.action_change, w.goal, w.crash])
-        if self.native:  # one mjData for every copy (quadsim.envs.native), its addresses in native.DATA_AT's order
-            self._data = d = mujoco.MjData(self.model)
-            self._ptrs = np.array([d._address, d.qpos.ctypes.data, d.qvel.ctypes.data, d.act.ctypes.data,
+        self._data = d = mujoco.MjData(self.model)  # the one mjData every copy steps in
+        if self.native:  # its addresses in quadsim.envs.native.DATA_AT's order
+            self._ptrs = np.array([native.address(d), d.qpos.ctypes.data, d.qvel.ctypes.data, d.act.ctypes.data,
                                    d.ctrl.ctypes.data, d.xfrc_applied[self.vehicle.body_id].ctypes.data], dtype=np.int64)
-            self._model_at = np.array([m._address for m in self.models], dtype=np.int64)
+            self._model_at = np.array([native.address(m) for m in self.models], dtype=np.int64)
             from quadsim.envs.native import kernels
 
             self._step_kernel, self._observe_kernel = kernels()
@@ -191,7 +181,6 @@ class Copies:
         mujoco.mj_forward(model, d)
         mujoco.mj_getState(model, d, self.state[i], _FULL)
         self.pre[i] = self.state[i]
-        self.contacts[i] = 0.0
         goals = np.asarray(start.goals, dtype=float)
         if len(goals) > self.goals.shape[1]:
             self.goals = np.concatenate([self.goals, np.zeros((self.n, len(goals) - self.goals.shape[1], 3))], axis=1)
@@ -264,43 +253,37 @@ class Copies:
                           resolution, shape, radius, offsets, self.obs, self._scratch)
 
     def _step_python(self, actions, cols, codes, reward, done):
-        """The compiled step's work in CPython, the physics of all the copies in one rollout
-        call a control step (ideal profile: no drag, rotor scale 1)."""
+        """quadsim.envs.native.env_step in CPython: each copy's state row into the shared
+        mjData, its control steps (rotor thrusts, drag in the wind, mj_step, termination on
+        ncon), its state back, then its reward and observation."""
+        model_of, d, body = self.models, self._data, self.vehicle.body_id
+        step, get_state, set_state = mujoco.mj_step, mujoco.mj_getState, mujoco.mj_setState
+        c, drag_on, last_wind = self.consts, self.disturbances.drag, self.wind.shape[1] - 1
         a = np.clip(actions, -1.0, 1.0)
         cmd = self.actions.scale(a)
-        alive = cols.tolist()
-        for r in range(self.repeat):
-            if not alive:
-                break
-            self._physics(alive, np.array([kernel.rotor_thrusts(self.level, self.consts, cmd[i].tolist(),
-                                                                self.state[i].tolist()) for i in alive]))
-            still = []
-            for i in alive:
-                row = self.state[i].tolist()
-                code = termination(self.lim, 0, self.contacts[i], row[1:8], row[8:14])
-                if code:
-                    codes[i], self._ended_at[i] = code, self.steps[i] * self.repeat + r + 1
-                else:
-                    still.append(i)
-            alive = still
         for i in cols.tolist():
-            reward[i], done[i] = kernel.finish(i, codes[i] != 0, self._task, self._weights, self.state[i], a[i],
-                                               self.last_action, self.goals, self.n_goals, self.goal_index,
-                                               self.goal, self.steps, self.matrix, self.noise, self._readout, self.obs)
-
-    def _physics(self, alive: list[int], ctrl: np.ndarray) -> None:
-        """One control step of physics for the copies `alive`, with their rotor thrusts ctrl
-        (len(alive), 4) N, in one rollout call (the fallback)."""
-        m, nstep = len(alive), self.substeps
-        idx = np.array(alive)
-        s0 = self.state[idx]
-        control = np.ascontiguousarray(np.broadcast_to(ctrl[:, None, :], (m, nstep, ctrl.shape[1])))
-        out, sens = np.empty((m, nstep, self.state.shape[1])), np.empty((m, nstep, self.model.nsensordata))
-        self.rollout.rollout(self.models[:m], self._rollout_data, s0, control, skip_checks=True, nstep=nstep,
-                             state=out, sensordata=sens)
-        self.pre[idx] = s0 if nstep == 1 else out[:, -2]
-        self.state[idx] = out[:, -1]
-        self.contacts[idx] = sens[:, -1, self.contact_adr]
+            model, s, pre = model_of[i], self.state[i], self.pre[i]
+            set_state(model, d, s, _FULL)
+            command, scale, code = cmd[i].tolist(), self.rotor_scale[i].tolist(), 0
+            for r in range(self.repeat):
+                f = kernel.rotor_thrusts(self.level, c, command, s.tolist())
+                d.ctrl[:] = [f[k] * scale[k] for k in range(4)]
+                for _ in range(self.substeps):
+                    if drag_on:
+                        wind = self.wind[i, min(self.steps[i] * self.repeat + r, last_wind)]
+                        d.xfrc_applied[body] = kernel.aero_force(c, self.drag[i], wind, s.tolist())
+                    pre[:] = s
+                    step(model, d)
+                    get_state(model, d, s, _FULL)
+                row = s.tolist()
+                code = termination(self.lim, 0, d.ncon, row[1:8], row[8:14])
+                if code:
+                    self._ended_at[i] = self.steps[i] * self.repeat + r + 1
+                    break
+            codes[i] = code
+            reward[i], done[i] = kernel.finish(i, code != 0, self._task, self._weights, s, a[i], self.last_action,
+                                               self.goals, self.n_goals, self.goal_index, self.goal, self.steps,
+                                               self.matrix, self.noise, self._readout, self.obs)
 
     def _collided_with(self, i: int) -> str:
         """The geom copy i's last physics step touched: contacts of the state it started from."""
@@ -329,15 +312,3 @@ class Copies:
         return {"status": status, "message": message, "collided_with": collided or None,
                 "goal": self.goal[i].copy(), "goal_index": int(self.goal_index[i]),
                 "time": float(self.steps[i] * self.dt), "randomized": dict(self.drawn[i])}
-
-
-
-def _counting_contacts(sim) -> tuple[mujoco.MjModel, int]:
-    """The Simulator's scene compiled once more with one sensor counting every contact, and that
-    sensor's address: mujoco.rollout returns sensor data, not the contact count."""
-    spec = build_spec(sim.world, timestep=sim.config.physics_timestep)
-    sensor = spec.add_sensor(name="quadsim_contacts", type=mujoco.mjtSensor.mjSENS_CONTACT)
-    # No matching criteria: every contact counts, as data.ncon does; data "found" = the count.
-    sensor.intprm = [1 << mujoco.mjtConDataField.mjCONDATA_FOUND.value, 0, 1]
-    model = spec.compile()
-    return model, int(model.sensor("quadsim_contacts").adr[0])

@@ -1,6 +1,6 @@
 """One copy's work in an agent step, in plain floats: what quadsim.envs.native compiles into one
 call over every copy (around MuJoCo's own mj_step), and what the fallback runs in CPython
-around `mujoco.rollout` (quadsim.envs.core), so that both give the same transitions.
+around the same mj_step (quadsim.envs.core), so that both give the same transitions.
 
     rotor_thrusts  a scaled action -> the four rotor thrusts: the rate loop (CTBR), the
                    attitude loop (thrust + attitude) or the clamp (rotor thrusts), then the mixer

@@ -2,14 +2,14 @@
 each copy's control steps (its action through quadsim.envs.kernel.rotor_thrusts, the profile's
 drag as xfrc_applied, MuJoCo's mj_step by its C address on the copy's model, the termination
 check on the step's contact count), then its reward and observation. Python is left only the
-auto-reset and the infos. Built when quadsim.sim.native.available() (quadsim.envs.core falls
-back to mujoco.rollout otherwise).
+auto-reset and the infos. Built when quadsim.sim.native.available() (quadsim.envs.core runs
+the same steps in CPython otherwise).
 
 A copy's state row (mjSTATE_FULLPHYSICS) is the state of record: it is copied into one mjData
 shared by all the copies before each copy's step and back after every physics step, as
 mujoco.rollout does (one mjData a copy measured 2x slower at 256 copies: the caches cannot
 hold 256 of them). With warm starts off (quadsim.envs.core), mj_step depends on nothing else
-in mjData, so this is the rollout path's transition, bit for bit.
+in mjData, so this is the CPython step's transition, bit for bit.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The native vector environment: every copy stepped in one MuJoCo rollout call a control step.
+"""The native vector environment: every copy stepped in one call an agent step (quadsim.envs.core).
 
 Built by `gymnasium.make_vec("quadsim/Hover-v0", num_envs=n, vectorization_mode="vector_entry_point")`.
 Copy i seeded with seed + i (as SyncVectorEnv seeds), so copy i's transitions are those of

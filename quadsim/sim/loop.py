@@ -262,7 +262,7 @@ class Simulator:
         end = len(table) + 1  # termination ends every flight by step len(table)
         if native.available():
             fly, at = native.flight_kernel(), np.zeros(1, dtype=np.int64)
-            pointers = (native.mj_step_address(), self.model._address, data._address, native.ncon_offset())
+            pointers = (native.mj_step_address(), native.address(self.model), native.address(data), native.ncon_offset())
             k = 0
             try:  # between calls Python sees Ctrl-C; at[0] always counts the rows written
                 while k < end:
@@ -351,13 +351,14 @@ def _state_readers(data: mujoco.MjData):
     """(read_qpos, read_qvel, contacts) for the CPython loops: read_qpos(memoryview(data.qpos))
     and read_qvel(memoryview(data.qvel)) give the state as tuples (struct's unpack: ~20 ns
     less than memoryview.tolist), contacts[0] the contact count: a view of mjData's ncon where
-    quadsim.sim.native finds its slot (~60 ns less a step than MjData's getter, which is the
-    fallback). The view is valid while `data` lives: hold it no longer than the flight."""
-    offset = native.ncon_offset()
-    if offset is None:
+    quadsim.sim.native finds its slot and the bindings give data's address (~60 ns less a step
+    than MjData's getter, which is the fallback). The view is valid while `data` lives: hold it
+    no longer than the flight."""
+    offset, at = native.ncon_offset(), native.address(data)
+    if offset is None or at is None:
         contacts = _ContactCount(data)
     else:
-        contacts = memoryview((ctypes.c_int32 * 1).from_address(data._address + offset)).cast("B").cast("i")
+        contacts = memoryview((ctypes.c_int32 * 1).from_address(at + offset)).cast("B").cast("i")
     return struct.Struct(f"{QPOS}d").unpack, struct.Struct(f"{QVEL}d").unpack, contacts
 
 

@@ -2,16 +2,19 @@
 a vector environment) runs in one numba call with no Python between its steps.
 
 numba calls `mj_step` through its C address in the libmujoco that the mujoco package loaded,
-on the raw mjModel*/mjData* of the Python objects (`._address`); the addresses are arguments
+on the raw mjModel*/mjData* of the Python objects (`address`: the bindings' private `_address`,
+the one private attribute of mujoco that quadsim reads); the addresses are arguments
 of the compiled functions, never constants in them, so the machine code caches on disk like
 the other kernels. The contact count (mjData.ncon), the only field of mjData a flight reads
 that the Python bindings expose as no array, is read at its byte offset in the struct, found
 once per process by a probe: a small model is put in five states with known contact counts,
 rising and falling (so that the high-water mark maxuse_con, which equals the count after a
 reset, cannot pass for it), and the one int32 slot after the solver statistics that holds
-each count is the offset. When the probe finds no single slot (another MuJoCo layout), or the
-library cannot be opened, `available()` is False and callers keep the per-step loop. The
-compiled functions themselves are in quadsim.sim.native_jit (which imports numba).
+each count is the offset. When the probe finds no single slot (another MuJoCo layout), the
+bindings have no `_address`, the library cannot be opened, or numba cannot compile the probe
+(its internals that quadsim.sim.native_jit uses changed), `available()` is False and callers
+keep the per-step loop: the same flights, slower. The compiled functions themselves are in
+quadsim.sim.native_jit (which imports numba).
 
 A MuJoCo *error* (mju_error, not a warning) inside a compiled call cannot become a Python
 exception: it would abort the process. mj_step raises none for a valid model and data; its
@@ -30,6 +33,13 @@ import numpy as np
 
 _PROBE_BODIES = 4
 _SCANNED = 1024  # bytes of mjData after solver_fwdinv searched for ncon (mujoco 4.0.1: its byte 296)
+
+
+def address(struct: mujoco.MjModel | mujoco.MjData) -> int | None:
+    """The C address of an MjModel's mjModel or an MjData's mjData, or None where the bindings
+    do not expose it (`_address` is private: a release may drop or rename it)."""
+    value = getattr(struct, "_address", None)
+    return value if isinstance(value, int) and value > 0 else None
 
 
 @functools.cache
@@ -61,10 +71,10 @@ def ncon_offset() -> int | None:
     # The scan starts where the last field before the sizes ends (solver_fwdinv, which the
     # bindings expose as a view into the struct; the diagnostics and then ncon follow it),
     # and stays well inside the struct.
-    fwdinv = getattr(data, "solver_fwdinv", None)
-    if not isinstance(fwdinv, np.ndarray):
+    fwdinv, at = getattr(data, "solver_fwdinv", None), address(data)
+    if not isinstance(fwdinv, np.ndarray) or at is None:
         return None
-    start = fwdinv.ctypes.data + fwdinv.nbytes - data._address
+    start = fwdinv.ctypes.data + fwdinv.nbytes - at
     candidates = None
     # Counts that go down as well as up, with no reset between them: mjData's high-water marks
     # (maxuse_con: 12, 12, 12, 16, 16) then differ from the count itself (12, 4, 0, 16, 8).
@@ -74,7 +84,7 @@ def ncon_offset() -> int | None:
         mujoco.mj_forward(model, data)
         if data.ncon != 4 * len(touching):
             return None
-        words = np.frombuffer(ctypes.string_at(data._address + start, _SCANNED), dtype=np.int32)
+        words = np.frombuffer(ctypes.string_at(at + start, _SCANNED), dtype=np.int32)
         hits = {start + int(i) * 4 for i in np.flatnonzero(words == data.ncon)}
         candidates = hits if candidates is None else candidates & hits
     return candidates.pop() if candidates and len(candidates) == 1 else None
@@ -82,11 +92,9 @@ def ncon_offset() -> int | None:
 
 @functools.cache
 def mj_step_address() -> int | None:
-    """The C address of mj_step in the loaded libmujoco, or None without the library."""
-    library = _library()
-    if library is None:
-        return None
-    return ctypes.cast(library.mj_step, ctypes.c_void_p).value
+    """The C address of mj_step in the loaded libmujoco, or None without the library or the symbol."""
+    function = getattr(_library(), "mj_step", None)  # ctypes raises AttributeError for a missing symbol
+    return None if function is None else ctypes.cast(function, ctypes.c_void_p).value
 
 
 @functools.cache
@@ -101,9 +109,16 @@ def available() -> bool:
     a, b = mujoco.MjData(model), mujoco.MjData(model)
     a.qpos[2] = b.qpos[2] = 0.09
     mujoco.mj_step(model, a, nstep=3)
-    probe = _probe_kernel()
-    ncon = probe(mj_step_address(), model._address, b._address, ncon_offset(), 3)
-    return bool(ncon == a.ncon and np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qvel, b.qvel))
+    if address(model) is None:
+        return False
+    qpos = np.zeros(model.nq)
+    try:
+        ncon = _probe_kernel()(mj_step_address(), address(model), address(b), ncon_offset(), 3, b.qpos.ctypes.data,
+                               qpos)
+    except Exception:  # numba's internals moved (an import, typing or lowering error): the per-step loop flies
+        return False
+    return bool(ncon == a.ncon and np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qvel, b.qvel)
+                and np.array_equal(qpos, a.qpos))
 
 
 @functools.cache

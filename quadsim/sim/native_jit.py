@@ -8,7 +8,7 @@ Imported only where numba is installed (quadsim.sim.native.available() says so).
 from __future__ import annotations
 
 from llvmlite import ir
-from numba import types
+from numba import carray, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
@@ -42,10 +42,16 @@ def read_int32(typingctx, address):
     return types.int32(types.int64), codegen
 
 
-def probe(fn, model, data, ncon_at, n):
-    """n steps of `data` by the mj_step at fn; returns ncon afterwards (native.available)."""
+def probe(fn, model, data, ncon_at, n, qpos_at, qpos):
+    """n steps of `data` by the mj_step at fn, then data's qpos (at address qpos_at) copied
+    into the array qpos; returns ncon afterwards. It uses every intrinsic of this module, so
+    that native.available() learns whether numba still compiles them."""
+    out = unowned(qpos)
     for _ in range(n):
         call_step(fn, model, data)
+    source = carray(doubles(qpos_at), out.shape[0])
+    for k in range(out.shape[0]):
+        out[k] = source[k]
     return read_int32(data + ncon_at)
 
 
