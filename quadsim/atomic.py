@@ -5,6 +5,9 @@ anything is touched (`check_target`), the data goes to a temporary beside it, wh
 flushed to the disk and renamed into place. The writer holds a lock on its temporary, so the
 temporaries of a killed writer (kill -9, a power cut) are told from live ones by the next
 writer of the same name, which removes them: they never pile up.
+
+What quadsim can rebuild (compiled kernels, mesh decompositions) it keeps under
+`cache_folder(kind)`.
 """
 
 from __future__ import annotations
@@ -144,3 +147,9 @@ def remove_stale_parts(target: Path) -> int:
         finally:
             os.close(fd)
     return removed
+
+
+def cache_folder(kind: str) -> Path:
+    """Where quadsim keeps the files of `kind` that it can rebuild: $XDG_CACHE_HOME/quadsim/KIND,
+    else ~/.cache/quadsim/KIND (not created here)."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "quadsim" / kind

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from quadsim.cli import main
+from quadsim.world import decompose
 
 TINY_MAP = {
     "bounds": {"extents": [0, 4, 0, 3, 0, 2]},
@@ -20,6 +21,13 @@ TINY_MAP = {
     "resolution": 0.2,
     "margin": 0.2,
 }
+
+
+@pytest.fixture(autouse=True)
+def _decompositions_kept_in_the_session(tmp_path_factory, monkeypatch):
+    """Mesh decompositions the tests make go to a folder of this session, not the user's cache."""
+    folder = tmp_path_factory.getbasetemp() / "pieces"
+    monkeypatch.setattr(decompose, "user_folder", lambda: folder)
 
 
 @pytest.fixture

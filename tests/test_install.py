@@ -1,4 +1,5 @@
-"""A plain (non-editable) install carries the vehicle, the shipped maps and profiles: it flies without a checkout."""
+"""A plain (non-editable) install carries the vehicle, the shipped maps (the arch's convex pieces too) and
+profiles: it flies without a checkout."""
 
 from __future__ import annotations
 
@@ -19,9 +20,11 @@ def test_installed_wheel_flies_a_shipped_map_by_name(tmp_path):
     wheel = next(wheels.glob("quadsim-*.whl"))
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(site),
                     str(wheel)], check=True, capture_output=True)
-    env = dict(os.environ, PYTHONPATH=str(site))
-    out = subprocess.run([sys.executable, "-m", "quadsim", "fly", "map1", "--json"], cwd=elsewhere,
-                         env=env, capture_output=True, text=True)
+    env = dict(os.environ, PYTHONPATH=str(site), XDG_CACHE_HOME=str(tmp_path / "cache"))
+    # The arch's convex pieces travel too: it flies with coacd hidden and nothing cached.
+    out = subprocess.run([sys.executable, "-c", "import sys; sys.modules['coacd'] = None; from quadsim.cli import main; "
+                          "sys.exit(main(['fly', 'arch', '--json']))"], cwd=elsewhere, env=env, capture_output=True,
+                         text=True)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["status"] == "reached_goal"
     out = subprocess.run([sys.executable, "-m", "quadsim", "fly", "map1", "--profile", "lab", "--json"],

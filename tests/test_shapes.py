@@ -207,15 +207,14 @@ def test_a_start_inside_an_inflated_shape_names_it():
 
 
 def test_a_non_convex_mesh_without_coacd_is_one_line_naming_the_extra(tmp_path, run_cli, monkeypatch):
-    from quadsim.world import shapes
+    from quadsim.world import decompose
 
     l_prism().export(tmp_path / "l.stl")
     path = tmp_path / "m.json"
     path.write_text(json.dumps({"bounds": {"extents": BOUNDS}, "shapes": [{"type": "mesh", "file": "l.stl"}]}))
     monkeypatch.setitem(__import__("sys").modules, "coacd", None)  # import coacd raises ImportError
-    shapes._decompose.cache_clear()
+    monkeypatch.setattr(decompose, "user_folder", lambda: tmp_path / "pieces")  # no entry cached for it
     code, out, err = run_cli("compile", path, "-o", tmp_path / "scene.xml")
-    shapes._decompose.cache_clear()
     assert code == 2 and err.count("\n") == 1
     assert "mesh shape 'mesh_0' is not convex" in err and "pip install 'quadsim[meshes]'" in err
     assert not (tmp_path / "scene.xml").exists()

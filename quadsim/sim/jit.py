@@ -11,8 +11,9 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import inspect
-import os
 from pathlib import Path
+
+from quadsim.atomic import cache_folder
 
 ENGINES = ("auto", "python", "numba")
 
@@ -56,7 +57,7 @@ def _numba_pays(steps: int | None) -> bool:
 
 
 def _cache_base() -> Path:
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "quadsim" / "numba"
+    return cache_folder("numba")
 
 
 def cache_dir(functions) -> Path:

@@ -9,13 +9,12 @@ trimesh (for the drawn surfaces) is imported on first use, so loading a map stay
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from quadsim.errors import MapError
+from quadsim.world import decompose
 
 if TYPE_CHECKING:
     import trimesh
@@ -27,7 +26,6 @@ _SECTIONS = 48
 # Segments of the capsule ring a hoop collides as in MuJoCo: the chords sag R (1 - cos(pi/n))
 # inside the tube's centre circle, 0.2 % of R at 48.
 HOOP_SEGMENTS = 48
-COACD_THRESHOLD = 0.03  # CoACD's concavity tolerance, a fraction of the mesh's size
 
 
 _VOXEL_CHUNK = 1 << 20  # voxel centres tested against a primitive at once
@@ -276,31 +274,14 @@ class Mesh:
     def convex_pieces(self) -> list[np.ndarray]:
         """World-frame vertex sets ((k, 3) m) whose convex hulls make up the mesh, for MuJoCo,
         which collides with the hull of each mesh geom. A convex mesh is its own piece; any
-        other is decomposed with CoACD (the optional extra `quadsim[meshes]`) at COACD_THRESHOLD,
-        once a process per mesh file and scale (the pieces then move with the mesh). The hulls
-        stand out of the mesh by up to about that fraction of its size (3.8 cm on the shipped
-        3.9 m arch), which the planner's margin covers."""
+        other is cut into pieces by CoACD at quadsim.world.decompose.SETTINGS (once a machine
+        per mesh and scale, the shipped maps' meshes ready-made; the pieces then move with the
+        mesh). The hulls stand out of the mesh by up to about the settings' threshold times
+        its size (3.8 cm on the shipped 3.9 m arch), which the planner's margin covers."""
         if self.surface().is_convex:
             return [self.vertices]
-        pieces = _decompose(self.local.tobytes(), self.faces.tobytes(), self.name, self.file)
+        pieces = decompose.convex_pieces(self.local, self.faces, self.name, self.file)
         return [p @ self.rotation.T + self.position for p in pieces]
-
-
-@functools.lru_cache(maxsize=32)
-def _decompose(vertices: bytes, faces: bytes, name: str, file: str) -> tuple[np.ndarray, ...]:
-    try:
-        import coacd
-    except ImportError:
-        raise MapError(f"{file}: mesh shape '{name}' is not convex; MuJoCo collides with convex pieces, "
-                       f"and decomposing it needs coacd: pip install 'quadsim[meshes]'") from None
-    coacd.set_log_level("error")
-    v = np.frombuffer(vertices).reshape(-1, 3)
-    f = np.frombuffer(faces, dtype=np.int64).reshape(-1, 3)
-    # The input is a validated closed manifold, so no remeshing; a shallower search than the
-    # defaults (a third of the time on the arch, same pieces).
-    parts = coacd.run_coacd(coacd.Mesh(v, f), threshold=COACD_THRESHOLD, preprocess_mode="off",
-                            resolution=1000, mcts_iterations=60, mcts_max_depth=2, seed=0)
-    return tuple(np.asarray(pv, dtype=float) for pv, _ in parts)
 
 
 def _winding_number(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
