@@ -1,4 +1,5 @@
-"""Shared fixtures: tiny inline worlds and a helper that runs the CLI in-process."""
+"""Shared fixtures: tiny inline worlds and a helper that runs the CLI in-process; the longest
+tests first, so that the workers of pytest-xdist (pyproject's addopts) end together."""
 
 from __future__ import annotations
 
@@ -8,6 +9,11 @@ import pytest
 
 from quadsim.cli import main
 from quadsim.world import decompose
+
+# Tests of a minute or more of one core, run first: a worker that takes one while the others
+# share the rest then ends about when they do, not a minute after them.
+LONGEST_FIRST = ("test_readme.py::test_every_readme_block_runs_in_order",
+                 "test_install.py::test_installed_wheel_flies_a_shipped_map_by_name")
 
 TINY_MAP = {
     "bounds": {"extents": [0, 4, 0, 3, 0, 2]},
@@ -50,3 +56,8 @@ def run_cli(capsys):
         return code, out.out, out.err
 
     return run
+
+
+def pytest_collection_modifyitems(items):
+    """LONGEST_FIRST ahead of the others, which keep their order."""
+    items.sort(key=lambda item: not item.nodeid.endswith(LONGEST_FIRST))
