@@ -10,8 +10,9 @@ import pytest
 from quadsim.cli import main
 from quadsim.world import decompose
 
-# Tests of a minute or more of one core, run first: a worker that takes one while the others
-# share the rest then ends about when they do, not a minute after them.
+# The tests that take far longer than any other (the README's blocks, a wheel built and
+# installed), collected first: their files then go to workers first (pyproject's addopts), and
+# a worker that takes one while the others share the rest ends about when they do.
 LONGEST_FIRST = ("test_readme.py::test_every_readme_block_runs_in_order",
                  "test_install.py::test_installed_wheel_flies_a_shipped_map_by_name")
 
