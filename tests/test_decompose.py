@@ -17,8 +17,8 @@ from quadsim.world import decompose, load_world, shipped_maps
 from quadsim.world.scene import compile_scene
 
 BOUNDS = [0.0, 4.0, 0.0, 4.0, 0.0, 4.0]
-REFRESH = ("compile its map with coacd installed (quadsim compile maps/NAME.json -o /tmp/scene.xml) and copy "
-           "the entry it names from ~/.cache/quadsim/pieces (or $XDG_CACHE_HOME/quadsim/pieces) into quadsim/maps/pieces")
+REFRESH = ("compile its map with coacd installed (quadsim compile maps/NAME.json -o /tmp/scene.xml) and copy the "
+           "entry it names from ~/.cache/quadsim/pieces (or $XDG_CACHE_HOME/quadsim/pieces) into quadsim/maps/pieces")
 
 
 @pytest.fixture

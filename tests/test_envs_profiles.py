@@ -134,7 +134,8 @@ def test_without_the_compiled_step_a_profile_and_randomisation_step_the_same(wit
         obs, _ = vec.reset(seed=5)
         rng, out = np.random.default_rng(1), [obs]
         for _ in range(80):
-            obs, reward, terminated, truncated, infos = vec.step(rng.uniform(-0.5, 0.5, (3, 4)) + vec.copies.actions.hover)
+            action = rng.uniform(-0.5, 0.5, (3, 4)) + vec.copies.actions.hover
+            obs, reward, terminated, truncated, infos = vec.step(action)
             out += [obs, reward, terminated, infos["status"]]
         return vec.copies.native, out, vec.copies.drawn
 

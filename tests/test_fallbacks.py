@@ -89,7 +89,8 @@ def test_a_library_without_mj_step_and_mjcb_time_flies_the_same_and_keeps_the_ti
     data = mujoco.MjData(sim.model)
     with timers.off():
         mujoco.mj_step(sim.model, data, nstep=20)
-    assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].number == 20 and data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0
+    timer = data.timer[mujoco.mjtTimer.mjTIMER_STEP]
+    assert timer.number == 20 and timer.duration > 0
     assert sim.run(Hover((0.0, 0.0, 1.5), 0.05)).status.value == "reached_goal"
 
 

@@ -22,9 +22,9 @@ def test_installed_wheel_flies_a_shipped_map_by_name(tmp_path):
                     str(wheel)], check=True, capture_output=True)
     env = dict(os.environ, PYTHONPATH=str(site), XDG_CACHE_HOME=str(tmp_path / "cache"))
     # The arch's convex pieces travel too: it flies with coacd hidden and nothing cached.
-    out = subprocess.run([sys.executable, "-c", "import sys; sys.modules['coacd'] = None; from quadsim.cli import main; "
-                          "sys.exit(main(['fly', 'arch', '--json']))"], cwd=elsewhere, env=env, capture_output=True,
-                         text=True)
+    hidden = ("import sys; sys.modules['coacd'] = None; from quadsim.cli import main; "
+              "sys.exit(main(['fly', 'arch', '--json']))")
+    out = subprocess.run([sys.executable, "-c", hidden], cwd=elsewhere, env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["status"] == "reached_goal"
     out = subprocess.run([sys.executable, "-m", "quadsim", "fly", "map1", "--profile", "lab", "--json"],

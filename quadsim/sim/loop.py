@@ -262,7 +262,8 @@ class Simulator:
         end = len(table) + 1  # termination ends every flight by step len(table)
         if native.available():
             fly, at = native.flight_kernel(), np.zeros(1, dtype=np.int64)
-            pointers = (native.mj_step_address(), native.address(self.model), native.address(data), native.ncon_offset())
+            pointers = (native.mj_step_address(), native.address(self.model), native.address(data),
+                        native.ncon_offset())
             k = 0
             try:  # between calls Python sees Ctrl-C; at[0] always counts the rows written
                 while k < end:
