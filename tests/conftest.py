@@ -10,11 +10,11 @@ import pytest
 from quadsim.cli import main
 from quadsim.world import decompose
 
-# The tests that take far longer than any other (the README's blocks, a wheel built and
-# installed), collected first: their files then go to workers first (pyproject's addopts), and
-# a worker that takes one while the others share the rest ends about when they do.
-LONGEST_FIRST = ("test_readme.py::test_every_readme_block_runs_in_order",
-                 "test_install.py::test_installed_wheel_flies_a_shipped_map_by_name")
+# The files whose tests take far longer than any other's (the docs' and the README's blocks, a
+# wheel built and installed), collected first: each goes to a worker first (pyproject's addopts
+# keep a file on one worker), and a worker that takes one while the others share the rest ends
+# about when they do.
+LONGEST_FIRST = ("test_docs.py", "test_readme.py", "test_install.py")
 
 TINY_MAP = {
     "bounds": {"extents": [0, 4, 0, 3, 0, 2]},
@@ -60,5 +60,6 @@ def run_cli(capsys):
 
 
 def pytest_collection_modifyitems(items):
-    """LONGEST_FIRST ahead of the others, which keep their order."""
-    items.sort(key=lambda item: not item.nodeid.endswith(LONGEST_FIRST))
+    """The files of LONGEST_FIRST ahead of the others, in that order; the rest keep theirs."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
