@@ -1,4 +1,5 @@
-"""Shared fixtures: tiny inline worlds and a helper that runs the CLI in-process."""
+"""Shared fixtures: tiny inline worlds and a helper that runs the CLI in-process; the longest
+tests first, so that the workers of pytest-xdist (pyproject's addopts) end together."""
 
 from __future__ import annotations
 
@@ -7,6 +8,13 @@ import json
 import pytest
 
 from quadsim.cli import main
+from quadsim.world import decompose
+
+# The files whose tests take far longer than any other's (the docs' and the README's blocks, a
+# wheel built and installed), collected first: each goes to a worker first (pyproject's addopts
+# keep a file on one worker), and a worker that takes one while the others share the rest ends
+# about when they do.
+LONGEST_FIRST = ("test_docs.py", "test_readme.py", "test_install.py")
 
 TINY_MAP = {
     "bounds": {"extents": [0, 4, 0, 3, 0, 2]},
@@ -20,6 +28,13 @@ TINY_MAP = {
     "resolution": 0.2,
     "margin": 0.2,
 }
+
+
+@pytest.fixture(autouse=True)
+def _decompositions_kept_in_the_session(tmp_path_factory, monkeypatch):
+    """Mesh decompositions the tests make go to a folder of this session, not the user's cache."""
+    folder = tmp_path_factory.getbasetemp() / "pieces"
+    monkeypatch.setattr(decompose, "user_folder", lambda: folder)
 
 
 @pytest.fixture
@@ -42,3 +57,9 @@ def run_cli(capsys):
         return code, out.out, out.err
 
     return run
+
+
+def pytest_collection_modifyitems(items):
+    """The files of LONGEST_FIRST ahead of the others, in that order; the rest keep theirs."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))

@@ -76,13 +76,14 @@ def test_fly_refuses_the_reported_profile_in_one_line(run_cli, tiny_map, tmp_pat
     assert code == 2 and len(err.strip().splitlines()) == 1 and "wind.steady" in err
 
 
-def test_an_environment_ends_a_blown_up_episode_as_diverged():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_an_environment_ends_a_blown_up_episode_as_diverged(engine):
     gym = pytest.importorskip("gymnasium")
     import quadsim.envs  # noqa: F401  (registers the environments)
 
-    if not native.available():
-        pytest.skip("profiles in the environments need the compiled step")
-    env = gym.make("quadsim/Hover-v0", profile={"wind": {"steady": [3.0, 0.0, 0.0]}}).unwrapped
+    env = gym.make("quadsim/Hover-v0", profile={"wind": {"steady": [3.0, 0.0, 0.0]}},
+                   config=SimConfig(engine=engine)).unwrapped
+    assert env.copies.native == (engine == "numba")
     for model in env.copies.models:
         model.opt.gravity[2] = -1e300
     env.reset(seed=0)
