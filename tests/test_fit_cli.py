@@ -106,6 +106,24 @@ def test_bad_input_is_one_line_and_exit_2(map1_fitted, run_cli, tmp_path, args, 
     assert code == 2 and says in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.parametrize("args, target, kind", [
+    (["fit", "{log}", "-o", "{target}"], "notes.json", "a profile"),
+    (["compare", "{log}", "{log}", "--plot", "{target}"], "notes.png", "a PNG image"),
+    (["compare", "{log}", "{log}", "--record", "{target}"], "notes.rrd", "a rerun recording"),
+    (["excite", "--export", "{target}"], "notes.csv", "a Crazyflie trajectory CSV"),
+])
+def test_a_foreign_file_in_the_way_is_left_alone_unless_forced(map1_fitted, run_cli, tmp_path, args, target, kind):
+    _, record, _ = map1_fitted
+    path = tmp_path / target
+    path.write_bytes(b"my notes\n")
+    args = [a.format(log=record, target=path) for a in args]
+    code, out, err = run_cli(*args)
+    assert code == 2 and f"is not {kind}" in err and "--force" in err and len(err.strip().splitlines()) == 1
+    assert path.read_bytes() == b"my notes\n"
+    code, out, err = run_cli(*args, "--force")
+    assert code == 0 and path.read_bytes() != b"my notes\n", err
+
+
 def test_a_log_without_motors_is_named_and_identifies_nothing(run_cli, tmp_path):
     path = tmp_path / "pose.csv"
     path.write_text("Timestamp,stateEstimate.x,stateEstimate.y,stateEstimate.z,stabilizer.roll,stabilizer.pitch,"

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from quadsim.cli import EXIT_OK
-from quadsim.cli.common import add_plot_arg, check_plot_arg, print_json, writable_arg
+from quadsim.cli.common import add_force_arg, add_plot_arg, check_plot_arg, print_json, writable_arg
 
 
 def add_parser(sub) -> None:
@@ -18,6 +18,7 @@ def add_parser(sub) -> None:
     add_plot_arg(p, "x, y, z of both flights and their difference against time")
     p.add_argument("--record", metavar="FILE.rrd", help="write one recording with both flights for the rerun viewer")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    add_force_arg(p, "--plot, --record")
     p.set_defaults(run=run)
 
 
@@ -25,18 +26,19 @@ def run(args) -> int:
     from quadsim.errors import QuadsimError
     from quadsim.fit import compare_flights, read_log
     from quadsim.fit.compare import plot_comparison, record_comparison
+    from quadsim.record.recording import RECORDING
 
-    check_plot_arg(args.plot)
+    check_plot_arg(args.plot, args.force)
     if args.record is not None:
         if not args.record.endswith(".rrd"):
             raise QuadsimError(f"--record {args.record}: the recording file must end in .rrd")
-        writable_arg(args.record, "--record", inputs=[args.a, args.b])
+        writable_arg(args.record, "--record", [args.a, args.b], RECORDING, args.force)
     a, b = read_log(args.a), read_log(args.b)
     result = compare_flights(a, b)
     if args.plot:
-        plot_comparison(a, b, result, args.plot)
+        plot_comparison(a, b, result, args.plot, args.force)
     if args.record:
-        record_comparison(a, b, result, args.record)
+        record_comparison(a, b, result, args.record, args.force)
     if args.json:
         print_json({**result.as_dict(), "plot": args.plot, "record": args.record})
         return EXIT_OK

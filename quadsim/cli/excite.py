@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from quadsim.cli import EXIT_FLIGHT_FAILED, EXIT_OK
-from quadsim.cli.common import (add_controller_args, add_profile_args, controller_from_args, finite_float,
-                                positive_float, print_json, profile_from_args, sim_config_from_args, writable_arg)
+from quadsim.cli.common import (add_controller_args, add_force_arg, add_profile_args, controller_from_args,
+                                finite_float, positive_float, print_json, profile_from_args, sim_config_from_args,
+                                writable_arg)
 
 
 def add_parser(sub) -> None:
@@ -30,6 +31,7 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     add_controller_args(p)
     add_profile_args(p)
+    add_force_arg(p, "--export, --record, --log")
     p.set_defaults(run=run)
 
 
@@ -40,15 +42,17 @@ def run(args) -> int:
     from quadsim.fit import excitation_trajectory
     from quadsim.fit.cfclient import write_cfclient
     from quadsim.fit.logs import flight_data
-    from quadsim.planning.export import CRAZYFLIE_MAX_PIECES, crazyflie_csv
+    from quadsim.planning.export import CRAZYFLIE_CSV, CRAZYFLIE_MAX_PIECES, crazyflie_csv
     from quadsim.record.metrics import flight_metrics
+    from quadsim.record.recording import RECORDING
     from quadsim.sim import Simulator, open_world
 
-    for flag, path, suffix in (("--export", args.export, ".csv"), ("--record", args.record, ".rrd")):
+    for flag, path, suffix, kind in (("--export", args.export, ".csv", CRAZYFLIE_CSV),
+                                     ("--record", args.record, ".rrd", RECORDING)):
         if path is not None:
             if Path(path).suffix != suffix:
                 raise QuadsimError(f"{flag} {path}: give a file ending in {suffix}")
-            writable_arg(path, flag)
+            writable_arg(path, flag, (), kind, args.force)
     trajectory, parts = excitation_trajectory(args.origin, args.speed)
     if trajectory.pieces > CRAZYFLIE_MAX_PIECES:
         raise QuadsimError(f"the excitation trajectory has {trajectory.pieces} pieces; a Crazyflie holds "
@@ -56,7 +60,7 @@ def run(args) -> int:
     if args.export:
         from quadsim.atomic import write_atomically
 
-        write_atomically(args.export, crazyflie_csv(trajectory).encode())
+        write_atomically(args.export, crazyflie_csv(trajectory).encode(), kind=CRAZYFLIE_CSV, force=args.force)
     profile = profile_from_args(args)
     world = open_world(center=args.origin, half_size=5.0)
     simulator = Simulator(world, sim_config_from_args(args), controller_from_args(args), profile)
@@ -65,11 +69,11 @@ def run(args) -> int:
     if args.record:
         from quadsim.record.recording import record_flight
 
-        record_flight(args.record, world, flight)
+        record_flight(args.record, world, flight, force=args.force)
     if args.log:
         write_cfclient(args.log, flight_data(flight, profile), battery=profile.battery,
                        accel_noise=profile.imu.accel_noise,
-                       gyro_noise=profile.imu.gyro_noise, seed=profile.seed)
+                       gyro_noise=profile.imu.gyro_noise, seed=profile.seed, force=args.force)
     samples = trajectory.sample(np.linspace(0.0, trajectory.duration, 2000))
     if args.json:
         print_json({"duration": trajectory.duration, "pieces": trajectory.pieces,

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from quadsim.cli import EXIT_OK
-from quadsim.cli.common import positive_float, print_json, writable_arg
+from quadsim.cli.common import add_force_arg, positive_float, print_json, writable_arg
 
 
 def add_parser(sub) -> None:
@@ -29,21 +29,23 @@ def add_parser(sub) -> None:
                    help="the weighed take-off mass, kg: with it the thrust coefficient is identified too (without "
                         "it the model's k_f is taken and the mass is thrust over acceleration)")
     p.add_argument("--json", action="store_true", help="print the estimates as JSON")
+    add_force_arg(p, "-o")
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
     from quadsim.errors import QuadsimError
     from quadsim.fit import fit_profile, read_log, write_fitted_profile
+    from quadsim.fit.fitted import PROFILE
 
     if Path(args.output).suffix != ".json":
         raise QuadsimError(f"-o {args.output}: the profile is a JSON file; give a name ending in .json")
-    writable_arg(args.output, "-o", inputs=args.logs)
+    writable_arg(args.output, "-o", args.logs, PROFILE, args.force)
     logs = [read_log(path) for path in args.logs]
     result = fit_profile(logs, base=args.base or None, mass=args.mass)
     for line in result.problems:
         print(f"warning: {line}", file=sys.stderr)
-    write_fitted_profile(result, args.output, args.base)
+    write_fitted_profile(result, args.output, args.base, args.force)
     if args.json:
         print_json({"profile": args.output, "logs": list(result.logs), "seconds": result.seconds,
                     "estimates": {k: _entry(e) for k, e in result.estimates.items()},

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from quadsim.atomic import write_atomically
+from quadsim.atomic import FileKind, write_atomically
 from quadsim.fit.data import FlightData, LogError, model_vehicle
 from quadsim.physics.actuation import Motors
 from quadsim.profiles.schema import Battery
@@ -47,6 +47,7 @@ CURVE_MAX_VOLTS = CURVE_C - CURVE_B * CURVE_B / (4.0 * CURVE_A)  # the curve's v
 G0 = 9.81  # m/s^2, the firmware's g (stabilizer.c compressState): acc is in g, thrust in grams
 GRAM = G0 / 1000.0  # N per gram-force
 PWM_MAX = 65535
+CFCLIENT_CSV = FileKind("a cfclient log CSV", magic=b"Timestamp,")  # what write_cfclient replaces
 NOMINAL_VBAT = 3.7  # V, a LiPo mid-charge (motors.c's comment): used when a log has no pm.vbat
 MAX_BLOCK_BYTES = 26  # one CRTP log packet's data
 MIN_PERIOD = 0.01  # s, cflib's LogConfig period unit
@@ -199,7 +200,7 @@ def _flight(path: Path, time: np.ndarray, variables: dict, valid: np.ndarray, mo
 
 def write_cfclient(folder: str | Path, data: FlightData, *, battery: Battery | None = None, period: float = MIN_PERIOD,
                    blocks=BLOCKS, accel_noise: float = 0.0, gyro_noise: float = 0.0, seed: int = 0,
-                   clock_start: float = 10.0) -> list[Path]:
+                   clock_start: float = 10.0, force: bool = False) -> list[Path]:
     """Write `data` (a flight flown or recorded by quadsim, `data.truth`) as the CSV files cfclient
     would log from a Crazyflie flying it: each of `blocks` ({name: [(variable, type)]}, at most 26
     bytes each) every `period` s (at least 10 ms), block i i control steps after block 0, the values
@@ -209,7 +210,8 @@ def write_cfclient(folder: str | Path, data: FlightData, *, battery: Battery | N
     the rotor commands deliver; acc
     and gyro are the true specific force and body rates plus white noise of `accel_noise` (m/s^2)
     and `gyro_noise` (rad/s) drawn from a generator seeded with `seed`. Timestamps start at
-    `clock_start` s (the Crazyflie's clock runs from its power-on). Returns the files written."""
+    `clock_start` s (the Crazyflie's clock runs from its power-on). A file in the way that is not
+    a cfclient CSV is refused unless `force`. Returns the files written."""
     if not data.truth or data.rotor_commands is None:
         raise LogError(f"{data.source}: only a flight quadsim flew (its true state and rotor commands) can be "
                        "written as a cfclient log")
@@ -239,7 +241,7 @@ def write_cfclient(folder: str | Path, data: FlightData, *, battery: Battery | N
                 cells.append(str(int(x)) if kind == "uint16_t" else repr(float(np.float32(x))))
             lines.append(",".join(cells))
         path = folder / f"{name}-{stamp}.csv"
-        write_atomically(path, ("\n".join(lines) + "\n").encode())
+        write_atomically(path, ("\n".join(lines) + "\n").encode(), kind=CFCLIENT_CSV, force=force)
         written.append(path)
     return written
 

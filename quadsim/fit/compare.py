@@ -18,7 +18,7 @@ from quadsim.atomic import replaced_atomically
 from quadsim.errors import RecordingError
 from quadsim.fit.data import FlightData, LogError
 from quadsim.record.plots import plot_two_flights
-from quadsim.record.recording import TIMELINE
+from quadsim.record.recording import RECORDING, TIMELINE
 from quadsim.record.replay import check_recording
 
 MIN_OVERLAP = 1.0  # s the aligned flights must share
@@ -137,21 +137,25 @@ def _velocity(data: FlightData) -> np.ndarray:
     return data.velocity if data.velocity is not None else np.gradient(data.position, data.time, axis=0)
 
 
-def plot_comparison(a: FlightData, b: FlightData, comparison: Comparison, path: str | Path) -> Path:
+def plot_comparison(a: FlightData, b: FlightData, comparison: Comparison, path: str | Path,
+                    force: bool = False) -> Path:
     """x, y and z of both flights (b moved onto a's clock), a's reference and b - a, drawn to
-    the PNG `path` (quadsim.record.plots; needs matplotlib, the plot extra)."""
+    the PNG `path` (quadsim.record.plots; needs matplotlib, the plot extra); a file in the way
+    that is not a PNG is refused unless `force`."""
     t, pa, pb = aligned(a, b, comparison.shift)
     reference = None if a.desired_position is None else \
         np.column_stack([np.interp(t, a.time, a.desired_position[:, i]) for i in range(3)])
     dx, dy, dz = comparison.position_mean_abs
     return plot_two_flights(t, pa, pb, reference, (f"a: {Path(a.source).name}",
                                                    f"b: {Path(b.source).name}, {comparison.shift:+.3f} s"),
-                            f"mean |b - a|: x {dx:.4f}  y {dy:.4f}  z {dz:.4f} m", path)
+                            f"mean |b - a|: x {dx:.4f}  y {dy:.4f}  z {dz:.4f} m", path, force)
 
 
-def record_comparison(a: FlightData, b: FlightData, comparison: Comparison, path: str | Path) -> Path:
+def record_comparison(a: FlightData, b: FlightData, comparison: Comparison, path: str | Path,
+                      force: bool = False) -> Path:
     """One rerun recording of both flights on a's clock (`sim_time`): a/ and b/ (position and
-    velocity scalars, the 3D trail), a's reference and b - a. Written whole or not at all."""
+    velocity scalars, the 3D trail), a's reference and b - a. Written whole or not at all; a
+    file in the way that is not a recording is refused unless `force`."""
     import rerun as rr
 
     t, pa, pb = aligned(a, b, comparison.shift)
@@ -163,7 +167,7 @@ def record_comparison(a: FlightData, b: FlightData, comparison: Comparison, path
         series["a/reference"] = np.column_stack([np.interp(t, a.time, a.desired_position[:, i]) for i in range(3)])
     path = Path(path)
     rec = rr.RecordingStream("quadsim-compare", send_properties=False)
-    with replaced_atomically(path, RecordingError) as tmp:
+    with replaced_atomically(path, RecordingError, kind=RECORDING, force=force) as tmp:
         rec.save(tmp)
         times = [rr.TimeColumn(TIMELINE, duration=np.round(t * 1e9).astype("timedelta64[ns]"))]
         for entity, values in series.items():

@@ -8,14 +8,28 @@ loading it before it is written, and written atomically.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
 
-from quadsim.atomic import write_atomically
+from quadsim.atomic import FileKind, write_atomically
 from quadsim.fit.estimates import FitResult
 from quadsim.profiles import _merge as merge_layers  # the one deep merge of profile layers
 from quadsim.profiles import load_profile, resolve_profile_path
+from quadsim.profiles.schema import Profile
+
+
+def _is_profile(head: bytes) -> bool:
+    """Whether a file's bytes are a profile's JSON: an object of profile keys only."""
+    try:
+        data = json.loads(head)
+    except ValueError:  # not JSON, not UTF-8, or longer than a profile is
+        return False
+    return isinstance(data, dict) and set(data) <= {f.name for f in dataclasses.fields(Profile)}
+
+
+PROFILE = FileKind("a profile (a JSON object of profile keys)", owns=_is_profile, probe=1 << 20)  # what -o replaces
 
 UNITS = {"payload.mass": "kg", "payload.offset": "m", "motors.time_constant": "s", "motors.thrust_scale": "",
          "aero.k_d": "kg/rad", "aero.k_z": "kg/rad", "aero.body_drag": "N/(m/s)^2", "battery.voltage_start": "V",
@@ -58,12 +72,13 @@ def fitted_layer(result: FitResult, base_specs=()) -> dict:
     return {"description": layer.pop("description"), **layer}
 
 
-def write_fitted_profile(result: FitResult, path: str | Path, base_specs=()) -> Path:
-    """Write `result` as a profile file at `path` (checked by loading it first) and return it."""
+def write_fitted_profile(result: FitResult, path: str | Path, base_specs=(), force: bool = False) -> Path:
+    """Write `result` as a profile file at `path` (checked by loading it first) and return it;
+    an existing file that is not a profile is refused unless `force`."""
     layer = fitted_layer(result, base_specs)
     load_profile(layer)  # a ProfileError here is a bug of the fit, not the user's
     path = Path(path)
-    write_atomically(path, (json.dumps(layer, indent=2) + "\n").encode())
+    write_atomically(path, (json.dumps(layer, indent=2) + "\n").encode(), kind=PROFILE, force=force)
     return path
 
 
