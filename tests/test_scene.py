@@ -150,24 +150,40 @@ def test_a_maps_obstacles_are_static_world_geoms_that_the_step_skips_and_the_veh
     assert loaded.body(PAYLOAD_BODY).mass[0] == 0.004  # not fused into the vehicle: envs set it by name
 
 
-def test_a_scene_of_many_blocks_builds_in_time_linear_in_them():
-    """20,000 blocks built through MjSpec in about 5 times what 4,000 take (the world's add_geom
-    re-listed every element: 25 times). Timed twice, the smaller of each, against a bound of 12x."""
+def test_a_scene_of_many_blocks_grows_no_faster_than_mujocos_own_spec():
+    """Going from 4,000 to 20,000 blocks, the scene's build time grows by at most 1.5 times as
+    much as MuJoCo's own: 20,000 bare geoms added to one body of an MjSpec, timed the same way.
+    (MuJoCo 4.2's MjSpec adds in linear time, 4.0's re-lists every element on each add; geoms
+    added to the world body itself re-listed every element on both, 25 times for 5 times the
+    blocks, which the scene avoids with a static body fused into the world.) Each timed twice,
+    the smaller kept."""
     import time
+
+    import mujoco
 
     from quadsim.world.scene import build_spec
 
-    def seconds(n: int) -> float:
+    def best_of_two(build) -> float:
+        best = math.inf
+        for _ in range(2):
+            t = time.perf_counter()
+            build()
+            best = min(best, time.perf_counter() - t)
+        return best
+
+    def scene(n: int) -> float:
         rng = np.random.default_rng(n)
         lo = rng.uniform(0, 49, (n, 3))
         world = World(bounds=np.array([0, 50, 0, 50, 0, 50.0]), colors=np.zeros((n, 3)), start=None, goal=None,
                       blocks=np.column_stack([lo[:, 0], lo[:, 0] + 0.2, lo[:, 1], lo[:, 1] + 0.2, lo[:, 2],
                                               lo[:, 2] + 0.2]), resolution=np.ones(3), margin=0.0)
-        best = math.inf
-        for _ in range(2):
-            t = time.perf_counter()
-            build_spec(world)
-            best = min(best, time.perf_counter() - t)
-        return best
+        return best_of_two(lambda: build_spec(world))
 
-    assert seconds(20_000) < 12 * seconds(4_000)
+    def bare(n: int) -> float:
+        def build():
+            body = mujoco.MjSpec().worldbody.add_body(name="b")
+            for i in range(n):
+                body.add_geom(name=f"g{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.1, 0.1, 0.1])
+        return best_of_two(build)
+
+    assert scene(20_000) / scene(4_000) < 1.5 * max(bare(20_000) / bare(4_000), 5.0)
