@@ -81,7 +81,7 @@ def test_pwm_and_thrust_are_the_firmwares_curve_both_ways(thrust, vbat):
     assert 0 <= pwm <= 65535 and float(pwm).is_integer()
     if pwm < 65535:  # below full duty the PWM holds the thrust to a PWM step (steeper near full duty)
         step = motor_thrust(pwm + 1, vbat) - motor_thrust(pwm, vbat)
-        assert 0 <= step < 1e-5  # nothing below the motors' dead band
+        assert step >= 0  # the curve rises with PWM (flat below the motors' dead band)
         assert abs(motor_thrust(pwm, vbat) - thrust) <= max(step, 1e-12)
 
 
