@@ -29,6 +29,7 @@ nav:
   - The lab's imperfections:
       - Profiles: profiles.md
       - The lab profile against the report: lab.md
+      - Calibrate to your Crazyflie: calibrate.md
   - Many flights:
       - Sweeps: sweeps.md
       - Gymnasium environments: gym.md
@@ -39,6 +40,7 @@ nav:
       - Benchmarks: benchmarks.md
   - Inside:
       - The simulation layer: simulation.md
+      - "Contributing: tests and dependencies": contributing.md
       - Changelog: changelog.md
 exclude_docs: |
   figures.py

@@ -8,7 +8,7 @@ The two viewer pictures are a flight recorded with `quadsim fly MAP --record` an
 `quadsim replay --screenshot` (the rerun viewer, headless: it needs a Vulkan driver, e.g.
 Debian's mesa-vulkan-drivers; the picture leaves out the viewer's top panel and its badges,
 and this script cuts the empty strip left in its place).
-The three plots are the `--plot` figures of `quadsim step`, `quadsim waypoints` and
+The plots are the `--plot` figures of `quadsim step`, `quadsim waypoints` and
 `quadsim fly` (needs quadsim[plot]). docs/figures.md says what each shows.
 """
 
@@ -30,6 +30,7 @@ VIEWER = {
 # name -> the quadsim command that draws it, its --plot target appended
 PLOTS = {
     "step": ["step", "--axis", "z", "--size", "0.5"],
+    "lab_step": ["step", "--axis", "z", "--size", "0.5", "--profile", "lab", "--gain-scale", "0.7"],
     "waypoints": ["waypoints", "0,0,1", "1,0,1", "1,1,1", "1,1,1.5", "0,0,1", "--dwell", "4"],
     "map3_flight": ["fly", "map3"],
 }
