@@ -90,9 +90,9 @@ def open_input(path: str | Path, error: Callable[[str], Exception] = QuadsimErro
 
 @dataclass(frozen=True)
 class FileKind:
-    """What one writer's files hold, told from an existing file's first `probe` bytes: its
-    `magic` prefix, or `owns(head)` when a prefix cannot tell (a map's JSON). `name` says it in
-    messages ("a rerun recording")."""
+    """What one writer's files hold, told from an existing file's first bytes (`probe` of them,
+    and at least the whole `magic`): its `magic` prefix, or `owns(head)` when a prefix cannot
+    tell (a map's JSON). `name` says it in messages ("a rerun recording")."""
 
     name: str
     magic: bytes = b""
@@ -132,7 +132,7 @@ def check_target(path: str | Path, error: type[QuadsimError] = QuadsimError,
                 continue
             if same:
                 raise error(f"{path}: is {source}, which this command reads; write to another file")
-        if kind is not None and not force and st.st_size > 0 and not kind.holds(_head(target, kind.probe, error)):
+        if kind is not None and not force and st.st_size > 0 and not kind.holds(_head(target, max(kind.probe, len(kind.magic)), error)):
             raise error(f"{path}: exists and is not {kind.name}, so quadsim leaves it alone; give another "
                         "file name, or --force (force=True in Python) to replace it")
     if not target.parent.is_dir():

@@ -178,6 +178,19 @@ def test_every_writer_names_its_kind_and_leaves_a_foreign_file_alone(foreign, ti
     assert not (tmp_path / "r.csv").exists()  # refused before flying
 
 
+def test_every_writer_replaces_its_own_file_without_force(tiny_map, run_cli, tmp_path):
+    """A second run over the first one's output replaces it: the file is of the writer's own kind
+    (a Crazyflie CSV's header is longer than the bytes a kind is usually told from)."""
+    pytest.importorskip("matplotlib", reason="plots need the plot extra")
+    cases = [["plan", tiny_map, "--export", tmp_path / "t.csv"], ["fly", tiny_map, "--quiet", "--record", tmp_path / "f.rrd"],
+             ["fly", tiny_map, "--quiet", "--plot", tmp_path / "f.png"], ["compile", tiny_map, "-o", tmp_path / "s.xml"],
+             ["generate", "forest", "--seed", "1", "-o", tmp_path / "g.json"]]
+    for args in cases:
+        for _ in range(2):
+            code, _, err = run_cli(*args)
+            assert code == 0, (args, err)
+
+
 def test_an_empty_file_is_anyones_and_the_library_says_force(tmp_path):
     from quadsim.atomic import FileKind, write_atomically
 
